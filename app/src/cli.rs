@@ -1,0 +1,491 @@
+//! The command line (SPEC §6): `info`, `cut`, `run`. Errors are one line on stderr and a
+//! non-zero exit code.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{Parser, Subcommand, ValueEnum};
+use glam::DVec3;
+use serde_json::json;
+
+use screwsplit_core::center::CenterMethod;
+use screwsplit_core::connector::{ConnectorKind, ConnectorSpec};
+use screwsplit_core::contour::Section;
+use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
+use screwsplit_core::export;
+use screwsplit_core::mesh::report::MeshReport;
+use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
+use screwsplit_core::tolerance::Tolerances;
+
+use crate::demo;
+
+/// screwsplit: split a 3D model too large for your printer into parts that screw together.
+#[derive(Parser, Debug)]
+#[command(name = "screwsplit", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Cmd>,
+}
+
+#[derive(clap::Args, Debug, Clone)]
+struct ScaleArgs {
+    /// Scale uniformly about the origin so the largest extent is MM millimetres.
+    #[arg(long, value_name = "MM", conflicts_with = "scale")]
+    scale_to: Option<f64>,
+    /// Scale uniformly about the origin by F.
+    #[arg(long, value_name = "F")]
+    scale: Option<f64>,
+    /// Resolve self-intersections of a closed model before cutting.
+    #[arg(long)]
+    repair: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Print a mesh report: counts, defects, genus, volume, bounding box.
+    Info {
+        /// The model (OBJ, STL, PLY), or @demo for the embedded bear.
+        model: String,
+        #[command(flatten)]
+        scale: ScaleArgs,
+        /// Print one JSON object instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Cut a model with one or more sections and export a parts folder.
+    Cut {
+        /// The model (OBJ, STL, PLY), or @demo for the embedded bear.
+        model: String,
+        /// CX,CY,CZ,NX,NY,NZ[,RADIUS] in mm after scaling; the normal points into the piece
+        /// to cut off. Repeat for several cuts, applied in order.
+        #[arg(long = "section", value_name = "C,N[,R]", required = true)]
+        sections: Vec<String>,
+        #[command(flatten)]
+        scale: ScaleArgs,
+        /// Which centre carries the bolt.
+        #[arg(long, value_enum, default_value_t = CenterArg::Inscribed)]
+        center: CenterArg,
+        /// Radial clearance between bolt and hole, mm.
+        #[arg(long, value_name = "MM")]
+        clearance: Option<f64>,
+        /// Bolt radius over inscribed radius (clamped to 0.2–0.8).
+        #[arg(long, value_name = "K")]
+        bolt_ratio: Option<f64>,
+        /// Thread pitch, mm (default: ISO coarse, at least 1.5).
+        #[arg(long, value_name = "MM")]
+        pitch: Option<f64>,
+        /// Thread engagement length, mm (default 1.5 × diameter, at most 40).
+        #[arg(long, value_name = "MM")]
+        length: Option<f64>,
+        /// What joins the parts.
+        #[arg(long, value_enum, default_value_t = ConnectorArg::Bolt)]
+        connector: ConnectorArg,
+        /// The output folder (replaced atomically).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Also save the project here (.screwsplit).
+        #[arg(long, value_name = "FILE")]
+        save: Option<PathBuf>,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Recompute a saved project and export its parts folder.
+    Run {
+        /// The project file.
+        project: PathBuf,
+        /// The output folder (replaced atomically).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum CenterArg {
+    Inscribed,
+    K3m,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum ConnectorArg {
+    Bolt,
+    Stud,
+    Dowel,
+}
+
+/// Runs the command line with `args` (including the program name); returns the exit code.
+pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                let _ = write!(out, "{e}");
+                return 0;
+            }
+            let first = e.to_string();
+            let first = first
+                .lines()
+                .next()
+                .unwrap_or("bad arguments")
+                .trim_start_matches("error: ");
+            let _ = writeln!(err, "screwsplit: {first}; see screwsplit --help");
+            return 2;
+        }
+    };
+    let result = match cli.command {
+        None => {
+            let _ = writeln!(
+                out,
+                "The desktop editor is not built yet. Use a subcommand:\n  screwsplit info MODEL\n  screwsplit cut MODEL --section CX,CY,CZ,NX,NY,NZ[,R] --out DIR\n  screwsplit run PROJECT.screwsplit --out DIR\nTry: screwsplit cut @demo --section 85,45,5,1,0,0 --out bear-parts"
+            );
+            Ok(())
+        }
+        Some(Cmd::Info { model, scale, json }) => info(&model, &scale, json, out, err),
+        Some(Cmd::Cut {
+            model,
+            sections,
+            scale,
+            center,
+            clearance,
+            bolt_ratio,
+            pitch,
+            length,
+            connector,
+            out: dir,
+            save,
+            json,
+        }) => {
+            let mut spec = ConnectorSpec::default();
+            if let Some(c) = clearance {
+                spec.clearance_mm = c;
+            }
+            if let Some(k) = bolt_ratio {
+                spec.bolt_ratio = k;
+            }
+            spec.pitch_mm = pitch;
+            spec.length_mm = length;
+            spec.kind = match connector {
+                ConnectorArg::Bolt => ConnectorKind::Bolt,
+                ConnectorArg::Stud => ConnectorKind::Stud,
+                ConnectorArg::Dowel => ConnectorKind::Dowel,
+            };
+            let center = match center {
+                CenterArg::Inscribed => CenterMethod::Inscribed,
+                CenterArg::K3m => CenterMethod::K3m,
+            };
+            cut(
+                &model,
+                &sections,
+                &scale,
+                center,
+                spec,
+                &dir,
+                save.as_deref(),
+                json,
+                out,
+                err,
+            )
+        }
+        Some(Cmd::Run {
+            project,
+            out: dir,
+            json,
+        }) => run_project(&project, &dir, json, out, err),
+    };
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            let msg = format!("{e:#}").replace('\n', " ");
+            let _ = writeln!(err, "screwsplit: {msg}");
+            1
+        }
+    }
+}
+
+fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
+    Ok(match (s.scale_to, s.scale) {
+        (Some(mm), _) if mm > 0.0 && mm.is_finite() => Scaling::MaxExtent(mm),
+        (Some(mm), _) => bail!("--scale-to {mm} is not a positive size in mm"),
+        (None, Some(f)) if f > 0.0 && f.is_finite() => Scaling::Factor(f),
+        (None, Some(f)) => bail!("--scale {f} is not a positive factor"),
+        (None, None) if is_demo => Scaling::MaxExtent(demo::HEIGHT_MM),
+        (None, None) => Scaling::None,
+    })
+}
+
+fn load_model(
+    model: &str,
+    s: &ScaleArgs,
+) -> Result<(screwsplit_core::Mesh, document::SourceModel)> {
+    let is_demo = model == "@demo";
+    let sc = scaling(s, is_demo)?;
+    let (mesh, mut source) = if is_demo {
+        document::source_from_bytes(
+            demo::BEAR_OBJ,
+            Path::new("demo-bear.obj"),
+            Some(demo::NAME),
+            sc,
+        )?
+    } else {
+        document::load_source(Path::new(model), sc)?
+    };
+    source.repair = s.repair;
+    Ok((mesh, source))
+}
+
+fn info(
+    model: &str,
+    s: &ScaleArgs,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    let (mesh, _source) = load_model(model, s)?;
+    let tol = Tolerances::default();
+    let rep = MeshReport::of(&mesh, true, &tol);
+    if json {
+        writeln!(out, "{}", serde_json::to_string(&rep)?)?;
+    } else {
+        let b = rep.bbox_mm;
+        let size = b.size();
+        writeln!(out, "triangles            {}", rep.triangles)?;
+        writeln!(out, "vertices             {}", rep.vertices)?;
+        writeln!(out, "components           {}", rep.components)?;
+        writeln!(out, "boundary edges       {}", rep.boundary_edges)?;
+        writeln!(out, "non-manifold edges   {}", rep.non_manifold_edges)?;
+        writeln!(out, "inconsistent edges   {}", rep.inconsistent_edges)?;
+        writeln!(out, "degenerate faces     {}", rep.degenerate_faces)?;
+        writeln!(
+            out,
+            "genus                {}",
+            rep.genus
+                .map_or("n/a (not a closed manifold)".to_string(), |g| g.to_string())
+        )?;
+        writeln!(
+            out,
+            "self-intersections   {} triangle pairs",
+            rep.self_intersecting_pairs
+        )?;
+        writeln!(out, "signed volume        {:.3} mm³", rep.signed_volume_mm3)?;
+        writeln!(
+            out,
+            "bounding box         {:.2} × {:.2} × {:.2} mm, from ({:.2}, {:.2}, {:.2}) to ({:.2}, {:.2}, {:.2})",
+            size.x, size.y, size.z, b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+        )?;
+    }
+    for w in rep.warnings() {
+        writeln!(err, "screwsplit: warning: {w}")?;
+    }
+    rep.require_solid()?;
+    if rep.self_intersecting_pairs > 0 {
+        bail!(
+            "the model intersects itself ({} triangle pairs); `cut --repair` resolves that before cutting",
+            rep.self_intersecting_pairs
+        );
+    }
+    Ok(())
+}
+
+fn parse_section(s: &str) -> Result<Section> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| anyhow!("--section {s:?} must be numbers: CX,CY,CZ,NX,NY,NZ[,RADIUS]"))?;
+    if v.len() != 6 && v.len() != 7 {
+        bail!("--section {s:?} needs 6 or 7 numbers: CX,CY,CZ,NX,NY,NZ[,RADIUS]");
+    }
+    Ok(Section::new(
+        DVec3::new(v[0], v[1], v[2]),
+        DVec3::new(v[3], v[4], v[5]),
+        v.get(6).copied().unwrap_or(20.0),
+    )?)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cut(
+    model: &str,
+    sections: &[String],
+    s: &ScaleArgs,
+    center: CenterMethod,
+    spec: ConnectorSpec,
+    dir: &Path,
+    save: Option<&Path>,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    let sections: Vec<Section> = sections
+        .iter()
+        .map(|s| parse_section(s))
+        .collect::<Result<_>>()?;
+    let (mesh, source) = load_model(model, s)?;
+    let tol = Tolerances::default();
+    let (mesh, _rep) = document::prepare_source(mesh, &source, &tol)?;
+    let mut session = Session::new(Project::new(source), mesh, Evaluator::default())?;
+    for (i, section) in sections.iter().enumerate() {
+        let params = CutParams {
+            section: *section,
+            center_method: center,
+            method: SegmentationMethod::Exact,
+            connector: spec,
+        };
+        session
+            .apply(Command::AddCut {
+                params,
+                target: None,
+            })
+            .with_context(|| format!("section {}", i + 1))?;
+    }
+    if let Some(p) = save {
+        session.project().save(p)?;
+    }
+    finish(&session, dir, model_path(model).as_deref(), json, out, err)
+}
+
+fn model_path(model: &str) -> Option<PathBuf> {
+    (model != "@demo").then(|| PathBuf::from(model))
+}
+
+fn run_project(
+    path: &Path,
+    dir: &Path,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    let project = Project::load(path)?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let (bytes, name, builtin) = match (&project.source.builtin, &project.source.path) {
+        (Some(b), _) if b == demo::NAME => (
+            demo::BEAR_OBJ.to_vec(),
+            PathBuf::from("demo-bear.obj"),
+            Some(demo::NAME),
+        ),
+        (Some(b), _) => {
+            bail!("the project uses a built-in model {b:?} this screwsplit does not have")
+        }
+        (None, Some(p)) => {
+            let p = if p.is_absolute() {
+                p.clone()
+            } else {
+                base.join(p)
+            };
+            let bytes = std::fs::read(&p)
+                .with_context(|| format!("the project's model {}", p.display()))?;
+            (bytes, p, None)
+        }
+        (None, None) => bail!("the project names no model"),
+    };
+    let (mesh, mut source) = document::source_from_bytes(
+        &bytes,
+        &name,
+        builtin,
+        Scaling::Factor(project.source.scale),
+    )?;
+    if source.sha256 != project.source.sha256 {
+        bail!(
+            "the model file {} changed since the project was saved; open the project in the editor to re-place the cuts",
+            name.display()
+        );
+    }
+    source.repair = project.source.repair;
+    let tol = Tolerances::default();
+    let (mesh, _) = document::prepare_source(mesh, &source, &tol)?;
+    let session = Session::new(project, mesh, Evaluator::default())?;
+    finish(
+        &session,
+        dir,
+        builtin.is_none().then_some(name.as_path()),
+        json,
+        out,
+        err,
+    )
+}
+
+fn finish(
+    session: &Session,
+    dir: &Path,
+    protect: Option<&Path>,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    let tree = session.tree();
+    let summary = export::export_folder(session.project(), tree, dir, protect)?;
+    for (id, o) in &tree.cuts {
+        for w in &o.info.connector.warnings {
+            writeln!(err, "screwsplit: cut {id}: {w}")?;
+        }
+    }
+    for p in &summary.parts {
+        if !p.fits {
+            let s = p.bbox_mm.size();
+            let [w, d, h] = session.project().printer.build_volume_mm;
+            writeln!(
+                err,
+                "screwsplit: warning: {} ({:.0} × {:.0} × {:.0} mm) does not fit the {w:.0} × {d:.0} × {h:.0} mm printer; cut it further",
+                p.file, s.x, s.y, s.z
+            )?;
+        }
+    }
+    if json {
+        let parts: Vec<_> = summary
+            .parts
+            .iter()
+            .map(|p| {
+                json!({
+                    "file": p.file, "id": p.id, "name": p.name, "volume_mm3": p.volume_mm3,
+                    "triangles": p.triangles, "closed": p.closed, "bbox_mm": p.bbox_mm, "fits": p.fits,
+                })
+            })
+            .collect();
+        let cuts: Vec<_> = tree
+            .cuts
+            .iter()
+            .map(|(id, o)| {
+                let i = &o.info;
+                let c = &i.connector;
+                json!({
+                    "id": id, "center_mm": i.center_mm, "normal": i.normal,
+                    "r_inscribed_mm": i.r_inscribed_mm, "r_k3m_mm": i.r_k3m_mm,
+                    "connector": c.kind, "fallback": c.fallback, "nominal_diameter_mm": c.nominal_diameter_mm,
+                    "pitch_mm": c.pitch_mm, "length_mm": c.length_mm, "clearance_mm": c.clearance_mm,
+                    "turns": c.turns, "warnings": c.warnings, "timings_ms": i.timings_ms,
+                })
+            })
+            .collect();
+        writeln!(
+            out,
+            "{}",
+            json!({ "folder": summary.folder, "parts": parts, "cuts": cuts })
+        )?;
+    } else {
+        writeln!(
+            out,
+            "wrote {} parts to {}",
+            summary.parts.len(),
+            summary.folder.display()
+        )?;
+        for p in &summary.parts {
+            let s = p.bbox_mm.size();
+            writeln!(
+                out,
+                "  {:<28} {:>10.1} cm³ {:>7} triangles  {:.0} × {:.0} × {:.0} mm{}",
+                p.file,
+                p.volume_mm3 / 1000.0,
+                p.triangles,
+                s.x,
+                s.y,
+                s.z,
+                if p.fits { "" } else { "  (does not fit)" }
+            )?;
+        }
+    }
+    Ok(())
+}

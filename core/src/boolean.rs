@@ -1,0 +1,124 @@
+//! Mesh Booleans behind one small trait, so a second engine can be plugged in for
+//! differential tests. The default engine is manifold-rust (f64, `BooleanEngine::Auto`:
+//! the exact engine on clean input, its robust engine on self-intersecting input).
+
+use manifold_rust::manifold::Manifold;
+use manifold_rust::types::{BooleanEngine as MfEngine, Error as MfError, MeshGLP};
+
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+
+/// A Boolean operation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BoolOp {
+    /// A ∪ B.
+    Union,
+    /// A − B.
+    Difference,
+    /// A ∩ B.
+    Intersection,
+}
+
+impl BoolOp {
+    fn name(self) -> &'static str {
+        match self {
+            BoolOp::Union => "union",
+            BoolOp::Difference => "difference",
+            BoolOp::Intersection => "intersection",
+        }
+    }
+}
+
+/// A Boolean engine on closed, oriented meshes.
+///
+/// Contract: inputs are closed and oriented (they may self-intersect); the output is a
+/// closed, oriented 2-manifold or an error. An empty result is `Ok` with an empty mesh.
+pub trait BooleanEngine: Send + Sync {
+    /// A short name for reports.
+    fn name(&self) -> &'static str;
+    /// Computes `a op b`.
+    fn apply(&self, a: &Mesh, b: &Mesh, op: BoolOp) -> Result<Mesh>;
+}
+
+/// manifold-rust, with `BooleanEngine::Auto`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ManifoldEngine;
+
+fn to_manifold(m: &Mesh, op: BoolOp) -> Result<Manifold> {
+    let mut gl: MeshGLP<f64, u32> = MeshGLP {
+        num_prop: 3,
+        ..Default::default()
+    };
+    gl.vert_properties = m.positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
+    gl.tri_verts = m.triangles.iter().flatten().copied().collect();
+    gl.merge();
+    let mf = Manifold::from_mesh_glp_robust(&gl);
+    match mf.status() {
+        MfError::NoError => Ok(mf),
+        e => Err(Error::Boolean {
+            op: op.name(),
+            reason: format!("an operand was refused ({e:?}); it must be a closed, oriented mesh"),
+        }),
+    }
+}
+
+fn from_manifold(mf: &Manifold) -> Mesh {
+    let gl: MeshGLP<f64, u32> = mf.get_mesh_glp(-1);
+    let np = (gl.num_prop as usize).max(3);
+    let positions = gl
+        .vert_properties
+        .chunks_exact(np)
+        .map(|c| glam::DVec3::new(c[0], c[1], c[2]))
+        .collect();
+    let triangles = gl
+        .tri_verts
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    Mesh {
+        positions,
+        triangles,
+    }
+}
+
+impl BooleanEngine for ManifoldEngine {
+    fn name(&self) -> &'static str {
+        "manifold-rust"
+    }
+    fn apply(&self, a: &Mesh, b: &Mesh, op: BoolOp) -> Result<Mesh> {
+        let ma = to_manifold(a, op)?;
+        let mb = to_manifold(b, op)?;
+        let r = match op {
+            BoolOp::Union => ma.union_with_engine(&mb, MfEngine::Auto),
+            BoolOp::Difference => ma.difference_with_engine(&mb, MfEngine::Auto),
+            BoolOp::Intersection => ma.intersection_with_engine(&mb, MfEngine::Auto),
+        };
+        match r.status() {
+            MfError::NoError => Ok(from_manifold(&r)),
+            e => Err(Error::Boolean {
+                op: op.name(),
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
+}
+
+/// True when manifold-rust's exact scan finds two triangles of `m` that intersect.
+/// Errors when `m` is not a closed manifold.
+pub fn has_self_intersections(m: &Mesh) -> Result<bool> {
+    Ok(to_manifold(m, BoolOp::Union)?.has_self_intersections())
+}
+
+/// Rebuilds a closed mesh that intersects itself into a clean solid (the region of winding
+/// number ≥ 1), with manifold-rust's robust engine. The repair step `--repair` asks for.
+pub fn resolve_self_intersections(m: &Mesh) -> Result<Mesh> {
+    let mf = to_manifold(m, BoolOp::Union)?;
+    let r = mf.rebuild_solid(manifold_rust::types::WindingRule::Positive);
+    match r.status() {
+        MfError::NoError if !r.is_empty() => Ok(from_manifold(&r)),
+        e => Err(Error::Boolean {
+            op: "repair",
+            reason: format!("{e:?}"),
+        }),
+    }
+}

@@ -1,0 +1,462 @@
+//! Stage 4: the connector (SPEC §2.7, paper §7): choose the thread, check the wall around
+//! the hole, and build M1' = M1 ∪ B and M2' = M2 − H (or the stud / dowel variants).
+
+use glam::{DMat3, DVec3};
+use serde::{Deserialize, Serialize};
+
+use crate::boolean::{BoolOp, BooleanEngine};
+use crate::error::{Error, Result};
+use crate::geom::rotation_between;
+use crate::mesh::bvh::Bvh;
+use crate::mesh::Mesh;
+use crate::thread::{self, Handedness, IsoProfile, ThreadedSolid};
+
+/// What joins the two parts of a cut.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ConnectorKind {
+    /// The paper's: a threaded bolt fused to one part, a threaded nut hole in the other.
+    #[default]
+    Bolt,
+    /// A separate double-ended threaded stud; nut holes in both parts, so both print flat
+    /// on their cut faces.
+    Stud,
+    /// A plain round pin fused to one part, a round hole with the same clearance in the
+    /// other. Also the fallback below a printable thread size.
+    Dowel,
+}
+
+/// Which part carries the bolt (or dowel pin).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoltSide {
+    /// The cut-off piece M1 (the paper's choice, the default).
+    #[default]
+    M1,
+    /// The remainder M2.
+    M2,
+}
+
+/// The user's connector settings for one cut.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ConnectorSpec {
+    /// Kind asked for.
+    pub kind: ConnectorKind,
+    /// Bolt radius over inscribed radius, k (clamped to [1/5, 4/5]).
+    pub bolt_ratio: f64,
+    /// Pitch, mm; `None` for the ISO coarse pitch (at least `min_pitch_mm`).
+    pub pitch_mm: Option<f64>,
+    /// Smallest pitch the printer can print, mm.
+    pub min_pitch_mm: f64,
+    /// Engagement length, mm; `None` for 1.5 × the nominal diameter (at most
+    /// [`DEFAULT_MAX_LENGTH_MM`]). Shortened to fit.
+    pub length_mm: Option<f64>,
+    /// Radial clearance between bolt and hole, mm.
+    pub clearance_mm: f64,
+    /// Which part carries the bolt.
+    pub bolt_side: BoltSide,
+    /// Handedness of the thread.
+    pub handedness: Handedness,
+    /// Least wall around the hole, mm.
+    pub min_wall_mm: f64,
+}
+
+impl Default for ConnectorSpec {
+    fn default() -> Self {
+        ConnectorSpec {
+            kind: ConnectorKind::Bolt,
+            bolt_ratio: 2.0 / 3.0,
+            pitch_mm: None,
+            min_pitch_mm: 1.5,
+            length_mm: None,
+            clearance_mm: 0.3,
+            bolt_side: BoltSide::M1,
+            handedness: Handedness::Right,
+            min_wall_mm: 1.2,
+        }
+    }
+}
+
+/// The default engagement length is 1.5 D, but no more than this, mm: a 300 mm figure
+/// gets M30–M48 bolts from k = 2/3, and 40 mm of thread holds them well.
+pub const DEFAULT_MAX_LENGTH_MM: f64 = 40.0;
+/// Smallest nominal diameter printed as a thread (SPEC §8: M5 and larger).
+pub const MIN_THREAD_DIAMETER_MM: f64 = 5.0;
+/// How far the bolt reaches back into its own part so the union is clean, mm.
+const BASE_OVERLAP_MM: f64 = 1.0;
+/// Extra depth of a hole past the bolt's tip, before its 45° cone, mm.
+const TIP_GAP_MM: f64 = 1.0;
+
+/// What was made for one cut.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ConnectorReport {
+    /// Kind made (may differ from the kind asked for, see `fallback`).
+    pub kind: ConnectorKind,
+    /// Why the kind changed, if it did.
+    pub fallback: Option<String>,
+    /// Nominal (major) diameter, mm (the pin diameter for a dowel).
+    pub nominal_diameter_mm: f64,
+    /// Pitch, mm (0 for a dowel).
+    pub pitch_mm: f64,
+    /// Engagement length in each receiving part, mm.
+    pub length_mm: f64,
+    /// Radial clearance, mm.
+    pub clearance_mm: f64,
+    /// Handedness.
+    pub handedness: Handedness,
+    /// Which part carries the bolt.
+    pub bolt_side: BoltSide,
+    /// Turns to screw it fully in (0 for a dowel).
+    pub turns: f64,
+    /// The axis starts here (the section centre O), mm.
+    pub origin_mm: DVec3,
+    /// Unit direction the bolt points, from its carrier's cut face into the receiver.
+    pub direction: DVec3,
+    /// Warnings (shortened bolt, …).
+    pub warnings: Vec<String>,
+}
+
+/// The connector's solids in world coordinates (for display and for volume checks).
+#[derive(Clone, Debug, Default)]
+pub struct ConnectorSolids {
+    /// The fused bolt or pin B.
+    pub bolt: Option<Mesh>,
+    /// The hole H in the receiving part.
+    pub hole: Option<Mesh>,
+    /// The separate stud (stud kind only).
+    pub stud: Option<Mesh>,
+    /// The hole in M1 (stud kind only).
+    pub hole_m1: Option<Mesh>,
+}
+
+/// Result of [`build`]: the new parts and what was made.
+#[derive(Clone, Debug)]
+pub struct Connected {
+    /// M1'.
+    pub m1: Mesh,
+    /// M2'.
+    pub m2: Mesh,
+    /// The stud part (stud kind only).
+    pub stud: Option<Mesh>,
+    /// The report.
+    pub report: ConnectorReport,
+    /// The solids used.
+    pub solids: ConnectorSolids,
+}
+
+struct Sizing {
+    kind: ConnectorKind,
+    d_mm: f64,
+    pitch_mm: f64,
+    fallback: Option<String>,
+}
+
+fn sizing(spec: &ConnectorSpec, r_mm: f64, kind: ConnectorKind) -> Sizing {
+    let k = spec.bolt_ratio.clamp(0.2, 0.8);
+    let d_raw = 2.0 * k * r_mm;
+    if kind == ConnectorKind::Dowel {
+        return Sizing {
+            kind,
+            d_mm: (d_raw * 2.0).floor() / 2.0,
+            pitch_mm: 0.0,
+            fallback: None,
+        };
+    }
+    match thread::standard_diameter_at_most(d_raw) {
+        Some(d) if d >= MIN_THREAD_DIAMETER_MM => {
+            let pitch = spec
+                .pitch_mm
+                .unwrap_or_else(|| thread::iso_coarse_pitch(d).max(spec.min_pitch_mm));
+            Sizing {
+                kind,
+                d_mm: d,
+                pitch_mm: pitch,
+                fallback: None,
+            }
+        }
+        _ => Sizing {
+            kind: ConnectorKind::Dowel,
+            d_mm: (d_raw * 2.0).floor() / 2.0,
+            pitch_mm: 0.0,
+            fallback: Some(format!(
+                "a {d_raw:.1} mm thread is below M{MIN_THREAD_DIAMETER_MM:.0}, the smallest an FDM printer makes well; made a plain dowel instead"
+            )),
+        },
+    }
+}
+
+/// Deepest depth (mm, along `dir` from `origin`) to which a cylinder of `radius_mm` stays
+/// inside `receiver`, up to `max_mm`.
+fn free_depth(
+    receiver: &Mesh,
+    bvh: &Bvh,
+    origin: DVec3,
+    dir: DVec3,
+    radius_mm: f64,
+    max_mm: f64,
+) -> f64 {
+    let frame = crate::geom::PlaneFrame::new(origin, dir);
+    let step = 0.5;
+    let mut z = step;
+    let mut ok = 0.0;
+    while z <= max_mm + 1e-9 {
+        let c = origin + dir * z;
+        let mut inside = bvh.contains(receiver, c);
+        for i in 0..16 {
+            if !inside {
+                break;
+            }
+            let th = std::f64::consts::TAU * i as f64 / 16.0;
+            let p = c + (frame.u * th.cos() + frame.v * th.sin()) * radius_mm;
+            inside = bvh.contains(receiver, p);
+        }
+        if !inside {
+            break;
+        }
+        ok = z;
+        z += step;
+    }
+    ok
+}
+
+fn place(mut m: Mesh, origin: DVec3, dir: DVec3) -> Mesh {
+    let rot: DMat3 = rotation_between(DVec3::Z, dir);
+    m.transform(rot, origin);
+    m
+}
+
+fn bolt_solid(d: f64, p: f64, len: f64, hand: Handedness) -> Mesh {
+    let prof = IsoProfile {
+        major_diameter_mm: d,
+        pitch_mm: p,
+    };
+    let r_min = prof.minor_diameter_mm() / 2.0;
+    ThreadedSolid {
+        profile: prof,
+        radial_offset_mm: 0.0,
+        handedness: hand,
+        z_start_mm: -BASE_OVERLAP_MM,
+        z_end_mm: len,
+        thread_from_mm: 0.0,
+        top_radius_mm: (r_min - 0.1 * p).max(0.2),
+        bottom_radius_mm: 1e9,
+        countersink: None,
+    }
+    .mesh(thread::segments_for(d))
+}
+
+fn hole_solid(d: f64, p: f64, len: f64, clearance: f64, hand: Handedness) -> Mesh {
+    let prof = IsoProfile {
+        major_diameter_mm: d,
+        pitch_mm: p,
+    };
+    let r_out = d / 2.0 + clearance;
+    ThreadedSolid {
+        profile: prof,
+        radial_offset_mm: clearance,
+        handedness: hand,
+        z_start_mm: -BASE_OVERLAP_MM,
+        z_end_mm: len + TIP_GAP_MM + r_out,
+        thread_from_mm: f64::NEG_INFINITY,
+        top_radius_mm: 0.2,
+        bottom_radius_mm: 1e9,
+        countersink: Some((0.0, r_out + 0.5)),
+    }
+    .mesh(thread::segments_for(d))
+}
+
+fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness) -> Mesh {
+    let prof = IsoProfile {
+        major_diameter_mm: d,
+        pitch_mm: p,
+    };
+    let r_tip = (prof.minor_diameter_mm() / 2.0 - 0.1 * p).max(0.2);
+    ThreadedSolid {
+        profile: prof,
+        radial_offset_mm: 0.0,
+        handedness: hand,
+        z_start_mm: -l1,
+        z_end_mm: l2,
+        thread_from_mm: f64::NEG_INFINITY,
+        top_radius_mm: r_tip,
+        bottom_radius_mm: r_tip,
+        countersink: None,
+    }
+    .mesh(thread::segments_for(d))
+}
+
+/// Builds the connector of one cut.
+///
+/// `m1` lies on the `normal` side of the cut face through `origin` (the centre O);
+/// `inscribed_r_mm` is R at O. Preconditions: both parts closed and oriented.
+pub fn build(
+    m1: &Mesh,
+    m2: &Mesh,
+    origin: DVec3,
+    normal: DVec3,
+    inscribed_r_mm: f64,
+    spec: &ConnectorSpec,
+    engine: &dyn BooleanEngine,
+) -> Result<Connected> {
+    let mut sz = sizing(spec, inscribed_r_mm, spec.kind);
+    let (carrier_is_m1, dir) = match spec.bolt_side {
+        BoltSide::M1 => (true, -normal),
+        BoltSide::M2 => (false, normal),
+    };
+    let receiver = if carrier_is_m1 { m2 } else { m1 };
+    let carrier = if carrier_is_m1 { m1 } else { m2 };
+    let recv_bvh = Bvh::build(receiver);
+    let carr_bvh = if sz.kind == ConnectorKind::Stud {
+        Some(Bvh::build(carrier))
+    } else {
+        None
+    };
+    let mut warnings = Vec::new();
+    // Find a size whose hole fits with the wall; step down the standard sizes if needed.
+    let length = loop {
+        let wanted = spec
+            .length_mm
+            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
+            .max(0.5);
+        let r_check = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
+        let extra = TIP_GAP_MM + sz.d_mm / 2.0 + spec.clearance_mm;
+        let free = free_depth(receiver, &recv_bvh, origin, dir, r_check, wanted + extra);
+        let mut len = (free - extra).min(wanted);
+        if let Some(cb) = &carr_bvh {
+            let free1 = free_depth(carrier, cb, origin, -dir, r_check, wanted + extra);
+            len = len.min(free1 - extra);
+        }
+        let min_len = (2.0 * sz.pitch_mm).max(0.5 * sz.d_mm).max(2.0);
+        if len >= min_len {
+            if len < wanted - 1e-9 {
+                warnings.push(format!(
+                    "bolt shortened from {wanted:.1} mm to {len:.1} mm to keep a {:.1} mm wall around the hole",
+                    spec.min_wall_mm
+                ));
+            }
+            break len;
+        }
+        // Too little room: try the next smaller size, then a dowel.
+        let smaller = thread::ISO_COARSE
+            .iter()
+            .rev()
+            .find(|(d, _)| *d < sz.d_mm - 1e-9 && *d >= MIN_THREAD_DIAMETER_MM)
+            .map(|&(d, _)| d);
+        match (sz.kind, smaller) {
+            (ConnectorKind::Dowel, _) if sz.d_mm > 3.0 => {
+                sz.d_mm = (sz.d_mm - 1.0).max(3.0);
+            }
+            (ConnectorKind::Dowel, _) => {
+                return Err(Error::Section(format!(
+                    "no room for a connector: the part receiving it is less than {:.1} mm deep around the centre; move the section to a thicker place",
+                    min_len + extra
+                )))
+            }
+            (_, Some(d)) => {
+                warnings.push(format!("M{} did not fit with its wall; using M{d}", sz.d_mm));
+                sz.d_mm = d;
+                sz.pitch_mm = spec
+                    .pitch_mm
+                    .unwrap_or_else(|| thread::iso_coarse_pitch(d).max(spec.min_pitch_mm));
+            }
+            (_, None) => {
+                sz.fallback = Some(format!(
+                    "no thread of M{MIN_THREAD_DIAMETER_MM:.0} or more fits with its wall; made a plain dowel instead"
+                ));
+                sz.kind = ConnectorKind::Dowel;
+                sz.d_mm = (sz.d_mm - 1.0).max(3.0);
+                sz.pitch_mm = 0.0;
+            }
+        }
+    };
+    let c = spec.clearance_mm;
+    let hand = spec.handedness;
+    let mut solids = ConnectorSolids::default();
+    let (new_carrier, new_receiver, stud) = match sz.kind {
+        ConnectorKind::Bolt | ConnectorKind::Dowel => {
+            let (b, h) = if sz.kind == ConnectorKind::Bolt {
+                (
+                    bolt_solid(sz.d_mm, sz.pitch_mm, length, hand),
+                    hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
+                )
+            } else {
+                let r = sz.d_mm / 2.0;
+                let seg = thread::segments_for(sz.d_mm);
+                (
+                    thread::cylinder(r, -BASE_OVERLAP_MM, length, 0.5f64.min(r * 0.3), seg),
+                    thread::cylinder(
+                        r + c,
+                        -BASE_OVERLAP_MM,
+                        length + TIP_GAP_MM + r + c,
+                        r + c - 0.2,
+                        seg,
+                    ),
+                )
+            };
+            let b = place(b, origin, dir);
+            let h = place(h, origin, dir);
+            let nc = engine.apply(carrier, &b, BoolOp::Union)?;
+            let nr = engine.apply(receiver, &h, BoolOp::Difference)?;
+            solids.bolt = Some(b);
+            solids.hole = Some(h);
+            (nc, nr, None)
+        }
+        ConnectorKind::Stud => {
+            let s = place(
+                stud_solid(sz.d_mm, sz.pitch_mm, length, length, hand),
+                origin,
+                dir,
+            );
+            let h_recv = place(
+                hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
+                origin,
+                dir,
+            );
+            let h_carr = place(
+                hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
+                origin,
+                -dir,
+            );
+            let nc = engine.apply(carrier, &h_carr, BoolOp::Difference)?;
+            let nr = engine.apply(receiver, &h_recv, BoolOp::Difference)?;
+            solids.stud = Some(s.clone());
+            solids.hole = Some(h_recv);
+            solids.hole_m1 = Some(h_carr);
+            (nc, nr, Some(s))
+        }
+    };
+    if let Some(f) = &sz.fallback {
+        warnings.push(f.clone());
+    }
+    let (m1n, m2n) = if carrier_is_m1 {
+        (new_carrier, new_receiver)
+    } else {
+        (new_receiver, new_carrier)
+    };
+    let turns = if sz.pitch_mm > 0.0 {
+        length / sz.pitch_mm
+    } else {
+        0.0
+    };
+    Ok(Connected {
+        m1: m1n,
+        m2: m2n,
+        stud,
+        report: ConnectorReport {
+            kind: sz.kind,
+            fallback: sz.fallback,
+            nominal_diameter_mm: sz.d_mm,
+            pitch_mm: sz.pitch_mm,
+            length_mm: length,
+            clearance_mm: c,
+            handedness: hand,
+            bolt_side: spec.bolt_side,
+            turns,
+            origin_mm: origin,
+            direction: dir,
+            warnings,
+        },
+        solids,
+    })
+}

@@ -1,0 +1,296 @@
+//! Stage 3, the exact cut (SPEC §2.6): split only the triangles the chosen region's loops
+//! cross, cap the region on both sides, and flood the surface from the positive side of the
+//! contour to find M1.
+//!
+//! Preconditions: `mesh` is a closed, consistently oriented 2-manifold and `contour` was
+//! computed from it. Guarantees: both outputs are closed and oriented (checked in debug
+//! builds and in tests), every triangle away from the contour is copied with bit-identical
+//! coordinates, and vol(M1) + vol(M2) = vol(M) up to rounding.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+use glam::{DVec2, DVec3};
+use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
+
+use crate::contour::{Contour, Node};
+use crate::error::{Error, Result};
+use crate::geom;
+use crate::mesh::Mesh;
+
+/// The two sides of one exact cut.
+#[derive(Clone, Debug)]
+pub struct CutPieces {
+    /// The cut-off piece on the +normal side, closed.
+    pub m1: Mesh,
+    /// The remainder, closed.
+    pub m2: Mesh,
+    /// Triangles of the cap (in `m2`'s orientation: normal = +n), as 3D triangles, for
+    /// display and for the area of the cut face.
+    pub cap_area_mm2: f64,
+    /// Number of cap triangles on each side.
+    pub cap_triangles: usize,
+    /// A point on the cut face's boundary (a contour vertex), mm: used to find which part
+    /// later holds this face.
+    pub face_probe_mm: DVec3,
+}
+
+/// Cuts `mesh` along region `region` of `contour`.
+pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPieces> {
+    let heights = &contour.heights;
+    let pos = |v: u32| heights[v as usize] >= 0.0;
+    // 1. Output vertex ids for loop nodes.
+    let mut positions = mesh.positions.clone();
+    let mut node_vertex: HashMap<Node, u32> = HashMap::new();
+    let mut cut_tris: Vec<u32> = Vec::new();
+    let mut contour_edges: HashSet<(u32, u32)> = HashSet::new();
+    let mut seeds: Vec<(u32, u32)> = Vec::new();
+    let region_loops: Vec<_> = contour.region_loops(region).collect();
+    for lp in &region_loops {
+        for (k, &node) in lp.nodes.iter().enumerate() {
+            if let std::collections::hash_map::Entry::Vacant(e) = node_vertex.entry(node) {
+                let id = match node {
+                    Node::Vertex(v) => v,
+                    Node::Edge(..) => {
+                        positions.push(lp.points[k]);
+                        (positions.len() - 1) as u32
+                    }
+                };
+                e.insert(id);
+            }
+        }
+        cut_tris.extend_from_slice(&lp.triangles);
+    }
+    for lp in &region_loops {
+        let n = lp.nodes.len();
+        for k in 0..n {
+            let a = node_vertex[&lp.nodes[k]];
+            let b = node_vertex[&lp.nodes[(k + 1) % n]];
+            contour_edges.insert((a.min(b), a.max(b)));
+            seeds.push((a, b));
+        }
+    }
+    let crossed: HashSet<u32> = cut_tris.iter().copied().collect();
+    // 2. Split crossed triangles; keep the rest as they are.
+    let node_at = |p: u32, q: u32| -> Result<u32> {
+        // p positive, q negative.
+        let node = if heights[p as usize] == 0.0 {
+            Node::Vertex(p)
+        } else {
+            Node::Edge(p, q)
+        };
+        node_vertex.get(&node).copied().ok_or_else(|| {
+            Error::Section("internal: a crossed triangle's edge is not on the contour".into())
+        })
+    };
+    let mut tris: Vec<[u32; 3]> = Vec::with_capacity(mesh.triangles.len() + 3 * cut_tris.len());
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if !crossed.contains(&(t as u32)) {
+            tris.push(*tri);
+            continue;
+        }
+        let s = [pos(tri[0]), pos(tri[1]), pos(tri[2])];
+        // Rotate so the lone vertex comes first.
+        let lone = if s[0] != s[1] && s[0] != s[2] {
+            0
+        } else if s[1] != s[0] && s[1] != s[2] {
+            1
+        } else {
+            2
+        };
+        let v0 = tri[lone];
+        let v1 = tri[(lone + 1) % 3];
+        let v2 = tri[(lone + 2) % 3];
+        let (x01, x20) = if s[lone] {
+            (node_at(v0, v1)?, node_at(v0, v2)?)
+        } else {
+            (node_at(v1, v0)?, node_at(v2, v0)?)
+        };
+        for t in [[v0, x01, x20], [x01, v1, v2], [x01, v2, x20]] {
+            if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+                tris.push(t);
+            }
+        }
+    }
+    // 3. Flood from the +side of every contour half-edge without crossing the contour.
+    let mut half: HashMap<(u32, u32), u32> = HashMap::with_capacity(tris.len() * 3);
+    for (t, tri) in tris.iter().enumerate() {
+        for k in 0..3 {
+            half.insert((tri[k], tri[(k + 1) % 3]), t as u32);
+        }
+    }
+    let mut side = vec![0u8; tris.len()]; // 0 unknown, 1 = M1
+    let mut stack: Vec<u32> = Vec::new();
+    for &(a, b) in &seeds {
+        if let Some(&t) = half.get(&(a, b)) {
+            if side[t as usize] == 0 {
+                side[t as usize] = 1;
+                stack.push(t);
+            }
+        }
+    }
+    while let Some(t) = stack.pop() {
+        let tri = tris[t as usize];
+        for k in 0..3 {
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            if contour_edges.contains(&(a.min(b), a.max(b))) {
+                continue;
+            }
+            if let Some(&u) = half.get(&(b, a)) {
+                if side[u as usize] == 0 {
+                    side[u as usize] = 1;
+                    stack.push(u);
+                }
+            }
+        }
+    }
+    for &(a, b) in &seeds {
+        if let Some(&t) = half.get(&(b, a)) {
+            if side[t as usize] == 1 {
+                return Err(Error::Section(
+                    "this contour does not separate the surface: the piece on the positive side joins the rest elsewhere (a handle or loop); add another section through the other connection first, or move this one".into(),
+                ));
+            }
+        }
+    }
+    // 4. Caps.
+    let cap = triangulate_region(contour, region, &node_vertex)?;
+    let cap_area_mm2: f64 = cap
+        .iter()
+        .map(|t| {
+            let (a, b, c) = (
+                positions[t[0] as usize],
+                positions[t[1] as usize],
+                positions[t[2] as usize],
+            );
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    let mut t1: Vec<[u32; 3]> = Vec::new();
+    let mut t2: Vec<[u32; 3]> = Vec::new();
+    for (t, tri) in tris.iter().enumerate() {
+        if side[t] == 1 {
+            t1.push(*tri);
+        } else {
+            t2.push(*tri);
+        }
+    }
+    if t1.is_empty() || t2.is_empty() {
+        return Err(Error::Section(
+            "the section only touches the model; move it into the model".into(),
+        ));
+    }
+    for c in &cap {
+        t2.push(*c);
+        t1.push([c[0], c[2], c[1]]);
+    }
+    let face_probe_mm = region_loops[0].points[0];
+    let cap_triangles = cap.len();
+    let m1 = compact(&positions, t1);
+    let m2 = compact(&positions, t2);
+    Ok(CutPieces {
+        m1,
+        m2,
+        cap_area_mm2,
+        cap_triangles,
+        face_probe_mm,
+    })
+}
+
+/// A mesh of the used vertices only, in first-use order (deterministic).
+fn compact(positions: &[DVec3], tris: Vec<[u32; 3]>) -> Mesh {
+    let mut remap = vec![u32::MAX; positions.len()];
+    let mut out = Vec::new();
+    let mut triangles = tris;
+    for t in &mut triangles {
+        for i in t.iter_mut() {
+            let r = &mut remap[*i as usize];
+            if *r == u32::MAX {
+                *r = out.len() as u32;
+                out.push(positions[*i as usize]);
+            }
+            *i = *r;
+        }
+    }
+    Mesh {
+        positions: out,
+        triangles,
+    }
+}
+
+/// Constrained Delaunay triangulation of region `region` (outer + holes) using exactly the
+/// contour's vertices. Triangles are oriented with normal +n.
+fn triangulate_region(
+    contour: &Contour,
+    region: usize,
+    node_vertex: &HashMap<Node, u32>,
+) -> Result<Vec<[u32; 3]>> {
+    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
+        ConstrainedDelaunayTriangulation::new();
+    let mut handle_vertex: BTreeMap<usize, u32> = BTreeMap::new();
+    let mut rings: Vec<Vec<DVec2>> = Vec::new();
+    let self_touch = || {
+        Error::Section(
+            "the cut face's outline touches or crosses itself (the mesh self-intersects or pinches here); move the section slightly".into(),
+        )
+    };
+    for lp in contour.region_loops(region) {
+        rings.push(lp.points_2d.clone());
+        let mut handles = Vec::with_capacity(lp.nodes.len());
+        for (k, node) in lp.nodes.iter().enumerate() {
+            let q = lp.points_2d[k];
+            let h = cdt
+                .insert(Point2::new(q.x, q.y))
+                .map_err(|e| Error::Section(format!("cannot triangulate the cut face: {e:?}")))?;
+            let v = node_vertex[node];
+            if let Some(&old) = handle_vertex.get(&h.index()) {
+                if old != v {
+                    return Err(self_touch());
+                }
+            }
+            handle_vertex.insert(h.index(), v);
+            handles.push(h);
+        }
+        for k in 0..handles.len() {
+            let (a, b) = (handles[k], handles[(k + 1) % handles.len()]);
+            if a == b {
+                continue;
+            }
+            if cdt.try_add_constraint(a, b).is_empty() && !cdt.exists_constraint(a, b) {
+                return Err(self_touch());
+            }
+            if !cdt.exists_constraint(a, b) {
+                return Err(self_touch());
+            }
+        }
+    }
+    let inside = |p: DVec2| {
+        let mut w = 0;
+        for r in &rings {
+            w += geom::winding_number(r, p);
+        }
+        w != 0
+    };
+    let mut out = Vec::new();
+    for f in cdt.inner_faces() {
+        let vs = f.vertices();
+        let p: Vec<DVec2> = vs
+            .iter()
+            .map(|v| DVec2::new(v.position().x, v.position().y))
+            .collect();
+        let c = (p[0] + p[1] + p[2]) / 3.0;
+        if !inside(c) {
+            continue;
+        }
+        let mut ids = [0u32; 3];
+        for (k, v) in vs.iter().enumerate() {
+            ids[k] = *handle_vertex.get(&v.fix().index()).ok_or_else(|| {
+                Error::Section("internal: the cap triangulation added a vertex".into())
+            })?;
+        }
+        if (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0 {
+            ids.swap(1, 2);
+        }
+        out.push(ids);
+    }
+    Ok(out)
+}

@@ -1,0 +1,412 @@
+//! The print-ready parts folder (SPEC §3): one binary STL per part in its print
+//! orientation, `assembly.3mf`, `assembly.json` and `ASSEMBLY.md`, written atomically.
+
+use std::fmt::Write as _;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use glam::{DMat3, DVec3};
+use serde::Serialize;
+
+use crate::connector::ConnectorKind;
+use crate::document::{FaceFeature, Part, PartKind, PartsTree, PrinterSettings, Project};
+use crate::error::{Error, Result};
+use crate::geom::{rotation_between, Aabb};
+use crate::mesh::io::{write_3mf, write_stl};
+use crate::mesh::report::MeshReport;
+use crate::mesh::Mesh;
+use crate::tolerance::Tolerances;
+
+/// How a part is placed for printing.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PrintPlacement {
+    /// Why it is oriented so.
+    pub rule: &'static str,
+    /// The rotation applied (row-major 3×3) before translating onto the bed.
+    pub rotation: [[f64; 3]; 3],
+    /// The translation applied after the rotation, mm.
+    pub translation_mm: DVec3,
+}
+
+/// The part's mesh in print orientation: rotated by the rule of SPEC §3, then centred on
+/// the origin in x/y and resting on z = 0.
+pub fn print_orientation(part: &Part) -> (Mesh, PrintPlacement) {
+    let (rot, rule) = if let Some((_, dir)) = part.axis {
+        (rotation_between(dir, DVec3::Z), "stud stands on end")
+    } else if let Some(f) = part
+        .faces
+        .iter()
+        .find(|f| matches!(f.feature, FaceFeature::Bolt | FaceFeature::Pin))
+    {
+        // The bolt sticks out of its face along the face's outward normal: stand it up.
+        (
+            rotation_between(f.outward, DVec3::Z),
+            "bolt up, axis vertical",
+        )
+    } else if let Some(f) = part
+        .faces
+        .iter()
+        .max_by(|a, b| a.area_mm2.total_cmp(&b.area_mm2))
+    {
+        (
+            rotation_between(f.outward, -DVec3::Z),
+            "lies on its largest cut face",
+        )
+    } else {
+        (DMat3::IDENTITY, "as modelled")
+    };
+    let mut m = (*part.mesh).clone();
+    m.transform(rot, DVec3::ZERO);
+    let b = m.bbox();
+    let t = DVec3::new(-b.center().x, -b.center().y, -b.min.z);
+    m.transform(DMat3::IDENTITY, t);
+    let r = rot.transpose().to_cols_array_2d();
+    (
+        m,
+        PrintPlacement {
+            rule,
+            rotation: r,
+            translation_mm: t,
+        },
+    )
+}
+
+/// True when a box of `size` fits the build volume (allowing a 90° turn about z).
+pub fn fits(size: DVec3, printer: &PrinterSettings) -> bool {
+    let [w, d, h] = printer.build_volume_mm;
+    size.z <= h && ((size.x <= w && size.y <= d) || (size.y <= w && size.x <= d))
+}
+
+/// One exported part.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportedPart {
+    /// File name inside the folder.
+    pub file: String,
+    /// Part id.
+    pub id: String,
+    /// Name.
+    pub name: String,
+    /// Piece or stud.
+    pub kind: PartKind,
+    /// Volume, mm³.
+    pub volume_mm3: f64,
+    /// Triangles.
+    pub triangles: usize,
+    /// Closed, oriented 2-manifold.
+    pub closed: bool,
+    /// Bounding box in print orientation, mm.
+    pub bbox_mm: Aabb,
+    /// Fits the printer.
+    pub fits: bool,
+    /// Placement.
+    pub placement: PrintPlacement,
+}
+
+#[derive(Serialize)]
+struct TreeNode {
+    id: String,
+    name: String,
+    made_by_cut: Option<String>,
+    children: Vec<TreeNode>,
+}
+
+#[derive(Serialize)]
+struct Mating {
+    cut_id: u32,
+    bolt_part: Option<String>,
+    hole_part: Option<String>,
+    stud_part: Option<String>,
+    connector: crate::connector::ConnectorReport,
+    section_center_mm: DVec3,
+    section_normal: DVec3,
+    center_mm: DVec3,
+    r_inscribed_mm: f64,
+    r_k3m_mm: f64,
+    screw_direction: &'static str,
+}
+
+#[derive(Serialize)]
+struct Manifest<'a> {
+    generator: &'static str,
+    project_version: u32,
+    source: &'a crate::document::SourceModel,
+    printer: &'a PrinterSettings,
+    parts: &'a [ExportedPart],
+    tree: TreeNode,
+    mates: Vec<Mating>,
+}
+
+/// Summary of an export.
+#[derive(Clone, Debug, Serialize)]
+pub struct ExportSummary {
+    /// The folder written.
+    pub folder: PathBuf,
+    /// The parts.
+    pub parts: Vec<ExportedPart>,
+}
+
+fn slug(s: &str) -> String {
+    let mut out = String::new();
+    for c in s.chars() {
+        if c.is_ascii_alphanumeric() {
+            out.push(c.to_ascii_lowercase());
+        } else if !out.ends_with('-') {
+            out.push('-');
+        }
+    }
+    let t = out.trim_matches('-').to_string();
+    if t.is_empty() {
+        "part".into()
+    } else {
+        t
+    }
+}
+
+fn tree_node(tree: &PartsTree, id: &str) -> TreeNode {
+    let p = &tree.parts[id];
+    TreeNode {
+        id: p.id.clone(),
+        name: p.name.clone(),
+        made_by_cut: p
+            .parent
+            .as_ref()
+            .map(|_| p.id.trim_end_matches(['a', 'b', 's']).to_string()),
+        children: p.children.iter().map(|c| tree_node(tree, c)).collect(),
+    }
+}
+
+/// The files of an export, in memory: (file name, bytes). Deterministic.
+pub fn render(
+    project: &Project,
+    tree: &PartsTree,
+) -> Result<(Vec<(String, Vec<u8>)>, Vec<ExportedPart>)> {
+    let tol = Tolerances::default();
+    let mut files = Vec::new();
+    let mut parts = Vec::new();
+    let mut oriented = Vec::new();
+    let leaves = tree.leaves();
+    for (i, p) in leaves.iter().enumerate() {
+        let (m, placement) = print_orientation(p);
+        let rep = MeshReport::of(&m, false, &tol);
+        let file = format!("{:02}-{}.stl", i + 1, slug(&p.name));
+        let mut buf = Vec::new();
+        write_stl(&m, &mut buf).map_err(|e| Error::io(&file, e))?;
+        files.push((file.clone(), buf));
+        let bbox = m.bbox();
+        parts.push(ExportedPart {
+            file,
+            id: p.id.clone(),
+            name: p.name.clone(),
+            kind: p.kind,
+            volume_mm3: rep.signed_volume_mm3,
+            triangles: rep.triangles,
+            closed: rep.is_closed_manifold(),
+            bbox_mm: bbox,
+            fits: fits(bbox.size(), &project.printer),
+            placement,
+        });
+        oriented.push((p.name.clone(), m));
+    }
+    // The 3MF: every part as its own object, laid out in a row with 10 mm gaps.
+    let mut x = 0.0;
+    let mut laid = Vec::new();
+    for (name, m) in &oriented {
+        let mut m = m.clone();
+        let b = m.bbox();
+        m.transform(DMat3::IDENTITY, DVec3::new(x - b.min.x, 0.0, 0.0));
+        x += b.size().x + 10.0;
+        laid.push((name.clone(), m));
+    }
+    let objs: Vec<(String, &Mesh)> = laid.iter().map(|(n, m)| (n.clone(), m)).collect();
+    let mut c = Cursor::new(Vec::new());
+    write_3mf(&objs, &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
+    files.push(("assembly.3mf".into(), c.into_inner()));
+    // Manifest and steps.
+    let file_of = |id: &str| parts.iter().find(|p| p.id == id).map(|p| p.file.clone());
+    let mut mates = Vec::new();
+    let mut steps = String::new();
+    let _ = writeln!(
+        steps,
+        "# Assembly\n\nParts printed from `{}`.\n",
+        crate::document::root_name(&project.source)
+    );
+    let _ = writeln!(steps, "| file | part | volume (cm³) | size in print orientation (mm) | fits |\n|---|---|---|---|---|");
+    for p in &parts {
+        let s = p.bbox_mm.size();
+        let _ = writeln!(
+            steps,
+            "| {} | {} | {:.1} | {:.0} × {:.0} × {:.0} | {} |",
+            p.file,
+            p.name,
+            p.volume_mm3 / 1000.0,
+            s.x,
+            s.y,
+            s.z,
+            if p.fits { "yes" } else { "**no**" }
+        );
+    }
+    let _ = writeln!(steps, "\n## Steps\n\nJoin the parts in this order (the reverse of the cutting order, smallest pieces last is also fine):\n");
+    for (k, (cut_id, out)) in tree.cuts.iter().enumerate().rev() {
+        let rep = &out.info.connector;
+        let n = out.info.normal;
+        let owner = |positive: bool| tree.face_owner(*cut_id, positive).map(|p| p.id.clone());
+        let m1_owner = owner(false); // M1's face points along −n
+        let m2_owner = owner(true);
+        let (bolt, hole) = match rep.bolt_side {
+            crate::connector::BoltSide::M1 => (m1_owner.clone(), m2_owner.clone()),
+            crate::connector::BoltSide::M2 => (m2_owner.clone(), m1_owner.clone()),
+        };
+        let stud = tree.parts.get(&format!("{cut_id}s")).map(|p| p.id.clone());
+        let name = |id: &Option<String>| {
+            id.as_deref()
+                .and_then(file_of)
+                .unwrap_or_else(|| "?".into())
+        };
+        let hand = match rep.handedness {
+            crate::thread::Handedness::Right => "clockwise",
+            crate::thread::Handedness::Left => "counter-clockwise",
+        };
+        let step_no = tree.cuts.len() - k;
+        match rep.kind {
+            ConnectorKind::Bolt => {
+                let _ = writeln!(
+                    steps,
+                    "{step_no}. Screw the M{:.0}×{} bolt of **{}** into the threaded hole of **{}**: {:.1} turns {hand}.",
+                    rep.nominal_diameter_mm,
+                    rep.pitch_mm,
+                    name(&bolt),
+                    name(&hole),
+                    rep.turns
+                );
+            }
+            ConnectorKind::Stud => {
+                let _ = writeln!(
+                    steps,
+                    "{step_no}. Screw the stud **{}** (M{:.0}×{}) halfway into **{}**, then screw **{}** onto it: {:.1} turns {hand} each.",
+                    name(&stud),
+                    rep.nominal_diameter_mm,
+                    rep.pitch_mm,
+                    name(&m2_owner),
+                    name(&m1_owner),
+                    rep.turns
+                );
+            }
+            ConnectorKind::Dowel => {
+                let _ = writeln!(
+                    steps,
+                    "{step_no}. Push the {:.1} mm pin of **{}** into the hole of **{}** (glue it if you want it permanent).",
+                    rep.nominal_diameter_mm,
+                    name(&bolt),
+                    name(&hole)
+                );
+            }
+        }
+        mates.push(Mating {
+            cut_id: *cut_id,
+            bolt_part: if rep.kind == ConnectorKind::Stud {
+                None
+            } else {
+                bolt.as_deref().and_then(file_of)
+            },
+            hole_part: if rep.kind == ConnectorKind::Stud {
+                None
+            } else {
+                hole.as_deref().and_then(file_of)
+            },
+            stud_part: stud.as_deref().and_then(file_of),
+            connector: rep.clone(),
+            section_center_mm: project
+                .cuts
+                .iter()
+                .find(|c| c.id == *cut_id)
+                .map_or(out.info.center_mm, |c| c.params.section.center_mm),
+            section_normal: n,
+            center_mm: out.info.center_mm,
+            r_inscribed_mm: out.info.r_inscribed_mm,
+            r_k3m_mm: out.info.r_k3m_mm,
+            screw_direction: hand,
+        });
+    }
+    mates.reverse();
+    let manifest = Manifest {
+        generator: concat!("screwsplit ", env!("CARGO_PKG_VERSION")),
+        project_version: project.version,
+        source: &project.source,
+        printer: &project.printer,
+        parts: &parts,
+        tree: tree_node(tree, "root"),
+        mates,
+    };
+    let json = serde_json::to_string_pretty(&manifest)
+        .map_err(|e| Error::Project(format!("cannot write assembly.json: {e}")))?;
+    files.push(("assembly.json".into(), json.into_bytes()));
+    files.push(("ASSEMBLY.md".into(), steps.into_bytes()));
+    Ok((files, parts))
+}
+
+/// Writes the export folder `out` atomically: everything goes to a sibling temp folder
+/// that then replaces `out`. Refuses a folder that holds `protect` (the source model).
+pub fn export_folder(
+    project: &Project,
+    tree: &PartsTree,
+    out: &Path,
+    protect: Option<&Path>,
+) -> Result<ExportSummary> {
+    if let Some(src) = protect {
+        if let (Ok(src), Ok(dir)) = (src.canonicalize(), out.canonicalize()) {
+            if src.starts_with(&dir) {
+                return Err(Error::Project(format!(
+                    "the output folder {} holds the source model; choose another folder",
+                    out.display()
+                )));
+            }
+        }
+    }
+    if out.exists() && !out.is_dir() {
+        return Err(Error::Project(format!(
+            "{} exists and is not a folder",
+            out.display()
+        )));
+    }
+    let (files, parts) = render(project, tree)?;
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let name = out
+        .file_name()
+        .and_then(|s| s.to_str())
+        .unwrap_or("parts")
+        .to_string();
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    let write_all = || -> Result<()> {
+        for (f, bytes) in &files {
+            let p = tmp.join(f);
+            std::fs::write(&p, bytes).map_err(|e| Error::io(&p, e))?;
+        }
+        Ok(())
+    };
+    if let Err(e) = write_all() {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if out.exists() {
+        let old = parent.join(format!(".{name}.old-{}", std::process::id()));
+        std::fs::rename(out, &old).map_err(|e| Error::io(out, e))?;
+        if let Err(e) = std::fs::rename(&tmp, out) {
+            let _ = std::fs::rename(&old, out);
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(Error::io(out, e));
+        }
+        let _ = std::fs::remove_dir_all(&old);
+    } else {
+        std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))?;
+    }
+    Ok(ExportSummary {
+        folder: out.to_path_buf(),
+        parts,
+    })
+}

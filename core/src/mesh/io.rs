@@ -1,0 +1,604 @@
+//! Reading (OBJ, STL binary/ASCII, PLY ASCII/binary) and writing (binary STL, OBJ, 3MF)
+//! meshes. Every malformed input becomes one [`Error::Format`] line, never a panic.
+
+use std::io::{Cursor, Write};
+use std::path::Path;
+
+use glam::DVec3;
+
+use super::Mesh;
+use crate::error::{Error, Result};
+
+/// File formats we read or write.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Wavefront OBJ.
+    Obj,
+    /// STL, binary or ASCII.
+    Stl,
+    /// Stanford PLY, ASCII or binary.
+    Ply,
+    /// 3D Manufacturing Format (write only).
+    ThreeMf,
+}
+
+impl Format {
+    /// The format named by a path's extension, if any.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "obj" => Some(Format::Obj),
+            "stl" => Some(Format::Stl),
+            "ply" => Some(Format::Ply),
+            "3mf" => Some(Format::ThreeMf),
+            _ => None,
+        }
+    }
+}
+
+/// Reads a mesh file (format from the extension, or sniffed), welds coincident vertices
+/// and checks that indices are in range and coordinates are finite.
+pub fn load(path: &Path) -> Result<Mesh> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    load_bytes(&bytes, Format::from_path(path), path)
+}
+
+/// Like [`load`] for bytes already in memory; `path` is only used in messages.
+pub fn load_bytes(bytes: &[u8], format: Option<Format>, path: &Path) -> Result<Mesh> {
+    if bytes.is_empty() {
+        return Err(Error::format(
+            path,
+            "the file is empty; export the model again",
+        ));
+    }
+    let format = match format {
+        Some(f) => f,
+        None => sniff(bytes).ok_or_else(|| {
+            Error::format(path, "unknown mesh format; use a .obj, .stl or .ply file")
+        })?,
+    };
+    let mut mesh = match format {
+        Format::Obj => read_obj(bytes, path)?,
+        Format::Stl => read_stl(bytes, path)?,
+        Format::Ply => read_ply(bytes, path)?,
+        Format::ThreeMf => {
+            return Err(Error::format(
+                path,
+                "reading 3MF is not supported yet; export the model as STL, OBJ or PLY",
+            ))
+        }
+    };
+    check_loaded(&mesh, path)?;
+    mesh.weld_exact();
+    if mesh.triangles.is_empty() {
+        return Err(Error::format(path, "the file holds no triangles"));
+    }
+    Ok(mesh)
+}
+
+fn sniff(bytes: &[u8]) -> Option<Format> {
+    let head = &bytes[..bytes.len().min(512)];
+    if head.starts_with(b"ply") {
+        return Some(Format::Ply);
+    }
+    if head.starts_with(b"solid") || bytes.len() >= 84 {
+        let n = bytes
+            .get(80..84)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if n.is_some_and(|n| 84 + 50 * n as u64 == bytes.len() as u64) || head.starts_with(b"solid")
+        {
+            return Some(Format::Stl);
+        }
+    }
+    let text = std::str::from_utf8(head).ok()?;
+    if text
+        .lines()
+        .any(|l| l.starts_with("v ") || l.starts_with("f "))
+    {
+        return Some(Format::Obj);
+    }
+    None
+}
+
+fn check_loaded(mesh: &Mesh, path: &Path) -> Result<()> {
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(Error::format(
+            path,
+            format!("vertex {i} has a NaN or infinite coordinate; repair the model in its editor"),
+        ));
+    }
+    let n = mesh.positions.len() as u32;
+    if let Some((t, tri)) = mesh
+        .triangles
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.iter().any(|&i| i >= n))
+    {
+        return Err(Error::format(
+            path,
+            format!(
+                "face {t} uses vertex {} but there are only {n} vertices; the file is damaged",
+                tri.iter().max().copied().unwrap_or(0)
+            ),
+        ));
+    }
+    Ok(())
+}
+
+fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let mut reader = std::io::BufReader::new(Cursor::new(bytes));
+    let (models, _) =
+        tobj::load_obj_buf(&mut reader, &opts, |_| Ok((Vec::new(), Default::default())))
+            .map_err(|e| Error::format(path, format!("not a valid OBJ file ({e})")))?;
+    let mut mesh = Mesh::default();
+    for m in models {
+        let off = mesh.positions.len() as u32;
+        let p = &m.mesh.positions;
+        if p.len() % 3 != 0 {
+            return Err(Error::format(path, "OBJ vertex list is truncated"));
+        }
+        mesh.positions.extend(
+            p.chunks_exact(3)
+                .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
+        );
+        let idx = &m.mesh.indices;
+        if idx.len() % 3 != 0 {
+            return Err(Error::format(path, "OBJ face list is truncated"));
+        }
+        mesh.triangles.extend(
+            idx.chunks_exact(3)
+                .map(|c| [c[0] + off, c[1] + off, c[2] + off]),
+        );
+    }
+    if mesh.positions.is_empty() {
+        return Err(Error::format(path, "the OBJ file has no vertices"));
+    }
+    Ok(mesh)
+}
+
+fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let binary_len_ok = bytes.len() >= 84 && {
+        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
+        84 + 50 * n == bytes.len() as u64
+    };
+    let looks_ascii = bytes.starts_with(b"solid")
+        && std::str::from_utf8(&bytes[..bytes.len().min(1024)])
+            .map(|s| s.contains("facet") || s.contains("endsolid"))
+            .unwrap_or(false);
+    if binary_len_ok && !looks_ascii {
+        return read_stl_binary(bytes);
+    }
+    if looks_ascii || bytes.starts_with(b"solid") {
+        return read_stl_ascii(bytes, path);
+    }
+    if bytes.len() < 84 {
+        return Err(Error::format(
+            path,
+            format!(
+                "the STL file is truncated ({} bytes, a binary STL needs at least 84); export it again",
+                bytes.len()
+            ),
+        ));
+    }
+    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
+    Err(Error::format(
+        path,
+        format!(
+            "the binary STL says {n} triangles ({} bytes) but the file has {} bytes: it is truncated or damaged; export it again",
+            84 + 50 * n,
+            bytes.len()
+        ),
+    ))
+}
+
+fn read_stl_binary(bytes: &[u8]) -> Result<Mesh> {
+    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+    let mut mesh = Mesh {
+        positions: Vec::with_capacity(3 * n),
+        triangles: Vec::with_capacity(n),
+    };
+    let f = |b: &[u8], o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as f64;
+    for t in 0..n {
+        let rec = &bytes[84 + 50 * t..84 + 50 * t + 50];
+        let base = mesh.positions.len() as u32;
+        for k in 0..3 {
+            let o = 12 + 12 * k;
+            mesh.positions
+                .push(DVec3::new(f(rec, o), f(rec, o + 4), f(rec, o + 8)));
+        }
+        mesh.triangles.push([base, base + 1, base + 2]);
+    }
+    Ok(mesh)
+}
+
+fn read_stl_ascii(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let text = std::str::from_utf8(bytes)
+        .map_err(|_| Error::format(path, "the ASCII STL is not valid text; export it again"))?;
+    let mut mesh = Mesh::default();
+    let mut pending: Vec<DVec3> = Vec::new();
+    for (line_no, line) in text.lines().enumerate() {
+        let mut w = line.split_whitespace();
+        match w.next() {
+            Some("vertex") => {
+                let mut c = [0.0; 3];
+                for x in &mut c {
+                    *x = w
+                        .next()
+                        .and_then(|s| s.parse::<f64>().ok())
+                        .ok_or_else(|| {
+                            Error::format(
+                                path,
+                                format!("line {}: a vertex needs three numbers", line_no + 1),
+                            )
+                        })?;
+                }
+                pending.push(DVec3::from_array(c));
+            }
+            Some("endloop") => {
+                if pending.len() < 3 {
+                    return Err(Error::format(
+                        path,
+                        format!("line {}: a facet has fewer than 3 vertices", line_no + 1),
+                    ));
+                }
+                let base = mesh.positions.len() as u32;
+                mesh.positions.extend_from_slice(&pending);
+                for k in 1..pending.len() as u32 - 1 {
+                    mesh.triangles.push([base, base + k, base + k + 1]);
+                }
+                pending.clear();
+            }
+            _ => {}
+        }
+    }
+    if !pending.is_empty() {
+        return Err(Error::format(
+            path,
+            "the ASCII STL ends inside a facet: it is truncated; export it again",
+        ));
+    }
+    if mesh.triangles.is_empty() {
+        return Err(Error::format(path, "the ASCII STL holds no facets"));
+    }
+    Ok(mesh)
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum PlyEncoding {
+    Ascii,
+    Le,
+    Be,
+}
+
+#[derive(Clone, Copy)]
+enum PlyType {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl PlyType {
+    fn parse(s: &str) -> Option<PlyType> {
+        Some(match s {
+            "char" | "int8" => PlyType::I8,
+            "uchar" | "uint8" => PlyType::U8,
+            "short" | "int16" => PlyType::I16,
+            "ushort" | "uint16" => PlyType::U16,
+            "int" | "int32" => PlyType::I32,
+            "uint" | "uint32" => PlyType::U32,
+            "float" | "float32" => PlyType::F32,
+            "double" | "float64" => PlyType::F64,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            PlyType::I8 | PlyType::U8 => 1,
+            PlyType::I16 | PlyType::U16 => 2,
+            PlyType::I32 | PlyType::U32 | PlyType::F32 => 4,
+            PlyType::F64 => 8,
+        }
+    }
+}
+
+enum PlyProp {
+    Scalar(String, PlyType),
+    List(String, PlyType, PlyType),
+}
+
+struct PlyElement {
+    name: String,
+    count: usize,
+    props: Vec<PlyProp>,
+}
+
+struct PlyReader<'a> {
+    data: &'a [u8],
+    pos: usize,
+    enc: PlyEncoding,
+    words: std::str::SplitAsciiWhitespace<'a>,
+}
+
+impl PlyReader<'_> {
+    fn value(&mut self, t: PlyType) -> Option<f64> {
+        if self.enc == PlyEncoding::Ascii {
+            return self.words.next()?.parse::<f64>().ok();
+        }
+        let n = t.size();
+        let b = self.data.get(self.pos..self.pos + n)?;
+        self.pos += n;
+        let mut a = [0u8; 8];
+        a[..n].copy_from_slice(b);
+        if self.enc == PlyEncoding::Be {
+            a[..n].reverse();
+        }
+        Some(match t {
+            PlyType::I8 => a[0] as i8 as f64,
+            PlyType::U8 => a[0] as f64,
+            PlyType::I16 => i16::from_le_bytes([a[0], a[1]]) as f64,
+            PlyType::U16 => u16::from_le_bytes([a[0], a[1]]) as f64,
+            PlyType::I32 => i32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            PlyType::U32 => u32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            PlyType::F32 => f32::from_le_bytes([a[0], a[1], a[2], a[3]]) as f64,
+            PlyType::F64 => f64::from_le_bytes(a),
+        })
+    }
+}
+
+fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let bad = |m: &str| Error::format(path, m.to_string());
+    let end = bytes
+        .windows(10)
+        .position(|w| w == b"end_header")
+        .ok_or_else(|| bad("the PLY header has no end_header line; the file is damaged"))?;
+    let header = std::str::from_utf8(&bytes[..end])
+        .map_err(|_| bad("the PLY header is not text; the file is damaged"))?;
+    let mut body = end + 10;
+    while body < bytes.len() && (bytes[body] == b'\r' || bytes[body] == b'\n') {
+        body += 1;
+        if bytes[body - 1] == b'\n' {
+            break;
+        }
+    }
+    let mut enc = None;
+    let mut elements: Vec<PlyElement> = Vec::new();
+    for line in header.lines() {
+        let w: Vec<&str> = line.split_whitespace().collect();
+        match w.as_slice() {
+            ["format", "ascii", ..] => enc = Some(PlyEncoding::Ascii),
+            ["format", "binary_little_endian", ..] => enc = Some(PlyEncoding::Le),
+            ["format", "binary_big_endian", ..] => enc = Some(PlyEncoding::Be),
+            ["element", name, count] => elements.push(PlyElement {
+                name: name.to_string(),
+                count: count
+                    .parse()
+                    .map_err(|_| bad("a PLY element count is not a number"))?,
+                props: Vec::new(),
+            }),
+            ["property", "list", ct, it, name] => {
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("a PLY property comes before any element"))?;
+                let ct = PlyType::parse(ct).ok_or_else(|| bad("unknown PLY list count type"))?;
+                let it = PlyType::parse(it).ok_or_else(|| bad("unknown PLY list item type"))?;
+                e.props.push(PlyProp::List(name.to_string(), ct, it));
+            }
+            ["property", t, name] => {
+                let e = elements
+                    .last_mut()
+                    .ok_or_else(|| bad("a PLY property comes before any element"))?;
+                let t = PlyType::parse(t).ok_or_else(|| bad("unknown PLY property type"))?;
+                e.props.push(PlyProp::Scalar(name.to_string(), t));
+            }
+            _ => {}
+        }
+    }
+    let enc = enc.ok_or_else(|| bad("the PLY header has no format line"))?;
+    let text_body = if enc == PlyEncoding::Ascii {
+        std::str::from_utf8(&bytes[body..]).map_err(|_| bad("the ASCII PLY body is not text"))?
+    } else {
+        ""
+    };
+    let mut r = PlyReader {
+        data: bytes,
+        pos: body,
+        enc,
+        words: text_body.split_ascii_whitespace(),
+    };
+    let truncated = || {
+        Error::format(
+            path,
+            "the PLY file ends before all its elements are read: it is truncated; export it again",
+        )
+    };
+    let mut mesh = Mesh::default();
+    for e in &elements {
+        for _ in 0..e.count {
+            let mut xyz = [0.0f64; 3];
+            let mut face: Vec<u32> = Vec::new();
+            for p in &e.props {
+                match p {
+                    PlyProp::Scalar(name, t) => {
+                        let v = r.value(*t).ok_or_else(truncated)?;
+                        match name.as_str() {
+                            "x" => xyz[0] = v,
+                            "y" => xyz[1] = v,
+                            "z" => xyz[2] = v,
+                            _ => {}
+                        }
+                    }
+                    PlyProp::List(name, ct, it) => {
+                        let n = r.value(*ct).ok_or_else(truncated)?;
+                        if !(0.0..=1e6).contains(&n) {
+                            return Err(bad(
+                                "a PLY list has an impossible length; the file is damaged",
+                            ));
+                        }
+                        for _ in 0..n as usize {
+                            let v = r.value(*it).ok_or_else(truncated)?;
+                            if name == "vertex_indices" || name == "vertex_index" {
+                                if v < 0.0 || v > u32::MAX as f64 {
+                                    return Err(bad("a PLY face has a negative vertex index"));
+                                }
+                                face.push(v as u32);
+                            }
+                        }
+                    }
+                }
+            }
+            if e.name == "vertex" {
+                mesh.positions.push(DVec3::from_array(xyz));
+            } else if e.name == "face" && face.len() >= 3 {
+                for k in 1..face.len() - 1 {
+                    mesh.triangles.push([face[0], face[k], face[k + 1]]);
+                }
+            }
+        }
+    }
+    Ok(mesh)
+}
+
+/// Writes a binary STL (f32 coordinates, mm) to `out`.
+pub fn write_stl(mesh: &Mesh, out: &mut impl Write) -> std::io::Result<()> {
+    let mut header = [0u8; 80];
+    let tag = b"screwsplit binary STL, units mm";
+    header[..tag.len()].copy_from_slice(tag);
+    out.write_all(&header)?;
+    out.write_all(&(mesh.triangles.len() as u32).to_le_bytes())?;
+    let mut rec = [0u8; 50];
+    for t in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(t);
+        let n = (b - a).cross(c - a).normalize_or_zero();
+        for (k, v) in [n, a, b, c].iter().enumerate() {
+            for j in 0..3 {
+                let o = 12 * k + 4 * j;
+                rec[o..o + 4].copy_from_slice(&(v[j] as f32).to_le_bytes());
+            }
+        }
+        out.write_all(&rec)?;
+    }
+    Ok(())
+}
+
+/// Writes a Wavefront OBJ (full f64 precision, mm) to `out`.
+pub fn write_obj(mesh: &Mesh, out: &mut impl Write) -> std::io::Result<()> {
+    writeln!(out, "# screwsplit OBJ, units mm")?;
+    for p in &mesh.positions {
+        writeln!(out, "v {} {} {}", p.x, p.y, p.z)?;
+    }
+    for t in &mesh.triangles {
+        writeln!(out, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1)?;
+    }
+    Ok(())
+}
+
+/// Writes a 3MF package with one object per `(name, mesh)` (unit mm), each a build item.
+pub fn write_3mf(
+    objects: &[(String, &Mesh)],
+    out: &mut (impl Write + std::io::Seek),
+) -> std::io::Result<()> {
+    use zip::write::SimpleFileOptions;
+    let mut zip = zip::ZipWriter::new(out);
+    let opts = SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::default());
+    let to_io = |e: zip::result::ZipError| std::io::Error::other(e.to_string());
+    zip.start_file("[Content_Types].xml", opts).map_err(to_io)?;
+    zip.write_all(
+        br#"<?xml version="1.0" encoding="UTF-8"?>
+<Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">
+ <Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>
+ <Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>
+</Types>
+"#,
+    )?;
+    zip.start_file("_rels/.rels", opts).map_err(to_io)?;
+    zip.write_all(br#"<?xml version="1.0" encoding="UTF-8"?>
+<Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">
+ <Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/>
+</Relationships>
+"#)?;
+    zip.start_file("3D/3dmodel.model", opts).map_err(to_io)?;
+    let mut s = String::new();
+    s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n");
+    for (i, (name, mesh)) in objects.iter().enumerate() {
+        use std::fmt::Write as _;
+        let _ = writeln!(
+            s,
+            "  <object id=\"{}\" type=\"model\" name=\"{}\">\n   <mesh>\n    <vertices>",
+            i + 1,
+            xml_escape(name)
+        );
+        for p in &mesh.positions {
+            let _ = writeln!(
+                s,
+                "     <vertex x=\"{}\" y=\"{}\" z=\"{}\"/>",
+                p.x as f32, p.y as f32, p.z as f32
+            );
+        }
+        s.push_str("    </vertices>\n    <triangles>\n");
+        for t in &mesh.triangles {
+            let _ = writeln!(
+                s,
+                "     <triangle v1=\"{}\" v2=\"{}\" v3=\"{}\"/>",
+                t[0], t[1], t[2]
+            );
+        }
+        s.push_str("    </triangles>\n   </mesh>\n  </object>\n");
+    }
+    s.push_str(" </resources>\n <build>\n");
+    for i in 0..objects.len() {
+        use std::fmt::Write as _;
+        let _ = writeln!(s, "  <item objectid=\"{}\"/>", i + 1);
+    }
+    s.push_str(" </build>\n</model>\n");
+    zip.write_all(s.as_bytes())?;
+    zip.finish().map_err(to_io)?;
+    Ok(())
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// Writes `mesh` to `path` in the format its extension names (STL, OBJ or 3MF).
+pub fn save(mesh: &Mesh, path: &Path) -> Result<()> {
+    let mut buf = Vec::new();
+    match Format::from_path(path) {
+        Some(Format::Stl) => write_stl(mesh, &mut buf),
+        Some(Format::Obj) => write_obj(mesh, &mut buf),
+        Some(Format::ThreeMf) => {
+            let mut c = Cursor::new(Vec::new());
+            let name = path
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("part")
+                .to_string();
+            let r = write_3mf(&[(name, mesh)], &mut c);
+            buf = c.into_inner();
+            r
+        }
+        _ => {
+            return Err(Error::format(
+                path,
+                "unknown output format; use .stl, .obj or .3mf",
+            ))
+        }
+    }
+    .map_err(|e| Error::io(path, e))?;
+    std::fs::write(path, buf).map_err(|e| Error::io(path, e))
+}

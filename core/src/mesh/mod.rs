@@ -1,0 +1,239 @@
+//! The triangle mesh type, its measures (volume, box), welding, transforms and hashing.
+
+pub mod bvh;
+pub mod io;
+pub mod report;
+
+use std::collections::HashMap;
+
+use glam::{DMat3, DVec3};
+use sha2::{Digest, Sha256};
+
+use crate::geom::Aabb;
+
+/// An indexed triangle mesh in mm. Triangles are counter-clockwise seen from outside.
+///
+/// Invariant (checked by [`report::MeshReport`], not by construction): every index is
+/// `< positions.len()`. A mesh that passes [`report::MeshReport::require_solid`] is a closed,
+/// consistently oriented 2-manifold with positive volume.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Mesh {
+    /// Vertex positions, mm.
+    pub positions: Vec<DVec3>,
+    /// Triangles as indices into `positions`.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+impl Mesh {
+    /// A mesh from positions and triangles (no checks).
+    pub fn new(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Mesh {
+        Mesh {
+            positions,
+            triangles,
+        }
+    }
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+    /// True when there are no triangles.
+    pub fn is_empty(&self) -> bool {
+        self.triangles.is_empty()
+    }
+    /// The three corners of triangle `t`.
+    pub fn corners(&self, t: usize) -> [DVec3; 3] {
+        let [a, b, c] = self.triangles[t];
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
+    }
+    /// Signed volume enclosed by the surface, mm³ (positive for outward normals).
+    ///
+    /// Summed relative to the bounding-box centre, so it stays accurate far from the origin.
+    pub fn signed_volume(&self) -> f64 {
+        let c = self.bbox().center();
+        let mut v = 0.0;
+        for t in 0..self.triangles.len() {
+            let [a, b, d] = self.corners(t);
+            v += (a - c).dot((b - c).cross(d - c));
+        }
+        v / 6.0
+    }
+    /// Total surface area, mm².
+    pub fn area(&self) -> f64 {
+        (0..self.triangles.len())
+            .map(|t| {
+                let [a, b, c] = self.corners(t);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum()
+    }
+    /// Bounding box of the vertices that triangles use (of all vertices if cheaper).
+    pub fn bbox(&self) -> Aabb {
+        Aabb::from_points(self.positions.iter())
+    }
+    /// Applies `p ↦ m·p + t` to every vertex; flips triangles when `m` mirrors.
+    pub fn transform(&mut self, m: DMat3, t: DVec3) {
+        for p in &mut self.positions {
+            *p = m * *p + t;
+        }
+        if m.determinant() < 0.0 {
+            for tri in &mut self.triangles {
+                tri.swap(1, 2);
+            }
+        }
+    }
+    /// Scales uniformly about the origin by `factor` (no translation).
+    pub fn scale(&mut self, factor: f64) {
+        for p in &mut self.positions {
+            *p *= factor;
+        }
+    }
+    /// Merges vertices at exactly the same position (bit-equal after `+0.0`), rewrites
+    /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
+    /// deterministic.
+    pub fn weld_exact(&mut self) {
+        let mut map: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let mut new_pos = Vec::with_capacity(self.positions.len());
+        let mut remap = vec![u32::MAX; self.positions.len()];
+        let key = |p: DVec3| {
+            [
+                (p.x + 0.0).to_bits(),
+                (p.y + 0.0).to_bits(),
+                (p.z + 0.0).to_bits(),
+            ]
+        };
+        for tri in &self.triangles {
+            for &i in tri {
+                let i = i as usize;
+                if i >= remap.len() || remap[i] != u32::MAX {
+                    continue;
+                }
+                let p = self.positions[i];
+                let id = *map.entry(key(p)).or_insert_with(|| {
+                    new_pos.push(p);
+                    (new_pos.len() - 1) as u32
+                });
+                remap[i] = id;
+            }
+        }
+        for tri in &mut self.triangles {
+            for i in tri.iter_mut() {
+                if let Some(&r) = remap.get(*i as usize) {
+                    *i = r;
+                }
+            }
+        }
+        self.positions = new_pos;
+    }
+    /// Merges vertices closer than `tol_mm` (grid-hashed, deterministic), then drops
+    /// triangles that became degenerate by index.
+    pub fn weld(&mut self, tol_mm: f64) {
+        if tol_mm <= 0.0 {
+            self.weld_exact();
+            return;
+        }
+        let cell = |p: DVec3| {
+            [
+                (p.x / tol_mm).floor() as i64,
+                (p.y / tol_mm).floor() as i64,
+                (p.z / tol_mm).floor() as i64,
+            ]
+        };
+        let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let mut new_pos: Vec<DVec3> = Vec::with_capacity(self.positions.len());
+        let mut remap = vec![u32::MAX; self.positions.len()];
+        for (i, &p) in self.positions.iter().enumerate() {
+            let c = cell(p);
+            let mut found = None;
+            'search: for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        if let Some(list) = grid.get(&[c[0] + dx, c[1] + dy, c[2] + dz]) {
+                            for &j in list {
+                                if (new_pos[j as usize] - p).length() <= tol_mm {
+                                    found = Some(j);
+                                    break 'search;
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            let id = match found {
+                Some(j) => j,
+                None => {
+                    new_pos.push(p);
+                    let j = (new_pos.len() - 1) as u32;
+                    grid.entry(c).or_default().push(j);
+                    j
+                }
+            };
+            remap[i] = id;
+        }
+        for tri in &mut self.triangles {
+            for i in tri.iter_mut() {
+                if let Some(&r) = remap.get(*i as usize) {
+                    *i = r;
+                }
+            }
+        }
+        self.positions = new_pos;
+        self.triangles
+            .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+        self.weld_exact();
+    }
+    /// SHA-256 of the positions' bits and the triangles: equal meshes, equal hashes.
+    pub fn content_hash(&self) -> [u8; 32] {
+        let mut h = Sha256::new();
+        h.update((self.positions.len() as u64).to_le_bytes());
+        for p in &self.positions {
+            h.update(p.x.to_bits().to_le_bytes());
+            h.update(p.y.to_bits().to_le_bytes());
+            h.update(p.z.to_bits().to_le_bytes());
+        }
+        for t in &self.triangles {
+            for i in t {
+                h.update(i.to_le_bytes());
+            }
+        }
+        h.finalize().into()
+    }
+    /// Splits every triangle into four (midpoint subdivision); the surface is unchanged, so
+    /// volume and closedness are kept. Used to make large benchmark meshes.
+    pub fn subdivided(&self) -> Mesh {
+        let mut positions = self.positions.clone();
+        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut midpoint = |a: u32, b: u32, positions: &mut Vec<DVec3>| -> u32 {
+            let k = (a.min(b), a.max(b));
+            *mid.entry(k).or_insert_with(|| {
+                positions.push((positions[a as usize] + positions[b as usize]) * 0.5);
+                (positions.len() - 1) as u32
+            })
+        };
+        let mut triangles = Vec::with_capacity(self.triangles.len() * 4);
+        for &[a, b, c] in &self.triangles {
+            let ab = midpoint(a, b, &mut positions);
+            let bc = midpoint(b, c, &mut positions);
+            let ca = midpoint(c, a, &mut positions);
+            triangles.extend_from_slice(&[[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]);
+        }
+        Mesh {
+            positions,
+            triangles,
+        }
+    }
+    /// Appends `other` (its indices shifted).
+    pub fn append(&mut self, other: &Mesh) {
+        let off = self.positions.len() as u32;
+        self.positions.extend_from_slice(&other.positions);
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + off, t[1] + off, t[2] + off]),
+        );
+    }
+}

@@ -1,0 +1,40 @@
+//! Every geometric tolerance of the pipeline, in one place.
+//!
+//! Tolerances are relative to the model's size where that makes sense: a mesh of a 300 mm
+//! bear and one of a 3 mm bead use the same code. Functions that need a tolerance take a
+//! [`Tolerances`] (or use `Tolerances::default()`), never a literal epsilon.
+
+use serde::{Deserialize, Serialize};
+
+/// Tolerances for the cut pipeline. All lengths in mm unless the name says `rel`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tolerances {
+    /// Vertices closer than this (relative to the bounding-box diagonal) are welded on load.
+    pub weld_rel: f64,
+    /// A vertex whose distance to the cutting plane is below this (relative to the
+    /// bounding-box diagonal) is taken to lie on the plane. Keeps cuts through vertices
+    /// and edges robust.
+    pub on_plane_rel: f64,
+    /// A triangle whose area is below this times diagonal² counts as degenerate.
+    pub degenerate_area_rel: f64,
+    /// A part whose volume is below this fraction of its parent's volume is taken as
+    /// "the section only touches the model".
+    pub min_part_volume_rel: f64,
+    /// Pixels across the section's bounding box for the paper's K3M center.
+    pub k3m_resolution_px: usize,
+    /// Precision of the inscribed-circle search, relative to the section's size.
+    pub inscribed_precision_rel: f64,
+}
+
+impl Default for Tolerances {
+    fn default() -> Self {
+        Self {
+            weld_rel: 1e-9,
+            on_plane_rel: 1e-10,
+            degenerate_area_rel: 1e-18,
+            min_part_volume_rel: 1e-9,
+            k3m_resolution_px: 256,
+            inscribed_precision_rel: 1e-4,
+        }
+    }
+}
