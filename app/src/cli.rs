@@ -31,10 +31,10 @@ struct Cli {
 #[derive(clap::Args, Debug, Clone)]
 struct ScaleArgs {
     /// Scale uniformly about the origin so the largest extent is MM millimetres.
-    #[arg(long, value_name = "MM", conflicts_with = "scale")]
+    #[arg(long, value_name = "MM", conflicts_with = "scale", allow_hyphen_values = true)]
     scale_to: Option<f64>,
     /// Scale uniformly about the origin by F.
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", allow_hyphen_values = true)]
     scale: Option<f64>,
     /// Resolve self-intersections of a closed model before cutting.
     #[arg(long)]
@@ -59,7 +59,7 @@ enum Cmd {
         model: String,
         /// CX,CY,CZ,NX,NY,NZ[,RADIUS] in mm after scaling; the normal points into the piece
         /// to cut off. Repeat for several cuts, applied in order.
-        #[arg(long = "section", value_name = "C,N[,R]", required = true)]
+        #[arg(long = "section", value_name = "C,N[,R]", required = true, allow_hyphen_values = true)]
         sections: Vec<String>,
         #[command(flatten)]
         scale: ScaleArgs,
@@ -127,12 +127,18 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 let _ = write!(out, "{e}");
                 return 0;
             }
-            let first = e.to_string();
-            let first = first
-                .lines()
+            // clap's message spans lines; keep the first, and the next when the first
+            // ends in a colon (it names what is missing).
+            let text = e.to_string();
+            let mut lines = text.lines().map(str::trim).filter(|l| !l.is_empty());
+            let mut first = lines
                 .next()
                 .unwrap_or("bad arguments")
-                .trim_start_matches("error: ");
+                .trim_start_matches("error: ")
+                .to_string();
+            if first.ends_with(':') {
+                first = format!("{first} {}", lines.next().unwrap_or(""));
+            }
             let _ = writeln!(err, "screwsplit: {first}; see screwsplit --help");
             return 2;
         }

@@ -9,12 +9,11 @@
 
 use std::collections::{BTreeMap, HashMap, HashSet};
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
 use crate::contour::{Contour, Node};
 use crate::error::{Error, Result};
-use crate::geom;
 use crate::mesh::Mesh;
 
 /// The two sides of one exact cut.
@@ -227,14 +226,12 @@ fn triangulate_region(
     let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
         ConstrainedDelaunayTriangulation::new();
     let mut handle_vertex: BTreeMap<usize, u32> = BTreeMap::new();
-    let mut rings: Vec<Vec<DVec2>> = Vec::new();
     let self_touch = || {
         Error::Section(
             "the cut face's outline touches or crosses itself (the mesh self-intersects or pinches here); move the section slightly".into(),
         )
     };
     for lp in contour.region_loops(region) {
-        rings.push(lp.points_2d.clone());
         let mut handles = Vec::with_capacity(lp.nodes.len());
         for (k, node) in lp.nodes.iter().enumerate() {
             let q = lp.points_2d[k];
@@ -263,32 +260,51 @@ fn triangulate_region(
             }
         }
     }
-    let inside = |p: DVec2| {
-        let mut w = 0;
-        for r in &rings {
-            w += geom::winding_number(r, p);
+    // Inside = odd number of constraint crossings from the outer face: decided on the
+    // triangulation's topology, so slivers along collinear outline points (a plane through
+    // a flat patch of the mesh) are classified exactly, never by a rounded point test.
+    let n_faces = cdt.num_all_faces();
+    let mut parity: Vec<Option<bool>> = vec![None; n_faces];
+    let mut queue = std::collections::VecDeque::new();
+    for f in cdt.inner_faces() {
+        for e in f.adjacent_edges() {
+            if e.rev().face().is_outer() {
+                let inside = cdt.is_constraint_edge(e.as_undirected().fix());
+                let slot = &mut parity[f.fix().index()];
+                if slot.is_none() {
+                    *slot = Some(inside);
+                    queue.push_back(f.fix());
+                }
+            }
         }
-        w != 0
-    };
+    }
+    while let Some(fh) = queue.pop_front() {
+        let f = cdt.face(fh);
+        let here = parity[fh.index()].unwrap_or(false);
+        for e in f.adjacent_edges() {
+            let Some(g) = e.rev().face().as_inner() else {
+                continue;
+            };
+            let slot = &mut parity[g.fix().index()];
+            if slot.is_none() {
+                let crosses = cdt.is_constraint_edge(e.as_undirected().fix());
+                *slot = Some(here ^ crosses);
+                queue.push_back(g.fix());
+            }
+        }
+    }
     let mut out = Vec::new();
     for f in cdt.inner_faces() {
-        let vs = f.vertices();
-        let p: Vec<DVec2> = vs
-            .iter()
-            .map(|v| DVec2::new(v.position().x, v.position().y))
-            .collect();
-        let c = (p[0] + p[1] + p[2]) / 3.0;
-        if !inside(c) {
+        if parity[f.fix().index()] != Some(true) {
             continue;
         }
+        // spade's faces are counter-clockwise (exact predicates): normal +n.
+        let vs = f.vertices();
         let mut ids = [0u32; 3];
         for (k, v) in vs.iter().enumerate() {
             ids[k] = *handle_vertex.get(&v.fix().index()).ok_or_else(|| {
                 Error::Section("internal: the cap triangulation added a vertex".into())
             })?;
-        }
-        if (p[1] - p[0]).perp_dot(p[2] - p[0]) < 0.0 {
-            ids.swap(1, 2);
         }
         out.push(ids);
     }

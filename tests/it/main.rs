@@ -1,1 +1,12 @@
-//! x
+//! screwsplit's integration tests: one binary, one module per area.
+
+mod center;
+mod cli;
+mod contour;
+mod cut;
+mod document;
+mod io;
+mod props;
+mod slicer;
+mod support;
+mod thread;

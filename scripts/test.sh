@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# The test command: installs the system packages the tests need (when missing), then runs
+# fmt, clippy, the dependency-rule check and every test. CI (.ci/run) calls exactly this.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Reuse one target directory outside the clone so repeat runs are incremental.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/screwsplit-target}"
+export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
+
+need=()
+command -v prusa-slicer >/dev/null 2>&1 || need+=(prusa-slicer)
+command -v admesh >/dev/null 2>&1 || need+=(admesh)
+if [ ${#need[@]} -gt 0 ]; then
+  echo "== installing ${need[*]} (apt-get)"
+  SUDO=""
+  [ "$(id -u)" = 0 ] || SUDO="sudo"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need[@]}"
+fi
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets -- -D warnings
+echo "== dependency rules"
+scripts/check-deps.sh
+echo "== cargo test"
+cargo test --workspace

@@ -1,0 +1,163 @@
+//! The `screwsplit` command line, run in-process: info, cut, run, and its errors.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+
+use crate::support::*;
+
+fn cli(args: &[&str]) -> (i32, String, String) {
+    let mut a = vec!["screwsplit".to_string()];
+    a.extend(args.iter().map(|s| s.to_string()));
+    let mut out = Vec::new();
+    let mut err = Vec::new();
+    let code = screwsplit_app::cli::run(&a, &mut out, &mut err);
+    (code, String::from_utf8(out).unwrap(), String::from_utf8(err).unwrap())
+}
+
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ss-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn info_reports_the_demo_and_scales_about_the_origin() {
+    let (code, out, _) = cli(&["info", s(&demo_path()), "--json"]);
+    assert_eq!(code, 0);
+    let a: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(a["triangles"], 27648);
+    assert_eq!(a["genus"], 0);
+    let (code, out, _) = cli(&["info", s(&demo_path()), "--json", "--scale-to", "300"]);
+    assert_eq!(code, 0);
+    let b: Value = serde_json::from_str(&out).unwrap();
+    let ext = |v: &Value, k: &str, i: usize| v["bbox_mm"][k][i].as_f64().unwrap();
+    let f = 300.0 / (0..3).map(|i| ext(&a, "max", i) - ext(&a, "min", i)).fold(0.0, f64::max);
+    for i in 0..3 {
+        for k in ["min", "max"] {
+            assert!((ext(&b, k, i) - ext(&a, k, i) * f).abs() < 1e-6, "no translation, only scale");
+        }
+    }
+    let (code, out, _) = cli(&["info", "@demo"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("genus                0"));
+}
+
+#[test]
+fn broken_models_get_one_clear_line_from_info_and_cut() {
+    for (f, needle) in [
+        ("elephant_with_holes_cgal_4463t.stl", "boundary edges"),
+        ("bull_cgal_12396t.stl", "--repair"),
+        ("camel_cgal_19536t.stl", "--repair"),
+        ("panda_lowpoly_panda3d_1798t.stl", "--repair"),
+    ] {
+        let p = data(f);
+        let (code, _, err) = cli(&["info", s(&p)]);
+        assert_ne!(code, 0, "{f}");
+        let last = err.lines().last().unwrap();
+        assert!(last.contains(needle), "{f}: {err}");
+        let out = tmp("broken");
+        let (code, _, err) = cli(&["cut", s(&p), "--scale-to", "300", "--section", "0,0,0,0,0,1", "--out", s(&out)]);
+        assert_ne!(code, 0, "{f}");
+        assert_eq!(err.lines().count(), 1, "{f}: {err}");
+        assert!(err.contains(needle), "{f}: {err}");
+        assert!(!out.exists(), "a failed cut writes nothing");
+    }
+    let (code, _, err) = cli(&["info", "/nonexistent/model.stl"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("No such file"), "{err}");
+}
+
+#[test]
+fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
+    let out = tmp("cut");
+    let proj = tmp("proj.screwsplit");
+    let (code, stdout, err) = cli(&[
+        "cut", "@demo", "--section", "85,45,5,1,0,0", "--section", "0,75,0,0,1,0,60",
+        "--out", s(&out), "--save", s(&proj), "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let j: Value = serde_json::from_str(&stdout).unwrap();
+    let parts = j["parts"].as_array().unwrap();
+    assert_eq!(parts.len(), 3);
+    for p in parts {
+        assert_eq!(p["closed"], true);
+        assert!(p["volume_mm3"].as_f64().unwrap() > 0.0);
+        assert!(out.join(p["file"].as_str().unwrap()).exists());
+        assert!(p["bbox_mm"]["min"][2].as_f64().unwrap().abs() < 1e-9, "rests on z = 0");
+    }
+    let cuts = j["cuts"].as_array().unwrap();
+    assert_eq!(cuts.len(), 2);
+    for c in cuts {
+        assert_eq!(c["connector"], "bolt");
+        for k in ["r_inscribed_mm", "r_k3m_mm", "nominal_diameter_mm", "pitch_mm", "length_mm"] {
+            assert!(c[k].as_f64().unwrap() > 0.0, "{k}");
+        }
+        assert!(c["timings_ms"]["total"].as_f64().unwrap() > 0.0);
+    }
+    for f in ["assembly.3mf", "assembly.json", "ASSEMBLY.md"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("assembly.json")).unwrap()).unwrap();
+    assert_eq!(manifest["mates"].as_array().unwrap().len(), 2);
+    assert_eq!(manifest["tree"]["children"].as_array().unwrap().len(), 2);
+    let out2 = tmp("run");
+    let (code, _, err) = cli(&["run", s(&proj), "--out", s(&out2)]);
+    assert_eq!(code, 0, "{err}");
+    for p in parts {
+        let f = p["file"].as_str().unwrap();
+        assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(out2.join(f)).unwrap(), "{f}");
+    }
+    assert_eq!(std::fs::read(out.join("assembly.json")).unwrap(), std::fs::read(out2.join("assembly.json")).unwrap());
+    // Exporting again replaces the folder atomically (no stale files, no temp folders).
+    std::fs::write(out.join("stale.txt"), "x").unwrap();
+    let (code, _, _) = cli(&["run", s(&proj), "--out", s(&out)]);
+    assert_eq!(code, 0);
+    assert!(!out.join("stale.txt").exists());
+    let parent = out.parent().unwrap();
+    let leftovers = std::fs::read_dir(parent)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
+        .count();
+    assert_eq!(leftovers, 0);
+    for d in [out, out2] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn bad_arguments_and_bad_sections_get_one_line() {
+    let out = tmp("bad");
+    for (args, needle) in [
+        (vec!["cut", "@demo", "--section", "1,2,3", "--out", s(&out)], "6 or 7 numbers"),
+        (vec!["cut", "@demo", "--section", "a,b,c,d,e,f", "--out", s(&out)], "must be numbers"),
+        (vec!["cut", "@demo", "--section", "0,0,0,0,0,0", "--out", s(&out)], "normal is zero"),
+        (vec!["cut", "@demo", "--section", "900,0,0,1,0,0", "--out", s(&out)], "misses the model"),
+        (vec!["cut", "@demo", "--out", s(&out)], "--section"),
+        (vec!["cut", "@demo", "--section", "85,45,5,1,0,0", "--scale-to", "-3", "--out", s(&out)], "positive"),
+    ] {
+        let (code, _, err) = cli(&args);
+        assert_ne!(code, 0, "{args:?}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!out.exists());
+    }
+}
+
+#[test]
+fn export_refuses_a_folder_holding_the_source_model() {
+    let dir = tmp("protect");
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("bear.obj");
+    std::fs::copy(demo_path(), &model).unwrap();
+    let (code, _, err) = cli(&["cut", s(&model), "--scale-to", "300", "--section", "85,45,5,1,0,0", "--out", s(&dir)]);
+    assert_eq!(code, 1);
+    assert!(err.contains("holds the source model"), "{err}");
+    assert!(model.exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -1,0 +1,149 @@
+//! Mesh reading and writing: round trips, welding, and one clear error per kind of bad file.
+
+use std::path::Path;
+
+use screwsplit_core::mesh::io::{self, Format};
+use screwsplit_core::mesh::report::MeshReport;
+use screwsplit_core::tolerance::Tolerances;
+use screwsplit_core::Mesh;
+
+use crate::support::*;
+
+fn err_of(bytes: &[u8], name: &str) -> String {
+    io::load_bytes(bytes, Format::from_path(Path::new(name)), Path::new(name))
+        .expect_err("must fail")
+        .to_string()
+}
+
+#[test]
+fn demo_loads_welded_and_closed() {
+    let m = io::load(&demo_path()).unwrap();
+    assert_eq!(m.triangles.len(), 27648);
+    assert_eq!(m.positions.len(), 13826);
+    let r = MeshReport::of(&m, true, &Tolerances::default());
+    assert!(r.is_closed_manifold());
+    assert_eq!(r.genus, Some(0));
+    assert_eq!(r.components, 1);
+    assert_eq!(r.self_intersecting_pairs, 0);
+}
+
+#[test]
+fn stl_binary_ascii_obj_ply_round_trip() {
+    let m = demo_300();
+    let dir = std::env::temp_dir().join(format!("ss-io-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // Binary STL is f32: compare volumes, and topology exactly (welding restores it).
+    let stl = dir.join("a.stl");
+    io::save(&m, &stl).unwrap();
+    let back = io::load(&stl).unwrap();
+    assert_eq!(back.triangles.len(), m.triangles.len());
+    assert_eq!(back.positions.len(), m.positions.len());
+    assert!(rel(back.signed_volume(), m.signed_volume()) < 1e-5);
+    // OBJ keeps f64 exactly.
+    let obj = dir.join("a.obj");
+    io::save(&m, &obj).unwrap();
+    let back = io::load(&obj).unwrap();
+    assert_eq!(back, m);
+    // ASCII STL and PLY (ASCII and binary) written by hand.
+    let mut ascii = String::from("solid t\n");
+    let mut ply_a = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.triangles.len()
+    );
+    let mut ply_b = format!(
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar uint vertex_indices\nend_header\n",
+        m.positions.len(),
+        m.triangles.len()
+    )
+    .into_bytes();
+    for p in &m.positions {
+        ply_a.push_str(&format!("{} {} {}\n", p.x, p.y, p.z));
+        for c in [p.x, p.y, p.z] {
+            ply_b.extend_from_slice(&(c as f32).to_le_bytes());
+        }
+    }
+    for t in 0..m.triangles.len() {
+        let [a, b, c] = m.corners(t);
+        ascii.push_str(&format!(
+            "facet normal 0 0 0\n outer loop\n  vertex {} {} {}\n  vertex {} {} {}\n  vertex {} {} {}\n endloop\nendfacet\n",
+            a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z
+        ));
+        let [i, j, k] = m.triangles[t];
+        ply_a.push_str(&format!("3 {i} {j} {k}\n"));
+        ply_b.push(3);
+        for v in [i, j, k] {
+            ply_b.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    ascii.push_str("endsolid t\n");
+    let back = io::load_bytes(ascii.as_bytes(), Some(Format::Stl), Path::new("a.stl")).unwrap();
+    assert_eq!(back, m, "ASCII STL keeps full precision and welds back to the same mesh");
+    let back = io::load_bytes(ply_a.as_bytes(), Some(Format::Ply), Path::new("a.ply")).unwrap();
+    assert_eq!(back, m);
+    let back = io::load_bytes(&ply_b, None, Path::new("a.ply")).unwrap();
+    assert_eq!(back.triangles.len(), m.triangles.len());
+    assert!(rel(back.signed_volume(), m.signed_volume()) < 1e-5);
+    // 3MF: a zip with one object per part.
+    let threemf = dir.join("a.3mf");
+    io::save(&m, &threemf).unwrap();
+    let z = zip::ZipArchive::new(std::fs::File::open(&threemf).unwrap()).unwrap();
+    assert!(z.file_names().any(|n| n == "3D/3dmodel.model"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_files_get_one_line_errors() {
+    let cases: Vec<(Vec<u8>, &str, &str)> = vec![
+        (vec![], "a.stl", "empty"),
+        (b"abc".to_vec(), "a.stl", "truncated"),
+        ({
+            let mut v = vec![0u8; 84];
+            v[80] = 10;
+            v.extend_from_slice(&[0u8; 50 * 3]);
+            v
+        }, "a.stl", "truncated"),
+        (b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\n".to_vec(), "a.stl", "truncated"),
+        (b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n".to_vec(), "a.obj", "OBJ"),
+        (b"v nan 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n".to_vec(), "a.obj", "NaN"),
+        (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n".to_vec(), "a.ply", "only 3 vertices"),
+        (b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n0 0 0\n1 0\n".to_vec(), "a.ply", "truncated"),
+        (b"hello world, not a mesh".to_vec(), "a.txt", "unknown mesh format"),
+    ];
+    for (bytes, name, needle) in cases {
+        let e = err_of(&bytes, name);
+        assert!(e.contains(needle), "{name}: {e:?} should mention {needle:?}");
+        assert!(!e.contains('\n'), "one line: {e:?}");
+    }
+    // A NaN in a binary STL.
+    let mut m = Mesh::default();
+    m.positions = vec![glam::DVec3::new(f64::NAN, 0.0, 0.0), glam::DVec3::X, glam::DVec3::Y];
+    m.triangles = vec![[0, 1, 2]];
+    let mut buf = Vec::new();
+    io::write_stl(&m, &mut buf).unwrap();
+    assert!(err_of(&buf, "n.stl").contains("NaN"));
+}
+
+#[test]
+fn report_names_the_defects_of_the_broken_models() {
+    let tol = Tolerances::default();
+    let open = io::load(&data("elephant_with_holes_cgal_4463t.stl")).unwrap();
+    let r = MeshReport::of(&open, true, &tol);
+    assert_eq!(r.boundary_edges, 1353);
+    assert_eq!(r.genus, None);
+    let e = r.require_solid().unwrap_err().to_string();
+    assert!(e.contains("open") && e.contains("1353 boundary edges"), "{e}");
+    for (f, at_least) in [("bull_cgal_12396t.stl", 1), ("camel_cgal_19536t.stl", 5), ("panda_lowpoly_panda3d_1798t.stl", 10)] {
+        let m = io::load(&data(f)).unwrap();
+        let r = MeshReport::of(&m, true, &tol);
+        assert!(r.is_closed_manifold(), "{f}");
+        assert!(r.self_intersecting_pairs >= at_least, "{f}: {}", r.self_intersecting_pairs);
+    }
+    // A flipped mesh is refused with the fix named.
+    let mut m = demo_300();
+    for t in &mut m.triangles {
+        t.swap(1, 2);
+    }
+    let e = MeshReport::of(&m, false, &tol).require_solid().unwrap_err().to_string();
+    assert!(e.contains("inside out"), "{e}");
+}
