@@ -31,7 +31,12 @@ struct Cli {
 #[derive(clap::Args, Debug, Clone)]
 struct ScaleArgs {
     /// Scale uniformly about the origin so the largest extent is MM millimetres.
-    #[arg(long, value_name = "MM", conflicts_with = "scale", allow_hyphen_values = true)]
+    #[arg(
+        long,
+        value_name = "MM",
+        conflicts_with = "scale",
+        allow_hyphen_values = true
+    )]
     scale_to: Option<f64>,
     /// Scale uniformly about the origin by F.
     #[arg(long, value_name = "F", allow_hyphen_values = true)]
@@ -59,7 +64,12 @@ enum Cmd {
         model: String,
         /// CX,CY,CZ,NX,NY,NZ[,RADIUS] in mm after scaling; the normal points into the piece
         /// to cut off. Repeat for several cuts, applied in order.
-        #[arg(long = "section", value_name = "C,N[,R]", required = true, allow_hyphen_values = true)]
+        #[arg(
+            long = "section",
+            value_name = "C,N[,R]",
+            required = true,
+            allow_hyphen_values = true
+        )]
         sections: Vec<String>,
         #[command(flatten)]
         scale: ScaleArgs,

@@ -207,7 +207,7 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
     let size = hi - lo;
     let res = resolution_px.max(8);
     let px = size.max_element() / res as f64;
-    if !(px > 0.0) {
+    if px.is_nan() || px <= 0.0 {
         return Err(Error::Section("the cross-section has no area".into()));
     }
     // One pixel of background margin on every side.

@@ -175,11 +175,11 @@ fn tree_node(tree: &PartsTree, id: &str) -> TreeNode {
     }
 }
 
+/// One file of an export: (name inside the folder, bytes).
+pub type ExportFile = (String, Vec<u8>);
+
 /// The files of an export, in memory: (file name, bytes). Deterministic.
-pub fn render(
-    project: &Project,
-    tree: &PartsTree,
-) -> Result<(Vec<(String, Vec<u8>)>, Vec<ExportedPart>)> {
+pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, Vec<ExportedPart>)> {
     let tol = Tolerances::default();
     let mut files = Vec::new();
     let mut parts = Vec::new();

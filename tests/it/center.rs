@@ -105,14 +105,35 @@ fn inscribed_centre_is_the_true_maximum() {
     for c in cases() {
         let got = inscribed_center(&c.poly, 1e-4).unwrap();
         let tol = 0.005 * c.size;
-        assert!((got.radius_mm - c.r_true).abs() <= tol, "{}: R {} vs {}", c.name, got.radius_mm, c.r_true);
+        assert!(
+            (got.radius_mm - c.r_true).abs() <= tol,
+            "{}: R {} vs {}",
+            c.name,
+            got.radius_mm,
+            c.r_true
+        );
         // No grid point does better than the answer (beyond the grid's own resolution).
-        assert!(grid_max(&c.poly, 200) <= got.radius_mm + 1e-9, "{}: grid beats it", c.name);
+        assert!(
+            grid_max(&c.poly, 200) <= got.radius_mm + 1e-9,
+            "{}: grid beats it",
+            c.name
+        );
         if let Some(p) = c.center {
-            assert!((got.point - p).length() <= tol, "{}: centre {:?} vs {:?}", c.name, got.point, p);
+            assert!(
+                (got.point - p).length() <= tol,
+                "{}: centre {:?} vs {:?}",
+                c.name,
+                got.point,
+                p
+            );
         }
         if let Some(rc) = c.radius_of_centre {
-            assert!((got.point.length() - rc).abs() <= tol, "{}: centre at {:?}", c.name, got.point);
+            assert!(
+                (got.point.length() - rc).abs() <= tol,
+                "{}: centre at {:?}",
+                c.name,
+                got.point
+            );
         }
     }
 }
@@ -128,17 +149,36 @@ fn k3m_centre_peels_to_the_middle() {
         match c.name {
             "disc" | "square" => {
                 let p = c.center.unwrap();
-                assert!((got.point - p).length() <= 3.0 * px, "{}: {:?} vs {:?}", c.name, got.point, p);
-                assert!(got.radius_mm >= c.r_true - 3.0 * px, "{}: R {}", c.name, got.radius_mm);
+                assert!(
+                    (got.point - p).length() <= 3.0 * px,
+                    "{}: {:?} vs {:?}",
+                    c.name,
+                    got.point,
+                    p
+                );
+                assert!(
+                    got.radius_mm >= c.r_true - 3.0 * px,
+                    "{}: R {}",
+                    c.name,
+                    got.radius_mm
+                );
             }
             "annulus" => {
-                assert!((got.point.length() - 35.0).abs() <= 5.0 * px, "annulus centre at r={}", got.point.length());
+                assert!(
+                    (got.point.length() - 35.0).abs() <= 5.0 * px,
+                    "annulus centre at r={}",
+                    got.point.length()
+                );
                 assert!(got.radius_mm >= 15.0 - 5.0 * px);
             }
             _ => {
                 // L-shape: the peel's last pixel lies in the corner square (where the arms
                 // meet), with most of the true R.
-                assert!(got.point.x < 45.0 && got.point.y < 45.0, "L: {:?}", got.point);
+                assert!(
+                    got.point.x < 45.0 && got.point.y < 45.0,
+                    "L: {:?}",
+                    got.point
+                );
                 assert!(got.radius_mm >= 0.8 * c.r_true, "L: R {}", got.radius_mm);
             }
         }

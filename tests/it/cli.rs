@@ -12,7 +12,11 @@ fn cli(args: &[&str]) -> (i32, String, String) {
     let mut out = Vec::new();
     let mut err = Vec::new();
     let code = screwsplit_app::cli::run(&a, &mut out, &mut err);
-    (code, String::from_utf8(out).unwrap(), String::from_utf8(err).unwrap())
+    (
+        code,
+        String::from_utf8(out).unwrap(),
+        String::from_utf8(err).unwrap(),
+    )
 }
 
 pub fn tmp(name: &str) -> PathBuf {
@@ -36,10 +40,16 @@ fn info_reports_the_demo_and_scales_about_the_origin() {
     assert_eq!(code, 0);
     let b: Value = serde_json::from_str(&out).unwrap();
     let ext = |v: &Value, k: &str, i: usize| v["bbox_mm"][k][i].as_f64().unwrap();
-    let f = 300.0 / (0..3).map(|i| ext(&a, "max", i) - ext(&a, "min", i)).fold(0.0, f64::max);
+    let f = 300.0
+        / (0..3)
+            .map(|i| ext(&a, "max", i) - ext(&a, "min", i))
+            .fold(0.0, f64::max);
     for i in 0..3 {
         for k in ["min", "max"] {
-            assert!((ext(&b, k, i) - ext(&a, k, i) * f).abs() < 1e-6, "no translation, only scale");
+            assert!(
+                (ext(&b, k, i) - ext(&a, k, i) * f).abs() < 1e-6,
+                "no translation, only scale"
+            );
         }
     }
     let (code, out, _) = cli(&["info", "@demo"]);
@@ -61,7 +71,16 @@ fn broken_models_get_one_clear_line_from_info_and_cut() {
         let last = err.lines().last().unwrap();
         assert!(last.contains(needle), "{f}: {err}");
         let out = tmp("broken");
-        let (code, _, err) = cli(&["cut", s(&p), "--scale-to", "300", "--section", "0,0,0,0,0,1", "--out", s(&out)]);
+        let (code, _, err) = cli(&[
+            "cut",
+            s(&p),
+            "--scale-to",
+            "300",
+            "--section",
+            "0,0,0,0,0,1",
+            "--out",
+            s(&out),
+        ]);
         assert_ne!(code, 0, "{f}");
         assert_eq!(err.lines().count(), 1, "{f}: {err}");
         assert!(err.contains(needle), "{f}: {err}");
@@ -77,8 +96,17 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
     let out = tmp("cut");
     let proj = tmp("proj.screwsplit");
     let (code, stdout, err) = cli(&[
-        "cut", "@demo", "--section", "85,45,5,1,0,0", "--section", "0,75,0,0,1,0,60",
-        "--out", s(&out), "--save", s(&proj), "--json",
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--section",
+        "0,75,0,0,1,0,60",
+        "--out",
+        s(&out),
+        "--save",
+        s(&proj),
+        "--json",
     ]);
     assert_eq!(code, 0, "{err}");
     let j: Value = serde_json::from_str(&stdout).unwrap();
@@ -88,13 +116,22 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
         assert_eq!(p["closed"], true);
         assert!(p["volume_mm3"].as_f64().unwrap() > 0.0);
         assert!(out.join(p["file"].as_str().unwrap()).exists());
-        assert!(p["bbox_mm"]["min"][2].as_f64().unwrap().abs() < 1e-9, "rests on z = 0");
+        assert!(
+            p["bbox_mm"]["min"][2].as_f64().unwrap().abs() < 1e-9,
+            "rests on z = 0"
+        );
     }
     let cuts = j["cuts"].as_array().unwrap();
     assert_eq!(cuts.len(), 2);
     for c in cuts {
         assert_eq!(c["connector"], "bolt");
-        for k in ["r_inscribed_mm", "r_k3m_mm", "nominal_diameter_mm", "pitch_mm", "length_mm"] {
+        for k in [
+            "r_inscribed_mm",
+            "r_k3m_mm",
+            "nominal_diameter_mm",
+            "pitch_mm",
+            "length_mm",
+        ] {
             assert!(c[k].as_f64().unwrap() > 0.0, "{k}");
         }
         assert!(c["timings_ms"]["total"].as_f64().unwrap() > 0.0);
@@ -102,7 +139,8 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
     for f in ["assembly.3mf", "assembly.json", "ASSEMBLY.md"] {
         assert!(out.join(f).exists(), "{f}");
     }
-    let manifest: Value = serde_json::from_slice(&std::fs::read(out.join("assembly.json")).unwrap()).unwrap();
+    let manifest: Value =
+        serde_json::from_slice(&std::fs::read(out.join("assembly.json")).unwrap()).unwrap();
     assert_eq!(manifest["mates"].as_array().unwrap().len(), 2);
     assert_eq!(manifest["tree"]["children"].as_array().unwrap().len(), 2);
     let out2 = tmp("run");
@@ -110,9 +148,16 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
     assert_eq!(code, 0, "{err}");
     for p in parts {
         let f = p["file"].as_str().unwrap();
-        assert_eq!(std::fs::read(out.join(f)).unwrap(), std::fs::read(out2.join(f)).unwrap(), "{f}");
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(out2.join(f)).unwrap(),
+            "{f}"
+        );
     }
-    assert_eq!(std::fs::read(out.join("assembly.json")).unwrap(), std::fs::read(out2.join("assembly.json")).unwrap());
+    assert_eq!(
+        std::fs::read(out.join("assembly.json")).unwrap(),
+        std::fs::read(out2.join("assembly.json")).unwrap()
+    );
     // Exporting again replaces the folder atomically (no stale files, no temp folders).
     std::fs::write(out.join("stale.txt"), "x").unwrap();
     let (code, _, _) = cli(&["run", s(&proj), "--out", s(&out)]);
@@ -134,12 +179,43 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
 fn bad_arguments_and_bad_sections_get_one_line() {
     let out = tmp("bad");
     for (args, needle) in [
-        (vec!["cut", "@demo", "--section", "1,2,3", "--out", s(&out)], "6 or 7 numbers"),
-        (vec!["cut", "@demo", "--section", "a,b,c,d,e,f", "--out", s(&out)], "must be numbers"),
-        (vec!["cut", "@demo", "--section", "0,0,0,0,0,0", "--out", s(&out)], "normal is zero"),
-        (vec!["cut", "@demo", "--section", "900,0,0,1,0,0", "--out", s(&out)], "misses the model"),
+        (
+            vec!["cut", "@demo", "--section", "1,2,3", "--out", s(&out)],
+            "6 or 7 numbers",
+        ),
+        (
+            vec!["cut", "@demo", "--section", "a,b,c,d,e,f", "--out", s(&out)],
+            "must be numbers",
+        ),
+        (
+            vec!["cut", "@demo", "--section", "0,0,0,0,0,0", "--out", s(&out)],
+            "normal is zero",
+        ),
+        (
+            vec![
+                "cut",
+                "@demo",
+                "--section",
+                "900,0,0,1,0,0",
+                "--out",
+                s(&out),
+            ],
+            "misses the model",
+        ),
         (vec!["cut", "@demo", "--out", s(&out)], "--section"),
-        (vec!["cut", "@demo", "--section", "85,45,5,1,0,0", "--scale-to", "-3", "--out", s(&out)], "positive"),
+        (
+            vec![
+                "cut",
+                "@demo",
+                "--section",
+                "85,45,5,1,0,0",
+                "--scale-to",
+                "-3",
+                "--out",
+                s(&out),
+            ],
+            "positive",
+        ),
     ] {
         let (code, _, err) = cli(&args);
         assert_ne!(code, 0, "{args:?}");
@@ -155,7 +231,16 @@ fn export_refuses_a_folder_holding_the_source_model() {
     std::fs::create_dir_all(&dir).unwrap();
     let model = dir.join("bear.obj");
     std::fs::copy(demo_path(), &model).unwrap();
-    let (code, _, err) = cli(&["cut", s(&model), "--scale-to", "300", "--section", "85,45,5,1,0,0", "--out", s(&dir)]);
+    let (code, _, err) = cli(&[
+        "cut",
+        s(&model),
+        "--scale-to",
+        "300",
+        "--section",
+        "85,45,5,1,0,0",
+        "--out",
+        s(&dir),
+    ]);
     assert_eq!(code, 1);
     assert!(err.contains("holds the source model"), "{err}");
     assert!(model.exists());

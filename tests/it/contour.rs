@@ -28,7 +28,11 @@ fn cut_exactly_through_a_row_of_vertices() {
     let (m1, m2, _) = split(&b, DVec3::new(50.0, 50.0, 50.0), DVec3::Z).unwrap();
     assert_solid(&m1, "upper half");
     assert_solid(&m2, "lower half");
-    assert!(rel(m1.signed_volume(), 5e5) < 1e-12, "{}", m1.signed_volume());
+    assert!(
+        rel(m1.signed_volume(), 5e5) < 1e-12,
+        "{}",
+        m1.signed_volume()
+    );
     assert!(rel(m2.signed_volume(), 5e5) < 1e-12);
     // The plane passes through vertices: no new vertex is made, so counts are exact.
     // Upper half: 5 of 10 side rows, the top face, the cap (any triangulation of 40 ring
@@ -70,10 +74,14 @@ fn tube_section_has_a_hole_and_conserves_volume() {
 #[test]
 fn sections_that_miss_or_graze_are_refused_in_words() {
     let b = grid_box(DVec3::ZERO, DVec3::splat(100.0), 4);
-    let e = split(&b, DVec3::new(50.0, 50.0, 150.0), DVec3::Z).unwrap_err().to_string();
+    let e = split(&b, DVec3::new(50.0, 50.0, 150.0), DVec3::Z)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("does not cross"), "{e}");
     // The plane crosses, but far from the centre (brush 15 mm).
-    let e = split(&b, DVec3::new(300.0, 50.0, 50.0), DVec3::Z).unwrap_err().to_string();
+    let e = split(&b, DVec3::new(300.0, 50.0, 50.0), DVec3::Z)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("misses the model") && e.contains("brush"), "{e}");
     // On the top face: the section only touches.
     let tol = Tolerances::default();
@@ -86,7 +94,10 @@ fn sections_that_miss_or_graze_are_refused_in_words() {
     let e = pipeline::run_cut(&b, &p, &tol, &screwsplit_core::boolean::ManifoldEngine)
         .unwrap_err()
         .to_string();
-    assert!(e.contains("touch") || e.contains("graze") || e.contains("does not cross"), "{e}");
+    assert!(
+        e.contains("touch") || e.contains("graze") || e.contains("does not cross"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -95,7 +106,9 @@ fn a_contour_through_one_side_of_a_ring_does_not_separate() {
     let mut hole = cylinder(30.0, -5.0, 25.0, 64);
     hole.transform(glam::DMat3::IDENTITY, DVec3::new(50.0, 50.0, 0.0));
     let ring = boolean(&slab, &hole, BoolOp::Difference);
-    let e = split(&ring, DVec3::new(35.0, 12.0, 10.0), DVec3::X).unwrap_err().to_string();
+    let e = split(&ring, DVec3::new(35.0, 12.0, 10.0), DVec3::X)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("does not separate"), "{e}");
 }
 
@@ -115,6 +128,12 @@ fn exact_cut_keeps_untouched_triangles_bit_identical() {
             out.insert(key(part.corners(t)));
         }
     }
-    let kept = (0..m.triangles.len()).filter(|&t| out.contains(&key(m.corners(t)))).count();
-    assert_eq!(kept, m.triangles.len() - crossed, "every uncrossed triangle is kept exactly");
+    let kept = (0..m.triangles.len())
+        .filter(|&t| out.contains(&key(m.corners(t))))
+        .count();
+    assert_eq!(
+        kept,
+        m.triangles.len() - crossed,
+        "every uncrossed triangle is kept exactly"
+    );
 }

@@ -28,13 +28,22 @@ fn check_cut(input: &Mesh, out: &CutOutput, what: &str) {
     if let (Some(b), ConnectorKind::Bolt | ConnectorKind::Dowel) = (&out.solids.bolt, k) {
         let outside = e.apply(b, s1, BoolOp::Difference).unwrap().signed_volume();
         let added = out.m1.signed_volume() - s1.signed_volume();
-        assert!(rel(added, outside) < 1e-6, "{what}: bolt added {added} vs B−M1 {outside}");
+        assert!(
+            rel(added, outside) < 1e-6,
+            "{what}: bolt added {added} vs B−M1 {outside}"
+        );
         assert!(outside > 0.0);
     }
     let h = out.solids.hole.as_ref().expect("a hole in M2");
-    let inside = e.apply(h, s2, BoolOp::Intersection).unwrap().signed_volume();
+    let inside = e
+        .apply(h, s2, BoolOp::Intersection)
+        .unwrap()
+        .signed_volume();
     let removed = s2.signed_volume() - out.m2.signed_volume();
-    assert!(rel(removed, inside) < 1e-6, "{what}: hole removed {removed} vs H∩M2 {inside}");
+    assert!(
+        rel(removed, inside) < 1e-6,
+        "{what}: hole removed {removed} vs H∩M2 {inside}"
+    );
     if let Some(stud) = &out.stud {
         assert_solid(stud, &format!("{what}: stud"));
     }
@@ -78,7 +87,10 @@ fn limb_then_remainder_on_every_closed_model() {
         let o2 = cut_a_limb(&o1.m2, name);
         check_cut(&o1.m2, &o2, &format!("{name} cut 2"));
         let r = &o1.info;
-        assert!(r.r_inscribed_mm >= r.r_k3m_mm - 1e-9, "{name}: inscribed R is the larger");
+        assert!(
+            r.r_inscribed_mm >= r.r_k3m_mm - 1e-9,
+            "{name}: inscribed R is the larger"
+        );
     }
 }
 
@@ -110,9 +122,18 @@ fn a_thread_too_small_to_print_falls_back_to_a_dowel_and_says_so() {
     let o = run_cut(&m, &p, &tol, &ManifoldEngine).unwrap();
     if 2.0 * 0.2 * o.info.r_inscribed_mm < 5.0 {
         assert_eq!(o.info.connector.kind, ConnectorKind::Dowel);
-        assert!(o.info.connector.fallback.as_deref().unwrap_or("").contains("dowel"));
+        assert!(o
+            .info
+            .connector
+            .fallback
+            .as_deref()
+            .unwrap_or("")
+            .contains("dowel"));
         check_cut(&m, &o, "dowel fallback");
     } else {
-        panic!("the limb is too thick for this test: R = {}", o.info.r_inscribed_mm);
+        panic!(
+            "the limb is too thick for this test: R = {}",
+            o.info.r_inscribed_mm
+        );
     }
 }

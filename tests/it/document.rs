@@ -37,9 +37,17 @@ fn files(s: &Session) -> Vec<(String, Vec<u8>)> {
 fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
     let mut s = demo_session();
     assert_eq!(s.tree().leaves().len(), 1);
-    s.apply(Command::AddCut { params: params(ARM, 20.0), target: None }).unwrap();
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
     assert_eq!(s.tree().leaves().len(), 2);
-    s.apply(Command::AddCut { params: params(HEAD, 60.0), target: None }).unwrap();
+    s.apply(Command::AddCut {
+        params: params(HEAD, 60.0),
+        target: None,
+    })
+    .unwrap();
     assert_eq!(s.tree().leaves().len(), 3);
     // The head cut went to the remainder of the arm cut.
     assert_eq!(s.project().cuts[1].target, "1b");
@@ -58,7 +66,11 @@ fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
     let edited = files(&s);
     assert_ne!(edited, two_cuts);
     assert_eq!(s.tree().leaves().len(), 3);
-    s.apply(Command::EditCut { id: 1, params: orig }).unwrap();
+    s.apply(Command::EditCut {
+        id: 1,
+        params: orig,
+    })
+    .unwrap();
     assert_eq!(files(&s), two_cuts);
     s.undo().unwrap();
     assert_eq!(files(&s), edited);
@@ -70,8 +82,16 @@ fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
 #[test]
 fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
     let mut s = demo_session();
-    s.apply(Command::AddCut { params: params(ARM, 20.0), target: None }).unwrap();
-    s.apply(Command::RenamePart { part: "1a".into(), name: "Right Arm".into() }).unwrap();
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
+    s.apply(Command::RenamePart {
+        part: "1a".into(),
+        name: "Right Arm".into(),
+    })
+    .unwrap();
     let before = files(&s);
     assert!(before.iter().any(|(f, _)| f == "01-right-arm.stl"));
     let dir = std::env::temp_dir().join(format!("ss-doc-{}", std::process::id()));
@@ -84,7 +104,10 @@ fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
     let s2 = Session::new(p, m, Evaluator::default()).unwrap();
     assert_eq!(files(&s2), before);
     // A newer format version is refused with the fix named.
-    let newer = s.project().to_json().replace("\"version\": 1", "\"version\": 99");
+    let newer = s
+        .project()
+        .to_json()
+        .replace("\"version\": 1", "\"version\": 99");
     let e = Project::from_json(&newer).unwrap_err().to_string();
     assert!(e.contains("update screwsplit"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
@@ -93,24 +116,45 @@ fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
 #[test]
 fn a_drag_is_one_undo_step_and_a_failing_command_changes_nothing() {
     let mut s = demo_session();
-    s.apply(Command::AddCut { params: params(ARM, 20.0), target: None }).unwrap();
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
     let n_steps = s.history().undo_labels().len();
     for i in 0..5 {
         let mut p = params(ARM, 20.0);
         p.section.center_mm.x = 85.0 + i as f64;
-        s.apply_merging(Command::EditCut { id: 1, params: p }, Some(7)).unwrap();
+        s.apply_merging(Command::EditCut { id: 1, params: p }, Some(7))
+            .unwrap();
     }
-    assert_eq!(s.history().undo_labels().len(), n_steps + 1, "five drag events, one step");
+    assert_eq!(
+        s.history().undo_labels().len(),
+        n_steps + 1,
+        "five drag events, one step"
+    );
     assert_eq!(s.project().cuts[0].params.section.center_mm.x, 89.0);
     s.undo().unwrap();
     assert_eq!(s.project().cuts[0].params.section.center_mm.x, 85.0);
 
     let before = s.project().clone();
     let miss = params((DVec3::new(500.0, 0.0, 0.0), DVec3::X), 5.0);
-    let e = s.apply(Command::AddCut { params: miss, target: None }).unwrap_err().to_string();
+    let e = s
+        .apply(Command::AddCut {
+            params: miss,
+            target: None,
+        })
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("misses") || e.contains("does not cross"), "{e}");
     assert_eq!(s.project(), &before);
-    let e = s.apply(Command::EditCut { id: 1, params: miss }).unwrap_err().to_string();
+    let e = s
+        .apply(Command::EditCut {
+            id: 1,
+            params: miss,
+        })
+        .unwrap_err()
+        .to_string();
     assert!(!e.is_empty());
     assert_eq!(s.project(), &before);
 }
@@ -118,14 +162,26 @@ fn a_drag_is_one_undo_step_and_a_failing_command_changes_nothing() {
 #[test]
 fn removing_a_cut_removes_the_cuts_on_its_parts_and_the_cache_is_used() {
     let mut s = demo_session();
-    s.apply(Command::AddCut { params: params(ARM, 20.0), target: None }).unwrap();
-    s.apply(Command::AddCut { params: params(HEAD, 60.0), target: None }).unwrap();
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
+    s.apply(Command::AddCut {
+        params: params(HEAD, 60.0),
+        target: None,
+    })
+    .unwrap();
     let cached = s.evaluator().cached();
     assert_eq!(cached, 2);
     s.apply(Command::RemoveCut { id: 1 }).unwrap();
     assert!(s.project().cuts.is_empty());
     s.undo().unwrap();
     assert_eq!(s.project().cuts.len(), 2);
-    assert_eq!(s.evaluator().cached(), 2, "undo reuses the cached cut results");
+    assert_eq!(
+        s.evaluator().cached(),
+        2,
+        "undo reuses the cached cut results"
+    );
     assert!(Path::new(&demo_path()).exists());
 }

@@ -78,7 +78,10 @@ fn stl_binary_ascii_obj_ply_round_trip() {
     }
     ascii.push_str("endsolid t\n");
     let back = io::load_bytes(ascii.as_bytes(), Some(Format::Stl), Path::new("a.stl")).unwrap();
-    assert_eq!(back, m, "ASCII STL keeps full precision and welds back to the same mesh");
+    assert_eq!(
+        back, m,
+        "ASCII STL keeps full precision and welds back to the same mesh"
+    );
     let back = io::load_bytes(ply_a.as_bytes(), Some(Format::Ply), Path::new("a.ply")).unwrap();
     assert_eq!(back, m);
     let back = io::load_bytes(&ply_b, None, Path::new("a.ply")).unwrap();
@@ -112,13 +115,21 @@ fn bad_files_get_one_line_errors() {
     ];
     for (bytes, name, needle) in cases {
         let e = err_of(&bytes, name);
-        assert!(e.contains(needle), "{name}: {e:?} should mention {needle:?}");
+        assert!(
+            e.contains(needle),
+            "{name}: {e:?} should mention {needle:?}"
+        );
         assert!(!e.contains('\n'), "one line: {e:?}");
     }
     // A NaN in a binary STL.
-    let mut m = Mesh::default();
-    m.positions = vec![glam::DVec3::new(f64::NAN, 0.0, 0.0), glam::DVec3::X, glam::DVec3::Y];
-    m.triangles = vec![[0, 1, 2]];
+    let m = Mesh::new(
+        vec![
+            glam::DVec3::new(f64::NAN, 0.0, 0.0),
+            glam::DVec3::X,
+            glam::DVec3::Y,
+        ],
+        vec![[0, 1, 2]],
+    );
     let mut buf = Vec::new();
     io::write_stl(&m, &mut buf).unwrap();
     assert!(err_of(&buf, "n.stl").contains("NaN"));
@@ -132,18 +143,32 @@ fn report_names_the_defects_of_the_broken_models() {
     assert_eq!(r.boundary_edges, 1353);
     assert_eq!(r.genus, None);
     let e = r.require_solid().unwrap_err().to_string();
-    assert!(e.contains("open") && e.contains("1353 boundary edges"), "{e}");
-    for (f, at_least) in [("bull_cgal_12396t.stl", 1), ("camel_cgal_19536t.stl", 5), ("panda_lowpoly_panda3d_1798t.stl", 10)] {
+    assert!(
+        e.contains("open") && e.contains("1353 boundary edges"),
+        "{e}"
+    );
+    for (f, at_least) in [
+        ("bull_cgal_12396t.stl", 1),
+        ("camel_cgal_19536t.stl", 5),
+        ("panda_lowpoly_panda3d_1798t.stl", 10),
+    ] {
         let m = io::load(&data(f)).unwrap();
         let r = MeshReport::of(&m, true, &tol);
         assert!(r.is_closed_manifold(), "{f}");
-        assert!(r.self_intersecting_pairs >= at_least, "{f}: {}", r.self_intersecting_pairs);
+        assert!(
+            r.self_intersecting_pairs >= at_least,
+            "{f}: {}",
+            r.self_intersecting_pairs
+        );
     }
     // A flipped mesh is refused with the fix named.
     let mut m = demo_300();
     for t in &mut m.triangles {
         t.swap(1, 2);
     }
-    let e = MeshReport::of(&m, false, &tol).require_solid().unwrap_err().to_string();
+    let e = MeshReport::of(&m, false, &tol)
+        .require_solid()
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("inside out"), "{e}");
 }

@@ -11,7 +11,10 @@ fn tool(name: &str) -> String {
         .output()
         .map(|o| o.status.success())
         .unwrap_or(false);
-    assert!(ok, "{name} is not installed: run scripts/test.sh, which installs it with apt-get");
+    assert!(
+        ok,
+        "{name} is not installed: run scripts/test.sh, which installs it with apt-get"
+    );
     name.to_string()
 }
 
@@ -36,31 +39,56 @@ fn every_exported_part_slices_and_passes_admesh() {
     let admesh = tool("admesh");
     let out = tmp("slice");
     let args: Vec<String> = [
-        "screwsplit", "cut", "@demo",
-        "--section", "85,45,5,1,0,0",
-        "--section", "-85,45,-9,-1,0,0,30",
-        "--section", "0,75,0,0,1,0,60",
-        "--section", "85,-40,11,1,0,0,30",
-        "--section", "-85,-41,14,-1,0,0,30",
-        "--json", "--out", out.to_str().unwrap(),
+        "screwsplit",
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--section",
+        "-85,45,-9,-1,0,0,30",
+        "--section",
+        "0,75,0,0,1,0,60",
+        "--section",
+        "85,-40,11,1,0,0,30",
+        "--section",
+        "-85,-41,14,-1,0,0,30",
+        "--json",
+        "--out",
+        out.to_str().unwrap(),
     ]
     .iter()
     .map(|s| s.to_string())
     .collect();
     let mut so = Vec::new();
     let mut se = Vec::new();
-    assert_eq!(screwsplit_app::cli::run(&args, &mut so, &mut se), 0, "{}", String::from_utf8_lossy(&se));
+    assert_eq!(
+        screwsplit_app::cli::run(&args, &mut so, &mut se),
+        0,
+        "{}",
+        String::from_utf8_lossy(&se)
+    );
     let j: serde_json::Value = serde_json::from_slice(&so).unwrap();
     let parts = j["parts"].as_array().unwrap();
     assert_eq!(parts.len(), 6);
     for p in parts {
-        assert_eq!(p["fits"], true, "{} must fit the printer: the cuts are chosen so", p["file"]);
+        assert_eq!(
+            p["fits"], true,
+            "{} must fit the printer: the cuts are chosen so",
+            p["file"]
+        );
         let stl = out.join(p["file"].as_str().unwrap());
         let gcode = stl.with_extension("gcode");
         let o = Command::new(&slicer)
             .arg("--export-gcode")
             .arg(&stl)
-            .args(["--bed-shape", "0x0,220x0,220x220,0x220", "--max-print-height", "250", "--center", "110,110"])
+            .args([
+                "--bed-shape",
+                "0x0,220x0,220x220,0x220",
+                "--max-print-height",
+                "250",
+                "--center",
+                "110,110",
+            ])
             .arg("--output")
             .arg(&gcode)
             .output()
@@ -73,8 +101,15 @@ fn every_exported_part_slices_and_passes_admesh() {
             String::from_utf8_lossy(&o.stderr)
         );
         let g = std::fs::read_to_string(&gcode).unwrap();
-        assert!(g.lines().filter(|l| l.starts_with("G1 ")).count() > 1000, "{}: too little G-code", stl.display());
-        let a = Command::new(&admesh).arg(&stl).output().expect("run admesh");
+        assert!(
+            g.lines().filter(|l| l.starts_with("G1 ")).count() > 1000,
+            "{}: too little G-code",
+            stl.display()
+        );
+        let a = Command::new(&admesh)
+            .arg(&stl)
+            .output()
+            .expect("run admesh");
         let rep = String::from_utf8_lossy(&a.stdout).to_string();
         assert!(a.status.success(), "{rep}");
         for label in [
@@ -91,7 +126,11 @@ fn every_exported_part_slices_and_passes_admesh() {
         ] {
             let v = field(&rep, label);
             assert!(!v.is_empty(), "admesh printed no {label:?}: {rep}");
-            assert!(v.iter().all(|&x| x == 0.0), "{}: admesh {label} = {v:?}\n{rep}", stl.display());
+            assert!(
+                v.iter().all(|&x| x == 0.0),
+                "{}: admesh {label} = {v:?}\n{rep}",
+                stl.display()
+            );
         }
         assert_eq!(field(&rep, "Number of parts"), vec![1.0], "{rep}");
         let vol: f64 = rep
@@ -102,7 +141,10 @@ fn every_exported_part_slices_and_passes_admesh() {
             .and_then(|t| t.parse().ok())
             .expect("admesh prints the volume");
         let ours = p["volume_mm3"].as_f64().unwrap();
-        assert!((vol - ours).abs() / ours < 1e-4, "admesh volume {vol} vs ours {ours}");
+        assert!(
+            (vol - ours).abs() / ours < 1e-4,
+            "admesh volume {vol} vs ours {ours}"
+        );
     }
     let _ = std::fs::remove_dir_all(&out);
 }

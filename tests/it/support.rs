@@ -41,7 +41,8 @@ pub fn model_path(name: &str) -> PathBuf {
 
 /// Loads a model scaled so its largest extent is 300 mm, repaired when asked.
 pub fn load_300(name: &str, repair: bool) -> (Mesh, document::SourceModel) {
-    let (m, mut s) = document::load_source(&model_path(name), Scaling::MaxExtent(300.0)).expect("load");
+    let (m, mut s) =
+        document::load_source(&model_path(name), Scaling::MaxExtent(300.0)).expect("load");
     s.repair = repair;
     let (m, _) = document::prepare_source(m, &s, &Tolerances::default()).expect("prepare");
     (m, s)
@@ -55,8 +56,15 @@ pub fn demo_300() -> Mesh {
 /// self-intersections (by our BVH scan and by manifold-rust's exact scan).
 pub fn assert_solid(m: &Mesh, what: &str) {
     let rep = MeshReport::of(m, true, &Tolerances::default());
-    assert!(rep.is_closed_manifold(), "{what}: not closed/oriented: {rep:?}");
-    assert!(rep.signed_volume_mm3 > 0.0, "{what}: volume {}", rep.signed_volume_mm3);
+    assert!(
+        rep.is_closed_manifold(),
+        "{what}: not closed/oriented: {rep:?}"
+    );
+    assert!(
+        rep.signed_volume_mm3 > 0.0,
+        "{what}: volume {}",
+        rep.signed_volume_mm3
+    );
     assert_eq!(rep.self_intersecting_pairs, 0, "{what}: self-intersects");
     assert!(
         !screwsplit_core::boolean::has_self_intersections(m).expect("manifold import"),
@@ -91,7 +99,9 @@ pub fn limb_sections(m: &Mesh) -> Vec<Section> {
             for sign in [1.0, -1.0] {
                 let n = axes[ax] * sign;
                 let s = Section::new(c, n, 1.0).unwrap();
-                let Ok(con) = contour::compute(m, &s, &tol) else { continue };
+                let Ok(con) = contour::compute(m, &s, &tol) else {
+                    continue;
+                };
                 if con.regions.len() < 2 {
                     continue;
                 }
@@ -101,10 +111,14 @@ pub fn limb_sections(m: &Mesh) -> Vec<Section> {
                         continue;
                     }
                     let poly = screwsplit_core::pipeline::region_polygon(&con, r);
-                    let Ok(ins) = screwsplit_core::center::inscribed_center(&poly, 1e-3) else { continue };
+                    let Ok(ins) = screwsplit_core::center::inscribed_center(&poly, 1e-3) else {
+                        continue;
+                    };
                     let p = con.frame.to_3d(ins.point);
                     let sec = Section::new(p, n, 1.0).unwrap();
-                    let Ok(pieces) = screwsplit_core::cut::exact_cut(m, &con, r) else { continue };
+                    let Ok(pieces) = screwsplit_core::cut::exact_cut(m, &con, r) else {
+                        continue;
+                    };
                     let v1 = pieces.m1.signed_volume();
                     let v2 = pieces.m2.signed_volume();
                     if v1 <= 0.0 || v1 > 0.3 * (v1 + v2) {
@@ -169,5 +183,7 @@ pub fn cylinder(r: f64, z0: f64, z1: f64, segments: usize) -> Mesh {
 
 pub fn boolean(a: &Mesh, b: &Mesh, op: screwsplit_core::boolean::BoolOp) -> Mesh {
     use screwsplit_core::boolean::BooleanEngine;
-    screwsplit_core::boolean::ManifoldEngine.apply(a, b, op).expect("boolean")
+    screwsplit_core::boolean::ManifoldEngine
+        .apply(a, b, op)
+        .expect("boolean")
 }

@@ -77,7 +77,10 @@ fn measure(d: f64, p: f64) -> Measured {
     }
     let half = angles.iter().sum::<f64>() / angles.len() as f64;
     for a in &angles {
-        assert!((a - half).abs() < 0.01, "flank segments disagree: {angles:?}");
+        assert!(
+            (a - half).abs() < 0.01,
+            "flank segments disagree: {angles:?}"
+        );
     }
     Measured {
         major: 2.0 * r_max,
@@ -95,9 +98,17 @@ fn m8_and_m12_match_iso_68_1() {
         let h = p * 3f64.sqrt() / 2.0;
         let minor = d - 2.0 * 5.0 * h / 8.0;
         assert!((m.major - d).abs() <= 0.01, "M{d}: major {}", m.major);
-        assert!((m.minor - minor).abs() <= 0.01, "M{d}: minor {} vs {minor}", m.minor);
+        assert!(
+            (m.minor - minor).abs() <= 0.01,
+            "M{d}: minor {} vs {minor}",
+            m.minor
+        );
         assert!((m.pitch - p).abs() <= 0.01, "M{d}: pitch {}", m.pitch);
-        assert!((m.flank_deg - 60.0).abs() <= 0.5, "M{d}: flank {}", m.flank_deg);
+        assert!(
+            (m.flank_deg - 60.0).abs() <= 0.5,
+            "M{d}: flank {}",
+            m.flank_deg
+        );
     }
 }
 

@@ -132,7 +132,7 @@ impl Bvh {
     /// along fixed, generic directions, so a ray grazing an edge cannot decide alone).
     pub fn contains(&self, mesh: &Mesh, p: DVec3) -> bool {
         const DIRS: [DVec3; 3] = [
-            DVec3::new(0.577_215_664_9, 0.301_029_995_6, 0.758_157_236_1),
+            DVec3::new(0.577_215_664_9, 0.301_3, 0.758_157_236_1),
             DVec3::new(-0.414_213_562_3, 0.866_025_403_8, -0.279_328_521_1),
             DVec3::new(0.160_358_861_7, -0.699_140_584_2, -0.696_831_127_4),
         ];
@@ -240,7 +240,7 @@ fn ray_box(o: DVec3, inv: DVec3, b: &Aabb, tmax: f64) -> bool {
     let lo = tmin_v.x.max(tmin_v.y).max(tmin_v.z).max(0.0);
     let hi = tmax_v.x.min(tmax_v.y).min(tmax_v.z).min(tmax);
     // NaN (a zero direction component on a box face) falls through as "maybe": keep it.
-    !(lo > hi)
+    lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Greater)
 }
 
 /// Möller–Trumbore; returns t for a hit strictly inside the triangle.

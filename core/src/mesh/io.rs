@@ -143,10 +143,8 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
         if p.len() % 3 != 0 {
             return Err(Error::format(path, "OBJ vertex list is truncated"));
         }
-        mesh.positions.extend(
-            p.chunks_exact(3)
-                .map(|c| DVec3::new(c[0] as f64, c[1] as f64, c[2] as f64)),
-        );
+        mesh.positions
+            .extend(p.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])));
         let idx = &m.mesh.indices;
         if idx.len() % 3 != 0 {
             return Err(Error::format(path, "OBJ face list is truncated"));
