@@ -74,7 +74,7 @@ fn stages(c: &mut Criterion) {
                     section.normal,
                     ins.radius_mm,
                     &ConnectorSpec::default(),
-                    &ManifoldEngine,
+                    &ManifoldEngine::default(),
                 )
                 .expect("connector")
             })
@@ -86,7 +86,7 @@ fn stages(c: &mut Criterion) {
             connector: Default::default(),
         };
         g.bench_with_input(BenchmarkId::new("full_threaded_cut", &name), &m, |b, m| {
-            b.iter(|| pipeline::run_cut(m, &params, &tol, &ManifoldEngine).expect("cut"))
+            b.iter(|| pipeline::run_cut(m, &params, &tol, &ManifoldEngine::default()).expect("cut"))
         });
     }
     g.finish();

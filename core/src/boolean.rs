@@ -1,6 +1,12 @@
 //! Mesh Booleans behind one small trait, so a second engine can be plugged in for
-//! differential tests. The default engine is manifold-rust (f64, `BooleanEngine::Auto`:
-//! the exact engine on clean input, its robust engine on self-intersecting input).
+//! differential tests. The engine is manifold-rust (f64).
+//!
+//! The pipeline's operands are known clean: the source is refused (or repaired) when it
+//! self-intersects, the exact cut adds only caps inside the solid, and threaded solids are
+//! star-shaped height fields. So the default [`ManifoldEngine`] uses manifold-rust's exact
+//! engine directly; `BooleanEngine::Auto` would first run an exact self-intersection scan
+//! of every operand (about 6 s at 425k triangles, measured here). [`ManifoldEngine::auto`]
+//! is there for input of unknown quality.
 
 use manifold_rust::manifold::Manifold;
 use manifold_rust::types::{BooleanEngine as MfEngine, Error as MfError, MeshGLP};
@@ -40,9 +46,20 @@ pub trait BooleanEngine: Send + Sync {
     fn apply(&self, a: &Mesh, b: &Mesh, op: BoolOp) -> Result<Mesh>;
 }
 
-/// manifold-rust, with `BooleanEngine::Auto`.
+/// manifold-rust. `Default` is its exact engine (operands must not self-intersect);
+/// [`ManifoldEngine::auto`] routes self-intersecting operands to its robust engine.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct ManifoldEngine;
+pub struct ManifoldEngine {
+    /// Use `BooleanEngine::Auto` (scan operands, robust engine when needed).
+    pub auto: bool,
+}
+
+impl ManifoldEngine {
+    /// The engine for operands that may intersect themselves.
+    pub fn auto() -> ManifoldEngine {
+        ManifoldEngine { auto: true }
+    }
+}
 
 fn to_manifold(m: &Mesh, op: BoolOp) -> Result<Manifold> {
     let mut gl: MeshGLP<f64, u32> = MeshGLP {
@@ -88,10 +105,15 @@ impl BooleanEngine for ManifoldEngine {
     fn apply(&self, a: &Mesh, b: &Mesh, op: BoolOp) -> Result<Mesh> {
         let ma = to_manifold(a, op)?;
         let mb = to_manifold(b, op)?;
+        let e = if self.auto {
+            MfEngine::Auto
+        } else {
+            MfEngine::Exact
+        };
         let r = match op {
-            BoolOp::Union => ma.union_with_engine(&mb, MfEngine::Auto),
-            BoolOp::Difference => ma.difference_with_engine(&mb, MfEngine::Auto),
-            BoolOp::Intersection => ma.intersection_with_engine(&mb, MfEngine::Auto),
+            BoolOp::Union => ma.union_with_engine(&mb, e),
+            BoolOp::Difference => ma.difference_with_engine(&mb, e),
+            BoolOp::Intersection => ma.intersection_with_engine(&mb, e),
         };
         match r.status() {
             MfError::NoError => Ok(from_manifold(&r)),

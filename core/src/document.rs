@@ -411,7 +411,7 @@ impl Default for Evaluator {
         Evaluator {
             cache: HashMap::new(),
             tol: Tolerances::default(),
-            engine: Box::new(ManifoldEngine),
+            engine: Box::new(ManifoldEngine::default()),
         }
     }
 }

@@ -91,9 +91,14 @@ fn sections_that_miss_or_graze_are_refused_in_words() {
         method: Default::default(),
         connector: Default::default(),
     };
-    let e = pipeline::run_cut(&b, &p, &tol, &screwsplit_core::boolean::ManifoldEngine)
-        .unwrap_err()
-        .to_string();
+    let e = pipeline::run_cut(
+        &b,
+        &p,
+        &tol,
+        &screwsplit_core::boolean::ManifoldEngine::default(),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(
         e.contains("touch") || e.contains("graze") || e.contains("does not cross"),
         "{e}"

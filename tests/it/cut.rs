@@ -23,7 +23,7 @@ fn check_cut(input: &Mesh, out: &CutOutput, what: &str) {
     assert_solid(s2, &format!("{what}: M2"));
     assert_solid(&out.m1, &format!("{what}: M1'"));
     assert_solid(&out.m2, &format!("{what}: M2'"));
-    let e = ManifoldEngine;
+    let e = ManifoldEngine::default();
     let k = out.info.connector.kind;
     if let (Some(b), ConnectorKind::Bolt | ConnectorKind::Dowel) = (&out.solids.bolt, k) {
         let outside = e.apply(b, s1, BoolOp::Difference).unwrap().signed_volume();
@@ -57,7 +57,7 @@ fn cut_a_limb(m: &Mesh, what: &str) -> CutOutput {
     for s in limb_sections(m).into_iter().take(12) {
         let mut p = params(m, ConnectorKind::Bolt);
         p.section = s;
-        match run_cut(m, &p, &tol, &ManifoldEngine) {
+        match run_cut(m, &p, &tol, &ManifoldEngine::default()) {
             Ok(o) => return o,
             Err(e) => errors.push(e.to_string()),
         }
@@ -100,7 +100,7 @@ fn stud_and_dowel_connectors_on_the_demo() {
     let m = demo_300();
     for kind in [ConnectorKind::Stud, ConnectorKind::Dowel] {
         let p = params(&m, kind);
-        let o = run_cut(&m, &p, &tol, &ManifoldEngine).unwrap();
+        let o = run_cut(&m, &p, &tol, &ManifoldEngine::default()).unwrap();
         assert_eq!(o.info.connector.kind, kind);
         check_cut(&m, &o, &format!("{kind:?}"));
         if kind == ConnectorKind::Stud {
@@ -119,7 +119,7 @@ fn a_thread_too_small_to_print_falls_back_to_a_dowel_and_says_so() {
     let m = demo_300();
     let mut p = params(&m, ConnectorKind::Bolt);
     p.connector.bolt_ratio = 0.2; // r = R/5: below M5 on a limb
-    let o = run_cut(&m, &p, &tol, &ManifoldEngine).unwrap();
+    let o = run_cut(&m, &p, &tol, &ManifoldEngine::default()).unwrap();
     if 2.0 * 0.2 * o.info.r_inscribed_mm < 5.0 {
         assert_eq!(o.info.connector.kind, ConnectorKind::Dowel);
         assert!(o

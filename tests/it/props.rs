@@ -58,7 +58,7 @@ proptest! {
         let m = demo();
         let tol = Tolerances::default();
         let p = CutParams { section: s, center_method: Default::default(), method: Default::default(), connector: Default::default() };
-        if let Ok(o) = run_cut(m, &p, &tol, &ManifoldEngine) {
+        if let Ok(o) = run_cut(m, &p, &tol, &ManifoldEngine::default()) {
             prop_assert!(rel(o.split[0].signed_volume() + o.split[1].signed_volume(), m.signed_volume()) < 1e-9);
             for part in [&o.m1, &o.m2] {
                 let rep = MeshReport::of(part, false, &tol);

@@ -183,7 +183,7 @@ pub fn cylinder(r: f64, z0: f64, z1: f64, segments: usize) -> Mesh {
 
 pub fn boolean(a: &Mesh, b: &Mesh, op: screwsplit_core::boolean::BoolOp) -> Mesh {
     use screwsplit_core::boolean::BooleanEngine;
-    screwsplit_core::boolean::ManifoldEngine
+    screwsplit_core::boolean::ManifoldEngine::default()
         .apply(a, b, op)
         .expect("boolean")
 }
