@@ -111,16 +111,12 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         }
     }
     // 3. Flood from the +side of every contour half-edge without crossing the contour.
-    let mut half: HashMap<(u32, u32), u32> = HashMap::with_capacity(tris.len() * 3);
-    for (t, tri) in tris.iter().enumerate() {
-        for k in 0..3 {
-            half.insert((tri[k], tri[(k + 1) % 3]), t as u32);
-        }
-    }
+    // Adjacency through a vertex → triangles table (two counting passes, no hashing).
+    let vt = VertexTriangles::new(positions.len(), &tris);
     let mut side = vec![0u8; tris.len()]; // 0 unknown, 1 = M1
     let mut stack: Vec<u32> = Vec::new();
     for &(a, b) in &seeds {
-        if let Some(&t) = half.get(&(a, b)) {
+        if let Some(t) = vt.with_half_edge(&tris, a, b) {
             if side[t as usize] == 0 {
                 side[t as usize] = 1;
                 stack.push(t);
@@ -134,7 +130,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             if contour_edges.contains(&(a.min(b), a.max(b))) {
                 continue;
             }
-            if let Some(&u) = half.get(&(b, a)) {
+            if let Some(u) = vt.with_half_edge(&tris, b, a) {
                 if side[u as usize] == 0 {
                     side[u as usize] = 1;
                     stack.push(u);
@@ -143,7 +139,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         }
     }
     for &(a, b) in &seeds {
-        if let Some(&t) = half.get(&(b, a)) {
+        if let Some(t) = vt.with_half_edge(&tris, b, a) {
             if side[t as usize] == 1 {
                 return Err(Error::Section(
                     "this contour does not separate the surface: the piece on the positive side joins the rest elsewhere (a handle or loop); add another section through the other connection first, or move this one".into(),
@@ -193,6 +189,43 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         cap_triangles,
         face_probe_mm,
     })
+}
+
+/// For every vertex, the triangles that use it (compressed rows).
+struct VertexTriangles {
+    start: Vec<u32>,
+    tris: Vec<u32>,
+}
+
+impl VertexTriangles {
+    fn new(n_vertices: usize, tris: &[[u32; 3]]) -> VertexTriangles {
+        let mut start = vec![0u32; n_vertices + 1];
+        for t in tris {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..n_vertices {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut list = vec![0u32; tris.len() * 3];
+        for (i, t) in tris.iter().enumerate() {
+            for &v in t {
+                list[fill[v as usize] as usize] = i as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        VertexTriangles { start, tris: list }
+    }
+    /// The triangle holding the directed edge a → b (a closed, oriented mesh has one).
+    fn with_half_edge(&self, tris: &[[u32; 3]], a: u32, b: u32) -> Option<u32> {
+        let row = &self.tris[self.start[a as usize] as usize..self.start[a as usize + 1] as usize];
+        row.iter().copied().find(|&t| {
+            let tri = tris[t as usize];
+            (0..3).any(|k| tri[k] == a && tri[(k + 1) % 3] == b)
+        })
+    }
 }
 
 /// A mesh of the used vertices only, in first-use order (deterministic).
