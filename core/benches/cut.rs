@@ -1,5 +1,5 @@
 //! Criterion benchmark of one threaded cut, stage by stage, on the demo bear (27.6k
-//! triangles) and on the bear subdivided twice (442k triangles). Run: `cargo bench -p
+//! triangles) and on the bear subdivided once (110k) and twice (442k triangles). Run: `cargo bench -p
 //! screwsplit-core`.
 
 // criterion_group! generates an undocumented function.
@@ -23,9 +23,11 @@ use screwsplit_core::Mesh;
 fn models() -> Vec<(String, Mesh)> {
     let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/bear_teddy_cgal_27648t.obj");
     let (m, _) = document::load_source(&p, Scaling::MaxExtent(300.0)).expect("demo model");
-    let big = m.subdivided().subdivided();
+    let mid = m.subdivided();
+    let big = mid.subdivided();
     vec![
         (format!("bear-{}k", m.triangles.len() / 1000), m),
+        (format!("bear-subdiv-{}k", mid.triangles.len() / 1000), mid),
         (format!("bear-subdiv-{}k", big.triangles.len() / 1000), big),
     ]
 }
