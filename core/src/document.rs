@@ -416,7 +416,9 @@ impl Default for Evaluator {
     }
 }
 
-fn slug(s: &str) -> String {
+/// A file-name-safe form of a name: lowercase ASCII letters and digits, runs of anything
+/// else as one `-`, no leading or trailing `-` (may be empty).
+pub(crate) fn slug(s: &str) -> String {
     let mut out = String::new();
     for c in s.chars() {
         if c.is_ascii_alphanumeric() {

@@ -146,15 +146,7 @@ pub struct ExportSummary {
 }
 
 fn slug(s: &str) -> String {
-    let mut out = String::new();
-    for c in s.chars() {
-        if c.is_ascii_alphanumeric() {
-            out.push(c.to_ascii_lowercase());
-        } else if !out.ends_with('-') {
-            out.push('-');
-        }
-    }
-    let t = out.trim_matches('-').to_string();
+    let t = crate::document::slug(s);
     if t.is_empty() {
         "part".into()
     } else {
