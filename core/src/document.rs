@@ -382,7 +382,8 @@ impl PartsTree {
         }
         out
     }
-    /// The leaf (piece, not stud) that holds the face of `cut_id` on its `side` (0 = M1, 1 = M2).
+    /// The leaf that holds the face of `cut_id` whose outward normal points along the cut
+    /// normal (`true`: M2's face) or against it (`false`: M1's face).
     pub fn face_owner(&self, cut_id: u32, side_outward_positive: bool) -> Option<&Part> {
         self.leaves().into_iter().find(|p| {
             p.faces.iter().any(|f| {

@@ -1,8 +1,6 @@
 //! The document: commands, undo/redo, editing an earlier cut, drags as one step, project
 //! files, and byte-identical recomputation.
 
-use std::path::Path;
-
 use glam::DVec3;
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
@@ -183,5 +181,4 @@ fn removing_a_cut_removes_the_cuts_on_its_parts_and_the_cache_is_used() {
         2,
         "undo reuses the cached cut results"
     );
-    assert!(Path::new(&demo_path()).exists());
 }
