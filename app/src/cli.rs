@@ -18,7 +18,7 @@ use screwsplit_core::mesh::report::MeshReport;
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 use screwsplit_core::tolerance::Tolerances;
 
-use crate::demo;
+use crate::{demo, open};
 
 /// screwsplit: split a 3D model too large for your printer into parts that screw together.
 #[derive(Parser, Debug)]
@@ -157,7 +157,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         None => {
             let _ = writeln!(
                 out,
-                "The desktop editor is not built yet. Use a subcommand:\n  screwsplit info MODEL\n  screwsplit cut MODEL --section CX,CY,CZ,NX,NY,NZ[,R] --out DIR\n  screwsplit run PROJECT.screwsplit --out DIR\nTry: screwsplit cut @demo --section 85,45,5,1,0,0 --out bear-parts"
+                "Run screwsplit with no arguments (or with a model or project file) to open the editor, or use a subcommand:\n  screwsplit info MODEL\n  screwsplit cut MODEL --section CX,CY,CZ,NX,NY,NZ[,R] --out DIR\n  screwsplit run PROJECT.screwsplit --out DIR\nTry: screwsplit cut @demo --section 85,45,5,1,0,0 --out bear-parts"
             );
             Ok(())
         }
@@ -223,6 +223,12 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
     }
 }
 
+/// True when `arg` names a command-line subcommand (else `screwsplit ARG` opens the editor
+/// on the model or project ARG).
+pub fn is_subcommand(arg: &str) -> bool {
+    matches!(arg, "info" | "cut" | "run" | "help")
+}
+
 fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
     Ok(match (s.scale_to, s.scale) {
         (Some(mm), _) if mm > 0.0 && mm.is_finite() => Scaling::MaxExtent(mm),
@@ -238,20 +244,8 @@ fn load_model(
     model: &str,
     s: &ScaleArgs,
 ) -> Result<(screwsplit_core::Mesh, document::SourceModel)> {
-    let is_demo = model == "@demo";
-    let sc = scaling(s, is_demo)?;
-    let (mesh, mut source) = if is_demo {
-        document::source_from_bytes(
-            demo::BEAR_OBJ,
-            Path::new("demo-bear.obj"),
-            Some(demo::NAME),
-            sc,
-        )?
-    } else {
-        document::load_source(Path::new(model), sc)?
-    };
-    source.repair = s.repair;
-    Ok((mesh, source))
+    let sc = scaling(s, model == open::DEMO_ARG)?;
+    open::load_model(model, Some(sc), s.repair)
 }
 
 fn info(
@@ -376,48 +370,15 @@ fn run_project(
     err: &mut dyn Write,
 ) -> Result<()> {
     let project = Project::load(path)?;
+    let builtin = project.source.builtin.is_some();
+    let model = project.source.path.clone();
+    let session = open::open_project(project, path.parent().unwrap_or(Path::new(".")))?;
     let base = path.parent().unwrap_or(Path::new("."));
-    let (bytes, name, builtin) = match (&project.source.builtin, &project.source.path) {
-        (Some(b), _) if b == demo::NAME => (
-            demo::BEAR_OBJ.to_vec(),
-            PathBuf::from("demo-bear.obj"),
-            Some(demo::NAME),
-        ),
-        (Some(b), _) => {
-            bail!("the project uses a built-in model {b:?} this screwsplit does not have")
-        }
-        (None, Some(p)) => {
-            let p = if p.is_absolute() {
-                p.clone()
-            } else {
-                base.join(p)
-            };
-            let bytes = std::fs::read(&p)
-                .with_context(|| format!("the project's model {}", p.display()))?;
-            (bytes, p, None)
-        }
-        (None, None) => bail!("the project names no model"),
-    };
-    let (mesh, mut source) = document::source_from_bytes(
-        &bytes,
-        &name,
-        builtin,
-        Scaling::Factor(project.source.scale),
-    )?;
-    if source.sha256 != project.source.sha256 {
-        bail!(
-            "the model file {} changed since the project was saved; open the project in the editor to re-place the cuts",
-            name.display()
-        );
-    }
-    source.repair = project.source.repair;
-    let tol = Tolerances::default();
-    let (mesh, _) = document::prepare_source(mesh, &source, &tol)?;
-    let session = Session::new(project, mesh, Evaluator::default())?;
+    let protect = model.map(|p| if p.is_absolute() { p } else { base.join(p) });
     finish(
         &session,
         dir,
-        builtin.is_none().then_some(name.as_path()),
+        protect.filter(|_| !builtin).as_deref(),
         json,
         out,
         err,

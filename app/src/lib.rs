@@ -1,5 +1,7 @@
 //! screwsplit-app: the `screwsplit` program as a library, so tests drive the same code the
-//! binary runs. Today: the command line. Next: the desktop editor (its issue).
+//! binary runs: the desktop editor ([`editor`]) and the command line ([`cli`]).
 
 pub mod cli;
 pub mod demo;
+pub mod editor;
+pub mod open;

@@ -460,3 +460,34 @@ pub fn build(
         solids,
     })
 }
+
+/// The connector a section would get, from its sizing rule alone (before the wall check,
+/// which needs the split parts): what the editor shows while a section is dragged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NominalConnector {
+    /// The kind it would be (a thread too small for FDM falls back to a dowel).
+    pub kind: ConnectorKind,
+    /// Nominal diameter, mm.
+    pub diameter_mm: f64,
+    /// Thread pitch, mm (0 for a dowel).
+    pub pitch_mm: f64,
+    /// Engagement length, mm.
+    pub length_mm: f64,
+    /// Why the kind changed, if it did.
+    pub fallback: Option<String>,
+}
+
+/// The nominal connector for a face whose inscribed (or K3M) radius is `r_mm`.
+pub fn nominal(spec: &ConnectorSpec, r_mm: f64) -> NominalConnector {
+    let sz = sizing(spec, r_mm, spec.kind);
+    NominalConnector {
+        kind: sz.kind,
+        diameter_mm: sz.d_mm,
+        pitch_mm: sz.pitch_mm,
+        length_mm: spec
+            .length_mm
+            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
+            .max(0.5),
+        fallback: sz.fallback,
+    }
+}

@@ -21,6 +21,7 @@ use crate::error::{Error, Result};
 use crate::mesh::report::MeshReport;
 use crate::mesh::Mesh;
 use crate::pipeline::{self, CutOutput, CutParams};
+use crate::progress::Progress;
 use crate::tolerance::Tolerances;
 
 /// Version of the project file format written by this build.
@@ -405,6 +406,7 @@ pub struct Evaluator {
     cache: HashMap<[u8; 32], Arc<CutOutput>>,
     tol: Tolerances,
     engine: Box<dyn BooleanEngine>,
+    progress: Arc<Progress>,
 }
 
 impl Default for Evaluator {
@@ -413,6 +415,7 @@ impl Default for Evaluator {
             cache: HashMap::new(),
             tol: Tolerances::default(),
             engine: Box::new(ManifoldEngine::default()),
+            progress: Arc::new(Progress::new()),
         }
     }
 }
@@ -464,7 +467,12 @@ impl Evaluator {
             cache: HashMap::new(),
             tol,
             engine,
+            progress: Arc::new(Progress::new()),
         }
+    }
+    /// Reports the next evaluations to `progress` (and stops them when it is cancelled).
+    pub fn set_progress(&mut self, progress: Arc<Progress>) {
+        self.progress = progress;
     }
     /// The tolerances in use.
     pub fn tolerances(&self) -> &Tolerances {
@@ -478,6 +486,10 @@ impl Evaluator {
     /// Computes the parts tree of `project` on `source` (already scaled, checked solid).
     pub fn evaluate(&mut self, project: &Project, source: &Arc<Mesh>) -> Result<PartsTree> {
         let mut tree = PartsTree::default();
+        let progress = self.progress.clone();
+        // Cached cuts count as done at once, so the bar jumps over them.
+        progress.begin(project.cuts.len() as u32 * crate::progress::STAGES_PER_CUT);
+        progress.check()?;
         tree.parts.insert(
             "root".into(),
             Part {
@@ -511,11 +523,23 @@ impl Evaluator {
             let input = target.mesh.clone();
             let key = cut_key(&input, &cut.params);
             let out = match self.cache.get(&key) {
-                Some(o) => o.clone(),
+                Some(o) => {
+                    progress.advance(crate::progress::STAGES_PER_CUT);
+                    o.clone()
+                }
                 None => {
                     let o = Arc::new(
-                        pipeline::run_cut(&input, &cut.params, &self.tol, self.engine.as_ref())
-                            .map_err(|e| Error::Section(format!("cut {}: {e}", cut.id)))?,
+                        pipeline::run_cut_with(
+                            &input,
+                            &cut.params,
+                            &self.tol,
+                            self.engine.as_ref(),
+                            &progress,
+                        )
+                        .map_err(|e| match e {
+                            Error::Cancelled => Error::Cancelled,
+                            e => Error::Section(format!("cut {}: {e}", cut.id)),
+                        })?,
                     );
                     self.cache.insert(key, o.clone());
                     o
@@ -720,6 +744,11 @@ impl Session {
     /// The evaluator (for its cache statistics).
     pub fn evaluator(&self) -> &Evaluator {
         &self.evaluator
+    }
+    /// Reports later evaluations to `progress`; a cancelled evaluation leaves the session
+    /// exactly as it was and returns [`Error::Cancelled`].
+    pub fn set_progress(&mut self, progress: Arc<Progress>) {
+        self.evaluator.set_progress(progress);
     }
 
     /// Applies `cmd` as a new undo step.

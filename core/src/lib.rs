@@ -21,6 +21,8 @@ pub mod export;
 pub mod geom;
 pub mod mesh;
 pub mod pipeline;
+pub mod place;
+pub mod progress;
 pub mod thread;
 pub mod tolerance;
 

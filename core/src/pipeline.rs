@@ -13,6 +13,7 @@ use crate::contour::{self, Section};
 use crate::cut;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::progress::Progress;
 use crate::tolerance::Tolerances;
 
 /// How the mesh is split into M1 and M2.
@@ -124,6 +125,19 @@ pub fn run_cut(
     tol: &Tolerances,
     engine: &dyn BooleanEngine,
 ) -> Result<CutOutput> {
+    run_cut_with(mesh, params, tol, engine, &Progress::new())
+}
+
+/// [`run_cut`], reporting [`crate::progress::STAGES_PER_CUT`] steps to `progress` and
+/// returning [`crate::Error::Cancelled`] between stages once it is cancelled.
+pub fn run_cut_with(
+    mesh: &Mesh,
+    params: &CutParams,
+    tol: &Tolerances,
+    engine: &dyn BooleanEngine,
+    progress: &Progress,
+) -> Result<CutOutput> {
+    progress.check()?;
     if params.method == SegmentationMethod::Paper {
         return Err(Error::Section(
             "the paper's voxel/Boolean segmentation is not built yet; use the exact method".into(),
@@ -136,6 +150,8 @@ pub fn run_cut(
     let contour = contour::compute(mesh, &section, tol)?;
     let region = contour.pick_region(&section)?;
     timings.contour = ms(t);
+    progress.advance(1);
+    progress.check()?;
 
     let t = Instant::now();
     let poly = region_polygon(&contour, region);
@@ -152,6 +168,8 @@ pub fn run_cut(
         ));
     }
     let origin = contour.frame.to_3d(o2);
+    progress.advance(1);
+    progress.check()?;
 
     let t = Instant::now();
     let pieces = cut::exact_cut(mesh, &contour, region)?;
@@ -179,6 +197,8 @@ pub fn run_cut(
         debug_assert!(((v1 + v2) - v_all).abs() <= 1e-9 * v_all.abs().max(1.0));
     }
 
+    progress.advance(1);
+    progress.check()?;
     let t = Instant::now();
     let conn = connector::build(
         &pieces.m1,
@@ -190,6 +210,7 @@ pub fn run_cut(
         engine,
     )?;
     timings.connector = ms(t);
+    progress.advance(1);
     timings.total = ms(t_all);
     Ok(CutOutput {
         m1: conn.m1,
@@ -211,5 +232,64 @@ pub fn run_cut(
             connector: conn.report,
             timings_ms: timings,
         },
+    })
+}
+
+/// What a section would give, without building the connector: the live preview the editor
+/// shows while a section is dragged (SPEC §4). Costs one contour, one centre and one exact
+/// split (milliseconds on 100k triangles).
+#[derive(Clone, Debug)]
+pub struct CutPreview {
+    /// The contour loops in 3D, mm (every loop of the plane, not only the chosen region's).
+    pub loops: Vec<Vec<DVec3>>,
+    /// Indices into `loops` of the chosen region's outer loop and holes.
+    pub region_loops: Vec<usize>,
+    /// The connector's centre O on the section plane, mm.
+    pub center_mm: DVec3,
+    /// Unit normal (toward M1).
+    pub normal: DVec3,
+    /// Radius of the centre's circle in the face (inscribed or K3M), mm.
+    pub radius_mm: f64,
+    /// Area of the cut face, mm².
+    pub face_area_mm2: f64,
+    /// Volumes of M1 (cut off) and M2, mm³.
+    pub volumes_mm3: [f64; 2],
+    /// The connector the sizing rule gives (before the wall check).
+    pub connector: connector::NominalConnector,
+}
+
+/// Previews cutting `mesh` (closed, oriented) with `params`; errors say why the section is
+/// invalid (misses the model, does not separate, grazes).
+pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<CutPreview> {
+    let section = params.section;
+    let contour = contour::compute(mesh, &section, tol)?;
+    let region = contour.pick_region(&section)?;
+    let poly = region_polygon(&contour, region);
+    let c = match params.center_method {
+        CenterMethod::Inscribed => center::inscribed_center(&poly, tol.inscribed_precision_rel)?,
+        CenterMethod::K3m => center::k3m_center(&poly, tol.k3m_resolution_px)?,
+    };
+    let pieces = cut::exact_cut(mesh, &contour, region)?;
+    let v1 = pieces.m1.signed_volume();
+    let v2 = pieces.m2.signed_volume();
+    let min_v = tol.min_part_volume_rel * mesh.signed_volume().abs();
+    if v1 <= min_v || v2 <= min_v {
+        return Err(Error::Section(
+            "the section only grazes the model: one side has no volume; move it into the model"
+                .into(),
+        ));
+    }
+    let reg = &contour.regions[region];
+    let mut region_loops = vec![reg.outer];
+    region_loops.extend(reg.holes.iter().copied());
+    Ok(CutPreview {
+        loops: contour.loops.iter().map(|l| l.points.clone()).collect(),
+        region_loops,
+        center_mm: contour.frame.to_3d(c.point),
+        normal: section.normal,
+        radius_mm: c.radius_mm,
+        face_area_mm2: pieces.cap_area_mm2,
+        volumes_mm3: [v1, v2],
+        connector: connector::nominal(&params.connector, c.radius_mm),
     })
 }

@@ -5,6 +5,7 @@ mod cli;
 mod contour;
 mod cut;
 mod document;
+mod editor;
 mod io;
 mod props;
 mod slicer;

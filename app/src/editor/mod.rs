@@ -1,0 +1,616 @@
+//! The desktop editor (SPEC §4): an eframe window with egui panels around a three-d viewport.
+//!
+//! [`state::Editor`] holds everything but the window; [`EditorApp`] shows it. The same
+//! [`EditorApp::ui`] runs under eframe and under egui_kittest (no GPU: the viewport then
+//! skips its GL callback). Every change to the project goes through a
+//! [`screwsplit_core::document::Command`].
+
+pub mod camera;
+pub mod panels;
+pub mod render;
+pub mod render_mesh;
+pub mod script;
+pub mod state;
+pub mod viewport;
+
+use std::path::PathBuf;
+use std::sync::mpsc;
+use std::time::Instant;
+
+use egui::{Color32, Key, Modifiers};
+
+use state::{EditTarget, Editor, Work};
+use viewport::Viewport;
+
+/// Which file dialog is open.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DialogKind {
+    /// Open a model file.
+    OpenModel,
+    /// Open a project file.
+    OpenProject,
+    /// Save the project as.
+    SaveAs,
+    /// Choose the export folder.
+    Export,
+}
+
+/// UI-only state beside the editor: text being typed, dialogs, timings.
+#[derive(Default)]
+pub struct Ui {
+    ctx: Option<egui::Context>,
+    /// The section text field while it is edited.
+    pub section_text: Option<String>,
+    /// Why the section text does not parse.
+    pub section_error: Option<String>,
+    dialog: Option<(DialogKind, mpsc::Receiver<Option<PathBuf>>)>,
+    /// A typed path, for machines without a file-dialog portal.
+    pub path_prompt: Option<(DialogKind, String)>,
+    /// Longest frame while a job ran, ms (the "UI stays responsive" figure).
+    pub max_busy_frame_ms: f64,
+    /// Last frame's time, ms.
+    pub last_frame_ms: f64,
+}
+
+impl Ui {
+    /// A callback that wakes the UI (repaints) when a background job ends.
+    pub fn waker(&self) -> impl Fn() + Send + 'static {
+        let ctx = self.ctx.clone();
+        move || {
+            if let Some(c) = &ctx {
+                c.request_repaint();
+            }
+        }
+    }
+}
+
+/// The editor application: state, viewport and UI state.
+pub struct EditorApp {
+    /// The editor state.
+    pub ed: Editor,
+    /// The viewport.
+    pub view: Viewport,
+    /// UI-only state.
+    pub ui: Ui,
+    /// A scripted session (tests, screenshots), if any.
+    pub script: Option<script::Script>,
+}
+
+impl EditorApp {
+    /// An app on `ed`.
+    pub fn new(ed: Editor) -> EditorApp {
+        EditorApp {
+            ed,
+            view: Viewport::default(),
+            ui: Ui::default(),
+            script: None,
+        }
+    }
+
+    /// One frame of the whole UI into `ui`. `gpu`: whether a GL context draws the 3D view.
+    pub fn ui(&mut self, ui: &mut egui::Ui, gpu: bool) {
+        let t0 = Instant::now();
+        let ctx = ui.ctx().clone();
+        self.ui.ctx = Some(ctx.clone());
+        self.ed.poll();
+        if self.ed.busy() {
+            ctx.request_repaint_after(std::time::Duration::from_millis(50));
+        }
+        if let Some(sp) = &mut self.ed.screw {
+            sp.t += ui.input(|i| i.stable_dt as f64) / 3.0;
+            if sp.t >= 1.0 {
+                self.ed.screw = None;
+            }
+            ctx.request_repaint();
+        }
+        self.poll_dialog();
+        self.shortcuts(ui);
+        if let Some(s) = &mut self.script {
+            s.step(&mut self.ed, &mut self.view, &ctx);
+        }
+
+        egui::Panel::top("menu").show(ui, |ui| self.menu_bar(ui));
+        egui::Panel::bottom("status").show(ui, |ui| self.status_bar(ui));
+        egui::Panel::left("tree")
+            .resizable(true)
+            .default_size(250.0)
+            .show(ui, |ui| panels::parts_tree(ui, &mut self.ed, &mut self.ui));
+        egui::Panel::right("inspector")
+            .resizable(true)
+            .default_size(300.0)
+            .show(ui, |ui| {
+                egui::ScrollArea::vertical()
+                    .show(ui, |ui| panels::inspector(ui, &mut self.ed, &mut self.ui))
+            });
+        egui::CentralPanel::default()
+            .frame(egui::Frame::NONE)
+            .show(ui, |ui| self.view.show(ui, &mut self.ed, gpu));
+        let dragging = ui.input(|i| i.pointer.any_down());
+        let w = self.ui.waker();
+        self.ed.flush_cut_edit(dragging, w);
+        self.modals(ui);
+        self.handle_close(ui);
+        self.handle_drops(ui);
+
+        let ms = t0.elapsed().as_secs_f64() * 1e3;
+        self.ui.last_frame_ms = ms;
+        if self.ed.busy() {
+            self.ui.max_busy_frame_ms = self.ui.max_busy_frame_ms.max(ms);
+        }
+        if let Some(s) = &mut self.script {
+            s.max_busy_frame_ms = self.ui.max_busy_frame_ms;
+        }
+    }
+
+    fn shortcuts(&mut self, ui: &mut egui::Ui) {
+        let typing = ui.ctx().egui_wants_keyboard_input();
+        let cmd = Modifiers::COMMAND;
+        let (undo, redo, redo_y, save, export, enter, esc, f) = ui.input_mut(|i| {
+            (
+                i.consume_key(cmd, Key::Z),
+                i.consume_key(cmd | Modifiers::SHIFT, Key::Z),
+                i.consume_key(cmd, Key::Y),
+                i.consume_key(cmd, Key::S),
+                i.consume_key(cmd, Key::E),
+                !typing && i.key_pressed(Key::Enter),
+                i.key_pressed(Key::Escape),
+                !typing && i.key_pressed(Key::F),
+            )
+        });
+        if redo || redo_y {
+            self.redo();
+        } else if undo {
+            self.undo();
+        }
+        if save {
+            self.save(false);
+        }
+        if export {
+            self.open_dialog(DialogKind::Export);
+        }
+        if enter && matches!(&self.ed.edit, Some(e) if e.target == EditTarget::New) {
+            let w = self.ui.waker();
+            self.ed.commit_section(w);
+            self.ui.section_text = None;
+        }
+        if esc && !typing {
+            self.ed.edit = None;
+            self.ui.section_text = None;
+        }
+        if f {
+            self.view.frame_all(&self.ed);
+        }
+    }
+
+    /// Undo one step (off the UI thread).
+    pub fn undo(&mut self) {
+        let w = self.ui.waker();
+        self.ed.submit(Work::Undo, w);
+        self.ui.section_text = None;
+    }
+    /// Redo one step (off the UI thread).
+    pub fn redo(&mut self) {
+        let w = self.ui.waker();
+        self.ed.submit(Work::Redo, w);
+        self.ui.section_text = None;
+    }
+
+    fn save(&mut self, as_new: bool) {
+        if as_new || self.ed.project_path.is_none() {
+            self.open_dialog(DialogKind::SaveAs);
+        } else {
+            self.ed.save(None);
+        }
+    }
+
+    /// Opens a native file dialog off the UI thread (xdg portal); where none is available
+    /// the user types a path instead.
+    pub fn open_dialog(&mut self, kind: DialogKind) {
+        if self.ui.dialog.is_some() {
+            return;
+        }
+        let (tx, rx) = mpsc::channel();
+        let w = self.ui.waker();
+        std::thread::spawn(move || {
+            let d = rfd::FileDialog::new();
+            let r = match kind {
+                DialogKind::OpenModel => d
+                    .add_filter("Meshes", &["obj", "stl", "ply", "3mf"])
+                    .pick_file(),
+                DialogKind::OpenProject => d
+                    .add_filter("screwsplit project", &["screwsplit", "json"])
+                    .pick_file(),
+                DialogKind::SaveAs => d
+                    .add_filter("screwsplit project", &["screwsplit"])
+                    .set_file_name("project.screwsplit")
+                    .save_file(),
+                DialogKind::Export => d.pick_folder(),
+            };
+            let _ = tx.send(r);
+            w();
+        });
+        self.ui.dialog = Some((kind, rx));
+    }
+
+    fn poll_dialog(&mut self) {
+        let Some((kind, rx)) = &self.ui.dialog else {
+            return;
+        };
+        let kind = *kind;
+        match rx.try_recv() {
+            Ok(Some(p)) => {
+                self.ui.dialog = None;
+                self.file_chosen(kind, p);
+            }
+            Ok(None) => self.ui.dialog = None,
+            Err(mpsc::TryRecvError::Empty) => {}
+            Err(mpsc::TryRecvError::Disconnected) => self.ui.dialog = None,
+        }
+    }
+
+    /// Acts on a chosen path.
+    pub fn file_chosen(&mut self, kind: DialogKind, p: PathBuf) {
+        let w = self.ui.waker();
+        match kind {
+            DialogKind::OpenModel => {
+                let repair = self.ed.repair_on_open;
+                self.ed
+                    .submit(Work::OpenModel(p.display().to_string(), repair), w);
+            }
+            DialogKind::OpenProject => {
+                self.ed.submit(Work::OpenProject(p), w);
+            }
+            DialogKind::SaveAs => {
+                let p = if p.extension().is_none() {
+                    p.with_extension("screwsplit")
+                } else {
+                    p
+                };
+                self.ed.save(Some(p));
+            }
+            DialogKind::Export => {
+                self.ed.submit(Work::Export(p), w);
+            }
+        }
+    }
+
+    fn menu_bar(&mut self, ui: &mut egui::Ui) {
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open model…").clicked() {
+                    self.open_dialog(DialogKind::OpenModel);
+                }
+                if ui.button("Open project…").clicked() {
+                    self.open_dialog(DialogKind::OpenProject);
+                }
+                if ui.button("Open the demo bear").clicked() {
+                    let w = self.ui.waker();
+                    self.ed
+                        .submit(Work::OpenModel(crate::open::DEMO_ARG.into(), false), w);
+                }
+                ui.menu_button("Open recent", |ui| {
+                    if self.ed.recent.is_empty() {
+                        ui.label("nothing yet");
+                    }
+                    for p in self.ed.recent.clone() {
+                        if ui.button(p.display().to_string()).clicked() {
+                            let is_project = p
+                                .extension()
+                                .is_some_and(|e| e == "screwsplit" || e == "json");
+                            let kind = if is_project {
+                                DialogKind::OpenProject
+                            } else {
+                                DialogKind::OpenModel
+                            };
+                            self.file_chosen(kind, p);
+                        }
+                    }
+                });
+                ui.menu_button("Type a path…", |ui| {
+                    for (k, l) in [
+                        (DialogKind::OpenModel, "Open model"),
+                        (DialogKind::OpenProject, "Open project"),
+                        (DialogKind::SaveAs, "Save project as"),
+                        (DialogKind::Export, "Export parts to folder"),
+                    ] {
+                        if ui.button(l).clicked() {
+                            self.ui.path_prompt = Some((k, String::new()));
+                        }
+                    }
+                });
+                ui.checkbox(
+                    &mut self.ed.repair_on_open,
+                    "Repair self-intersections on open",
+                );
+                ui.separator();
+                if ui.button("Save  (Ctrl+S)").clicked() {
+                    self.save(false);
+                }
+                if ui.button("Save as…").clicked() {
+                    self.save(true);
+                }
+                if ui.button("Export parts folder…  (Ctrl+E)").clicked() {
+                    self.open_dialog(DialogKind::Export);
+                }
+                ui.separator();
+                if ui.button("Quit").clicked() {
+                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+                }
+            });
+            ui.menu_button("Edit", |ui| {
+                if ui.button("Undo  (Ctrl+Z)").clicked() {
+                    self.undo();
+                }
+                if ui.button("Redo  (Ctrl+Shift+Z, Ctrl+Y)").clicked() {
+                    self.redo();
+                }
+            });
+            ui.menu_button("View", |ui| {
+                if ui.button("Frame all  (F)").clicked() {
+                    self.view.frame_all(&self.ed);
+                }
+                use camera::StdView::*;
+                for (v, l) in [
+                    (Front, "Front"),
+                    (Back, "Back"),
+                    (Left, "Left"),
+                    (Right, "Right"),
+                    (Top, "Top"),
+                    (Bottom, "Bottom"),
+                    (Iso, "Isometric"),
+                ] {
+                    if ui.button(l).clicked() {
+                        self.view.camera.set_view(v);
+                    }
+                }
+                ui.separator();
+                ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Y, "Y up");
+                ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Z, "Z up");
+            });
+            ui.separator();
+            let busy = self.ed.busy();
+            if ui
+                .add_enabled(
+                    !busy && !self.ed.history.0.is_empty(),
+                    egui::Button::new("Undo"),
+                )
+                .clicked()
+            {
+                self.undo();
+            }
+            if ui
+                .add_enabled(
+                    !busy && !self.ed.history.1.is_empty(),
+                    egui::Button::new("Redo"),
+                )
+                .clicked()
+            {
+                self.redo();
+            }
+            ui.separator();
+            let l = ui.label("Explode");
+            ui.add(egui::Slider::new(&mut self.ed.explode, 0.0..=1.0).show_value(false))
+                .labelled_by(l.id);
+        });
+    }
+
+    fn status_bar(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            if let Some((label, frac, secs)) = self.ed.job_status() {
+                ui.spinner();
+                ui.label(format!("{label} ({secs:.1} s)"));
+                ui.add(
+                    egui::ProgressBar::new(frac)
+                        .desired_width(160.0)
+                        .show_percentage(),
+                );
+                if ui.button("Cancel").clicked() {
+                    self.ed.cancel();
+                }
+            }
+            if let Some(m) = self.ed.messages.last() {
+                let col = if m.error {
+                    Color32::from_rgb(255, 120, 120)
+                } else {
+                    ui.visuals().text_color()
+                };
+                ui.colored_label(col, &m.text);
+            }
+            ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
+                let leaves = self.ed.tree.leaves().len();
+                let too_big = self.ed.infos.values().filter(|i| !i.fits).count();
+                ui.label(format!(
+                    "{leaves} parts{} · {}{}",
+                    if too_big > 0 {
+                        format!(", {too_big} too big")
+                    } else {
+                        String::new()
+                    },
+                    self.ed
+                        .project_path
+                        .as_ref()
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_else(|| "unsaved project".into()),
+                    if self.ed.dirty() { " *" } else { "" }
+                ));
+            });
+        });
+    }
+
+    fn modals(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        if let Some(p) = self.ed.pending_restore.clone() {
+            egui::Window::new("Restore the last session?")
+                .collapsible(false)
+                .resizable(false)
+                .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
+                .show(&ctx, |ui| {
+                    ui.label(format!(
+                        "screwsplit did not close cleanly. The last session had {} cut(s) on {}.",
+                        p.cuts.len(),
+                        p.source
+                            .builtin
+                            .clone()
+                            .or_else(|| p.source.path.as_ref().map(|x| x.display().to_string()))
+                            .unwrap_or_default()
+                    ));
+                    ui.horizontal(|ui| {
+                        if ui.button("Restore").clicked() {
+                            self.ed.pending_restore = None;
+                            let w = self.ui.waker();
+                            self.ed.submit(Work::Restore(p.clone()), w);
+                        }
+                        if ui.button("Discard").clicked() {
+                            self.ed.pending_restore = None;
+                            self.ed.clear_recovery();
+                        }
+                    });
+                });
+        }
+        if self.ed.quit_prompt {
+            egui::Window::new("Unsaved changes")
+                .collapsible(false)
+                .resizable(false)
+                .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
+                .show(&ctx, |ui| {
+                    ui.label("The project has changes that are not saved.");
+                    ui.horizontal(|ui| {
+                        if ui.button("Save").clicked() {
+                            self.ed.quit_prompt = false;
+                            if self.ed.save(None) {
+                                self.ed.quit_confirmed = true;
+                                ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                            } else {
+                                self.open_dialog(DialogKind::SaveAs);
+                            }
+                        }
+                        if ui.button("Quit without saving").clicked() {
+                            self.ed.quit_prompt = false;
+                            self.ed.quit_confirmed = true;
+                            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
+                        }
+                        if ui.button("Cancel").clicked() {
+                            self.ed.quit_prompt = false;
+                        }
+                    });
+                });
+        }
+        if let Some((kind, mut text)) = self.ui.path_prompt.take() {
+            let mut keep = true;
+            egui::Window::new("Path")
+                .collapsible(false)
+                .show(&ctx, |ui| {
+                    ui.label(format!("{kind:?}: type a path"));
+                    let r = ui.text_edit_singleline(&mut text);
+                    ui.horizontal(|ui| {
+                        let enter = r.lost_focus() && ui.input(|i| i.key_pressed(Key::Enter));
+                        if ui.button("OK").clicked() || enter {
+                            keep = false;
+                            let p = PathBuf::from(text.trim());
+                            self.file_chosen(kind, p);
+                        }
+                        if ui.button("Cancel").clicked() {
+                            keep = false;
+                        }
+                    });
+                });
+            if keep {
+                self.ui.path_prompt = Some((kind, text));
+            }
+        }
+    }
+
+    fn handle_close(&mut self, ui: &mut egui::Ui) {
+        let close = ui.input(|i| i.viewport().close_requested());
+        if !close {
+            return;
+        }
+        if self.ed.dirty() && !self.ed.quit_confirmed && self.script.is_none() {
+            ui.ctx()
+                .send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.ed.quit_prompt = true;
+        } else {
+            self.ed.cancel();
+            self.ed.clear_recovery();
+        }
+    }
+
+    fn handle_drops(&mut self, ui: &mut egui::Ui) {
+        let dropped: Vec<PathBuf> = ui.input(|i| {
+            i.raw
+                .dropped_files
+                .iter()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+                .collect()
+        });
+        if let Some(p) = dropped.into_iter().next() {
+            let is_project = p.extension().is_some_and(|e| e == "screwsplit");
+            let kind = if is_project {
+                DialogKind::OpenProject
+            } else {
+                DialogKind::OpenModel
+            };
+            self.file_chosen(kind, p);
+        }
+        let hovering = ui.input(|i| !i.raw.hovered_files.is_empty());
+        if hovering {
+            let r = ui.ctx().content_rect();
+            ui.ctx()
+                .layer_painter(egui::LayerId::new(
+                    egui::Order::Foreground,
+                    egui::Id::unique("screwsplit-drop"),
+                ))
+                .text(
+                    r.center(),
+                    egui::Align2::CENTER_CENTER,
+                    "Drop a model (OBJ, STL, PLY, 3MF) or a .screwsplit project",
+                    egui::FontId::proportional(22.0),
+                    Color32::WHITE,
+                );
+        }
+    }
+}
+
+impl eframe::App for EditorApp {
+    fn ui(&mut self, ui: &mut egui::Ui, frame: &mut eframe::Frame) {
+        let gpu = frame.gl().is_some();
+        EditorApp::ui(self, ui, gpu);
+    }
+}
+
+/// Opens the editor window on the demo model (or `model`), blocking until it closes.
+pub fn run(model: Option<String>) -> anyhow::Result<()> {
+    let data_dir = state::default_data_dir();
+    let ed = match &model {
+        Some(m) if m.ends_with(".screwsplit") => {
+            let s = crate::open::open_project_file(std::path::Path::new(m))?;
+            let mut e = Editor::new(s, m, data_dir);
+            e.project_path = Some(PathBuf::from(m));
+            e
+        }
+        Some(m) => {
+            let s = crate::open::open_model(m, None, false)?;
+            Editor::new(s, m, data_dir)
+        }
+        None => Editor::demo(data_dir)?,
+    };
+    let mut app = EditorApp::new(ed);
+    app.script = script::Script::from_env()?;
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("screwsplit")
+            .with_inner_size([1280.0, 800.0])
+            .with_drag_and_drop(true),
+        depth_buffer: 24,
+        multisampling: 4,
+        renderer: eframe::Renderer::Glow,
+        ..Default::default()
+    };
+    eframe::run_native(
+        "screwsplit",
+        options,
+        Box::new(move |_cc| Ok(Box::new(app))),
+    )
+    .map_err(|e| anyhow::anyhow!("the editor window could not start: {e}"))
+}

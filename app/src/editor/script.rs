@@ -1,0 +1,182 @@
+//! Scripted sessions for end-to-end tests and screenshots: `SCREWSPLIT_SCRIPT` lists steps
+//! separated by `;`, run one after another between frames, through the same editor calls as
+//! the UI; files go to `SCREWSPLIT_SCRIPT_OUT` (default: the working folder).
+//!
+//! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it), `wait`
+//! (until no job runs), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
+//! the recovery prompt), `dump:NAME` (leaf parts to NAME.json), `touch:NAME` (an empty
+//! file), `hold` (stay open), `quit`.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::Arc;
+
+use anyhow::{bail, Result};
+use serde_json::json;
+
+use super::panels::parse_section;
+use super::state::Editor;
+use super::viewport::Viewport;
+
+/// A parsed script and where it stands.
+pub struct Script {
+    steps: Vec<String>,
+    next: usize,
+    out: PathBuf,
+    frames_left: u32,
+    /// 0 idle, 1 waiting for a screenshot, 2 written, 3 failed.
+    shot: Arc<AtomicU8>,
+    /// Longest frame seen while a job ran, ms (reported by `dump`).
+    pub max_busy_frame_ms: f64,
+}
+
+impl Script {
+    /// The script from `SCREWSPLIT_SCRIPT`, if set.
+    pub fn from_env() -> Result<Option<Script>> {
+        let Ok(text) = std::env::var("SCREWSPLIT_SCRIPT") else {
+            return Ok(None);
+        };
+        let out = std::env::var_os("SCREWSPLIT_SCRIPT_OUT")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Script::new(&text, out).map(Some)
+    }
+
+    /// A script of `text` writing into `out`.
+    pub fn new(text: &str, out: PathBuf) -> Result<Script> {
+        let steps: Vec<String> = text
+            .split(';')
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect();
+        for s in &steps {
+            let head = s.split(':').next().unwrap_or("");
+            if !matches!(
+                head,
+                "preview"
+                    | "cut"
+                    | "wait"
+                    | "frames"
+                    | "shot"
+                    | "restore"
+                    | "dump"
+                    | "touch"
+                    | "hold"
+                    | "quit"
+            ) {
+                bail!("SCREWSPLIT_SCRIPT: unknown step {s:?}");
+            }
+        }
+        std::fs::create_dir_all(&out)?;
+        Ok(Script {
+            steps,
+            next: 0,
+            out,
+            frames_left: 0,
+            shot: Arc::new(AtomicU8::new(0)),
+            max_busy_frame_ms: 0.0,
+        })
+    }
+
+    /// Runs at most one step; call once per frame before the UI is drawn.
+    pub fn step(&mut self, ed: &mut Editor, _view: &mut Viewport, ctx: &egui::Context) {
+        ctx.request_repaint();
+        if self.frames_left > 0 {
+            self.frames_left -= 1;
+            return;
+        }
+        match self.shot.load(Ordering::SeqCst) {
+            1 => return,
+            3 => {
+                ed.error("script: the screenshot failed");
+                self.shot.store(0, Ordering::SeqCst);
+            }
+            _ => self.shot.store(0, Ordering::SeqCst),
+        }
+        let Some(step) = self.steps.get(self.next).cloned() else {
+            return;
+        };
+        let (head, arg) = step.split_once(':').unwrap_or((step.as_str(), ""));
+        match head {
+            "preview" => match parse_section(arg, 60.0) {
+                Ok(s) => ed.new_section(s),
+                Err(e) => ed.error(format!("script: {e}")),
+            },
+            "cut" => {
+                let c = ctx.clone();
+                if !ed.commit_section(move || c.request_repaint()) {
+                    ed.error("script: the cut was refused");
+                }
+            }
+            "wait" => {
+                if ed.busy() {
+                    return;
+                }
+            }
+            "frames" => self.frames_left = arg.parse().unwrap_or(1),
+            "shot" => {
+                let path = self.out.join(format!("{arg}.png"));
+                let flag = self.shot.clone();
+                flag.store(1, Ordering::SeqCst);
+                let c = ctx.clone();
+                ctx.send_viewport_cmd(egui::ViewportCommand::Screenshot(
+                    egui::ScreenshotCallback::new(move |img| {
+                        let ok = save_png(&img, &path).is_ok();
+                        flag.store(if ok { 2 } else { 3 }, Ordering::SeqCst);
+                        c.request_repaint();
+                    }),
+                ));
+            }
+            "restore" => {
+                if let Some(p) = ed.pending_restore.take() {
+                    let c = ctx.clone();
+                    ed.submit(super::state::Work::Restore(p), move || c.request_repaint());
+                } else {
+                    ed.error("script: there was no session to restore");
+                }
+            }
+            "dump" => {
+                let parts: Vec<_> = ed
+                    .leaf_summary()
+                    .into_iter()
+                    .map(|(id, name, kind, tris, vol)| {
+                        json!({"id": id, "name": name, "kind": kind, "triangles": tris, "volume_mm3": vol})
+                    })
+                    .collect();
+                let errors: Vec<_> = ed
+                    .messages
+                    .iter()
+                    .filter(|m| m.error)
+                    .map(|m| m.text.clone())
+                    .collect();
+                let v = json!({
+                    "parts": parts,
+                    "cuts": ed.project.cuts.len(),
+                    "errors": errors,
+                    "max_busy_frame_ms": self.max_busy_frame_ms,
+                });
+                let _ = std::fs::write(self.out.join(format!("{arg}.json")), v.to_string());
+            }
+            "touch" => {
+                let _ = std::fs::write(self.out.join(arg), b"");
+            }
+            "hold" => return,
+            "quit" => ctx.send_viewport_cmd(egui::ViewportCommand::Close),
+            _ => {}
+        }
+        self.next += 1;
+    }
+}
+
+fn save_png(img: &egui::ColorImage, path: &std::path::Path) -> Result<()> {
+    let [w, h] = img.size;
+    let mut buf = Vec::with_capacity(w * h * 4);
+    for p in &img.pixels {
+        buf.extend_from_slice(&p.to_array());
+    }
+    let Some(im) = image::RgbaImage::from_raw(w as u32, h as u32, buf) else {
+        bail!("screenshot of {w}×{h} has the wrong number of pixels");
+    };
+    im.save(path)?;
+    Ok(())
+}

@@ -1,0 +1,213 @@
+//! The desktop editor driven through its real UI with egui_kittest (no GPU): place a
+//! section in the inspector, cut, undo, redo, rename, edit a cut's bolt ratio.
+
+use egui::{Key, Modifiers};
+use egui_kittest::kittest::Queryable;
+use egui_kittest::Harness;
+
+use screwsplit_app::editor::state::{Editor, Selection};
+use screwsplit_app::editor::EditorApp;
+
+fn harness() -> Harness<'static, EditorApp> {
+    let ed = Editor::demo(None).expect("the demo opens");
+    Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .build_ui_state(
+            |ui, app: &mut EditorApp| app.ui(ui, false),
+            EditorApp::new(ed),
+        )
+}
+
+/// Steps until no background job runs (at most ~60 s), then a few frames more.
+fn settle(h: &mut Harness<'static, EditorApp>) {
+    for _ in 0..6000 {
+        h.step();
+        if !h.state().ed.busy() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert!(!h.state().ed.busy(), "a job did not finish in time");
+    h.run_steps(4);
+}
+
+fn type_into(h: &mut Harness<'static, EditorApp>, label: &str, text: &str) {
+    h.get_by_label(label).click();
+    h.run_steps(2);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.run_steps(1);
+    h.get_by_label(label).type_text(text);
+    h.run_steps(2);
+}
+
+fn leaves(h: &Harness<'static, EditorApp>) -> Vec<String> {
+    h.state()
+        .ed
+        .tree
+        .leaves()
+        .into_iter()
+        .map(|p| p.id.clone())
+        .collect()
+}
+
+fn errors(h: &Harness<'static, EditorApp>) -> Vec<String> {
+    h.state()
+        .ed
+        .messages
+        .iter()
+        .filter(|m| m.error)
+        .map(|m| m.text.clone())
+        .collect()
+}
+
+#[test]
+fn cut_undo_redo_rename_and_edit_through_the_ui() {
+    let mut h = harness();
+    h.run_steps(2);
+    assert_eq!(leaves(&h), vec!["root"]);
+
+    // Place a section through the inspector: the right arm.
+    h.get_by_label("New section").click();
+    h.run_steps(2);
+    type_into(&mut h, "Section", "85,45,5,1,0,0,60");
+    {
+        let e = h
+            .state()
+            .ed
+            .edit
+            .as_ref()
+            .expect("a section is being edited");
+        assert_eq!(e.params.section.center_mm.x, 85.0);
+        let pv = e.preview.as_ref().expect("the arm section is valid");
+        assert!(pv.volumes_mm3[0] > 0.0 && pv.volumes_mm3[0] < 0.1 * pv.volumes_mm3[1]);
+        assert!(pv.connector.diameter_mm >= 5.0);
+    }
+    // The live preview says what bolt it would make.
+    h.get_by_label_contains("Thread M");
+
+    h.get_by_label("Cut").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    assert_eq!(leaves(&h), vec!["1a", "1b"]);
+    h.get_by_label("piece-1");
+    h.get_by_label("Cut 1 (splits root)");
+    let v_before: f64 = h.state().ed.leaf_summary().iter().map(|p| p.4).sum();
+    assert!(v_before > 0.0);
+
+    // Undo: one part again; redo: two.
+    h.get_by_label("Undo").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(leaves(&h), vec!["root"]);
+    assert!(h.query_by_label("piece-1").is_none());
+    h.get_by_label("Redo").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(leaves(&h), vec!["1a", "1b"]);
+
+    // Keyboard undo/redo too.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(leaves(&h), vec!["root"]);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Y);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(leaves(&h), vec!["1a", "1b"]);
+
+    // Rename the cut-off piece.
+    h.get_by_label("piece-1").click();
+    h.run_steps(2);
+    assert_eq!(h.state().ed.selection, Selection::Part("1a".into()));
+    type_into(&mut h, "Name", "right-arm");
+    h.get_by_label("Rename").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(h.state().ed.tree.parts["1a"].name, "right-arm");
+    h.get_by_label("right-arm");
+
+    // Edit the cut's bolt ratio: the parts are recomputed with a smaller bolt.
+    let d0 = h.state().ed.tree.cuts[0]
+        .1
+        .info
+        .connector
+        .nominal_diameter_mm;
+    let hash0 = h.state().ed.tree.parts["1a"].mesh.content_hash();
+    h.get_by_label("Cut 1 (splits root)").click();
+    h.run_steps(2);
+    assert_eq!(h.state().ed.selection, Selection::Cut(1));
+    h.get_by_label("Bolt ratio").click();
+    h.run_steps(2);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::A);
+    h.run_steps(1);
+    h.get_by_label("Bolt ratio").type_text("0.4");
+    h.key_press(Key::Enter);
+    h.run_steps(3);
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    let cut = &h.state().ed.project.cuts[0];
+    assert!((cut.params.connector.bolt_ratio - 0.4).abs() < 1e-9);
+    let d1 = h.state().ed.tree.cuts[0]
+        .1
+        .info
+        .connector
+        .nominal_diameter_mm;
+    assert!(d1 < d0, "bolt M{d1} is not smaller than M{d0}");
+    assert_ne!(h.state().ed.tree.parts["1a"].mesh.content_hash(), hash0);
+    // The rename survives the recompute; one undo step took the edit.
+    assert_eq!(h.state().ed.tree.parts["1a"].name, "right-arm");
+    assert_eq!(
+        h.state().ed.history.0.last().map(String::as_str),
+        Some("Edit cut 1")
+    );
+    // Volume is conserved by the split whatever the bolt (bolt and hole cancel up to the
+    // thread clearance).
+    let v_after: f64 = h.state().ed.leaf_summary().iter().map(|p| p.4).sum();
+    assert!((v_after - v_before).abs() < 0.01 * v_before);
+}
+
+#[test]
+fn an_invalid_section_says_why_and_cannot_be_cut() {
+    let mut h = harness();
+    h.run_steps(2);
+    h.get_by_label("New section").click();
+    h.run_steps(2);
+    // Far outside the bear.
+    type_into(&mut h, "Section", "900,900,900,0,0,1,10");
+    let why = h
+        .state()
+        .ed
+        .edit
+        .as_ref()
+        .unwrap()
+        .preview
+        .clone()
+        .unwrap_err();
+    assert!(why.contains("miss"), "{why}");
+    h.get_by_label_contains("Invalid section");
+    // Enter does nothing harmful: no cut, an error message instead.
+    h.state_mut().ed.commit_section(|| {});
+    assert_eq!(h.state().ed.project.cuts.len(), 0);
+    assert!(errors(&h).iter().any(|e| e.contains("cannot cut here")));
+}
+
+#[test]
+fn a_click_on_the_model_places_the_thinnest_section() {
+    use glam::DVec3;
+    let mut ed = Editor::demo(None).unwrap();
+    // The right arm runs along +x near (85, 45, 5): a click from the front (looking -z).
+    let root = ed.tree.parts["root"].mesh.clone();
+    let bvh = ed.bvh(&root);
+    let origin = DVec3::new(95.0, 45.0, 500.0);
+    let hit = bvh
+        .ray_cast(&root, origin, -DVec3::Z, 0.0)
+        .expect("the ray hits the arm");
+    ed.place_at("root", hit.point, -DVec3::Z);
+    let e = ed.edit.as_ref().expect("a section was placed");
+    let n = e.params.section.normal;
+    // The thinnest section across an arm is roughly across its axis (±x), not along it.
+    assert!(n.x.abs() > 0.8, "normal {n:?}");
+    assert!(n.x > 0.0, "the normal points away from the body: {n:?}");
+    assert!(e.preview.is_ok(), "{:?}", e.preview.as_ref().err());
+}
