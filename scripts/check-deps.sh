@@ -12,5 +12,8 @@ if cargo tree -p screwsplit-vr -e normal --prefix none 2>/dev/null | grep -q '^s
 fi
 n=$(grep -c '^name = "glow"$' Cargo.lock || true)
 if [ "$n" -gt 1 ]; then echo "Cargo.lock has $n versions of glow"; fail=1; fi
+if cargo tree -d -i glow 2>/dev/null | grep -q '^glow v'; then
+  echo "two glow versions in the graph (cargo tree -d -i glow): three-d and eframe must share one"; fail=1
+fi
 [ $fail = 0 ] && echo "dependency rules hold"
 exit $fail

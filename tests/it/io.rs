@@ -92,7 +92,48 @@ fn stl_binary_ascii_obj_ply_round_trip() {
     io::save(&m, &threemf).unwrap();
     let z = zip::ZipArchive::new(std::fs::File::open(&threemf).unwrap()).unwrap();
     assert!(z.file_names().any(|n| n == "3D/3dmodel.model"));
+    let back = io::load(&threemf).unwrap();
+    assert_eq!(back.triangles.len(), m.triangles.len());
+    assert!(rel(back.signed_volume(), m.signed_volume()) < 1e-6);
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn threemf_build_items_components_transforms_and_units() {
+    use std::io::Write as _;
+    // A unit tetrahedron in centimetres, used twice: once by a component moved 5 cm in x,
+    // once as a build item moved 10 cm in y.
+    let xml = r#"<?xml version="1.0" encoding="UTF-8"?>
+<model unit="centimeter" xmlns="http://schemas.microsoft.com/3dmanufacturing/core/2015/02">
+ <resources>
+  <object id="1" type="model"><mesh>
+   <vertices><vertex x="0" y="0" z="0"/><vertex x="1" y="0" z="0"/><vertex x="0" y="1" z="0"/><vertex x="0" y="0" z="1"/></vertices>
+   <triangles><triangle v1="0" v2="2" v3="1"/><triangle v1="0" v2="1" v3="3"/><triangle v1="0" v2="3" v3="2"/><triangle v1="1" v2="2" v3="3"/></triangles>
+  </mesh></object>
+  <object id="2" type="model"><components><component objectid="1" transform="1 0 0 0 1 0 0 0 1 5 0 0"/></components></object>
+ </resources>
+ <build><item objectid="2"/><item objectid="1" transform="1 0 0 0 1 0 0 0 1 0 10 0"/></build>
+</model>"#;
+    let mut buf = Vec::new();
+    {
+        let mut z = zip::ZipWriter::new(std::io::Cursor::new(&mut buf));
+        z.start_file("3D/3dmodel.model", zip::write::SimpleFileOptions::default())
+            .unwrap();
+        z.write_all(xml.as_bytes()).unwrap();
+        z.finish().unwrap();
+    }
+    let m = io::load_bytes(&buf, None, Path::new("t.3mf")).unwrap();
+    assert_eq!(m.triangles.len(), 8);
+    // Each tetrahedron is 1/6 cm³ = 1000/6 mm³.
+    assert!(rel(m.signed_volume(), 2.0 * 1000.0 / 6.0) < 1e-12);
+    let b = m.bbox();
+    assert_eq!((b.min.x, b.max.x), (0.0, 60.0));
+    assert_eq!((b.min.y, b.max.y), (0.0, 110.0));
+    // A zip that is not a 3MF says so.
+    let e = io::load_bytes(b"PK\x03\x04 not really", None, Path::new("x.3mf"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("not a 3MF package"), "{e}");
 }
 
 #[test]

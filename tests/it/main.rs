@@ -6,6 +6,7 @@ mod contour;
 mod cut;
 mod document;
 mod editor;
+mod gui;
 mod io;
 mod props;
 mod slicer;

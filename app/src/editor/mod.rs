@@ -114,7 +114,7 @@ impl EditorApp {
         egui::Panel::left("tree")
             .resizable(true)
             .default_size(250.0)
-            .show(ui, |ui| panels::parts_tree(ui, &mut self.ed, &mut self.ui));
+            .show(ui, |ui| panels::parts_tree(ui, &mut self.ed));
         egui::Panel::right("inspector")
             .resizable(true)
             .default_size(300.0)
@@ -581,6 +581,12 @@ impl eframe::App for EditorApp {
 
 /// Opens the editor window on the demo model (or `model`), blocking until it closes.
 pub fn run(model: Option<String>) -> anyhow::Result<()> {
+    run_with(model, false)
+}
+
+/// [`run`]; `any_thread` lets the window's event loop run off the main thread (the GUI
+/// tests start the editor from a test thread).
+pub fn run_with(model: Option<String>, any_thread: bool) -> anyhow::Result<()> {
     let data_dir = state::default_data_dir();
     let ed = match &model {
         Some(m) if m.ends_with(".screwsplit") => {
@@ -605,6 +611,12 @@ pub fn run(model: Option<String>) -> anyhow::Result<()> {
         depth_buffer: 24,
         multisampling: 4,
         renderer: eframe::Renderer::Glow,
+        event_loop_builder: any_thread.then(|| {
+            Box::new(|b: &mut eframe::EventLoopBuilder<eframe::UserEvent>| {
+                use winit::platform::x11::EventLoopBuilderExtX11 as _;
+                b.with_any_thread(true);
+            }) as eframe::EventLoopBuilderHook
+        }),
         ..Default::default()
     };
     eframe::run_native(

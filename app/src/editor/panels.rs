@@ -62,13 +62,13 @@ pub fn format_section(s: &Section) -> String {
 }
 
 /// The parts tree and the history list (left panel).
-pub fn parts_tree(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
+pub fn parts_tree(ui: &mut egui::Ui, ed: &mut Editor) {
     ui.heading("Parts");
     egui::ScrollArea::vertical()
         .id_salt("tree")
         .max_height(ui.available_height() * 0.6)
         .show(ui, |ui| {
-            part_node(ui, ed, eu, "root", 0);
+            part_node(ui, ed, "root", 0);
         });
     ui.separator();
     ui.heading("Cuts");
@@ -104,10 +104,9 @@ pub fn parts_tree(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                 ui.label(RichText::new(format!("(undone) {l}")).weak());
             }
         });
-    let _ = eu;
 }
 
-fn part_node(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi, id: &str, depth: usize) {
+fn part_node(ui: &mut egui::Ui, ed: &mut Editor, id: &str, depth: usize) {
     let Some(p) = ed.tree.parts.get(id) else {
         return;
     };
@@ -155,7 +154,7 @@ fn part_node(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi, id: &str, de
         }
     });
     for c in children {
-        part_node(ui, ed, eu, &c, depth + 1);
+        part_node(ui, ed, &c, depth + 1);
     }
 }
 
@@ -241,15 +240,14 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
 pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     ui.heading("Inspector");
     let busy = ed.busy();
-    if ed.edit.is_none() {
-        if ui
+    if ed.edit.is_none()
+        && ui
             .add_enabled(!busy, egui::Button::new("New section"))
             .on_hover_text("or click on the model")
             .clicked()
-        {
-            ed.new_section_default();
-            eu.section_text = None;
-        }
+    {
+        ed.new_section_default();
+        eu.section_text = None;
     }
     let mut commit = false;
     let mut discard = false;

@@ -108,11 +108,8 @@ impl Script {
                     ed.error("script: the cut was refused");
                 }
             }
-            "wait" => {
-                if ed.busy() {
-                    return;
-                }
-            }
+            "wait" if ed.busy() => return,
+            "wait" => {}
             "frames" => self.frames_left = arg.parse().unwrap_or(1),
             "shot" => {
                 let path = self.out.join(format!("{arg}.png"));

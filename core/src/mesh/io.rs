@@ -1,4 +1,4 @@
-//! Reading (OBJ, STL binary/ASCII, PLY ASCII/binary) and writing (binary STL, OBJ, 3MF)
+//! Reading (OBJ, STL binary/ASCII, PLY ASCII/binary, 3MF) and writing (binary STL, OBJ, 3MF)
 //! meshes. Every malformed input becomes one [`Error::Format`] line, never a panic.
 
 use std::io::{Cursor, Write};
@@ -18,7 +18,7 @@ pub enum Format {
     Stl,
     /// Stanford PLY, ASCII or binary.
     Ply,
-    /// 3D Manufacturing Format (write only).
+    /// 3D Manufacturing Format (core mesh objects, components and build items).
     ThreeMf,
 }
 
@@ -61,12 +61,7 @@ pub fn load_bytes(bytes: &[u8], format: Option<Format>, path: &Path) -> Result<M
         Format::Obj => read_obj(bytes, path)?,
         Format::Stl => read_stl(bytes, path)?,
         Format::Ply => read_ply(bytes, path)?,
-        Format::ThreeMf => {
-            return Err(Error::format(
-                path,
-                "reading 3MF is not supported yet; export the model as STL, OBJ or PLY",
-            ))
-        }
+        Format::ThreeMf => super::threemf::read_3mf(bytes, path)?,
     };
     check_loaded(&mesh, path)?;
     mesh.weld_exact();
@@ -80,6 +75,9 @@ fn sniff(bytes: &[u8]) -> Option<Format> {
     let head = &bytes[..bytes.len().min(512)];
     if head.starts_with(b"ply") {
         return Some(Format::Ply);
+    }
+    if head.starts_with(b"PK\x03\x04") {
+        return Some(Format::ThreeMf);
     }
     if head.starts_with(b"solid") || bytes.len() >= 84 {
         let n = bytes

@@ -3,6 +3,7 @@
 pub mod bvh;
 pub mod io;
 pub mod report;
+pub mod threemf;
 
 use std::collections::HashMap;
 
