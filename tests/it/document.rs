@@ -182,3 +182,93 @@ fn removing_a_cut_removes_the_cuts_on_its_parts_and_the_cache_is_used() {
         "undo reuses the cached cut results"
     );
 }
+
+#[test]
+fn a_cancelled_evaluation_leaves_the_session_as_it_was() {
+    use screwsplit_core::progress::Progress;
+    use std::sync::Arc;
+    let mut s = demo_session();
+    let p = Arc::new(Progress::new());
+    s.set_progress(p.clone());
+    p.cancel();
+    let before = s.project().to_json();
+    let e = s
+        .apply(Command::AddCut {
+            params: params(ARM, 20.0),
+            target: None,
+        })
+        .unwrap_err();
+    assert!(matches!(e, screwsplit_core::Error::Cancelled), "{e}");
+    assert_eq!(s.project().to_json(), before);
+    assert_eq!(s.tree().leaves().len(), 1);
+    assert!(s.history().undo_labels().is_empty());
+    // With a fresh progress the same command goes through and reports every stage.
+    let p = Arc::new(Progress::new());
+    s.set_progress(p.clone());
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
+    assert_eq!(p.fraction(), 1.0);
+    assert_eq!(s.tree().leaves().len(), 2);
+}
+
+#[test]
+fn the_preview_agrees_with_the_cut() {
+    use screwsplit_core::pipeline::{preview_cut, run_cut};
+    use screwsplit_core::tolerance::Tolerances;
+    let m = demo_300();
+    let tol = Tolerances::default();
+    let p = params(ARM, 20.0);
+    let pv = preview_cut(&m, &p, &tol).unwrap();
+    let out = run_cut(
+        &m,
+        &p,
+        &tol,
+        &screwsplit_core::boolean::ManifoldEngine::default(),
+    )
+    .unwrap();
+    assert!((pv.center_mm - out.info.center_mm).length() < 1e-9);
+    assert!(rel(pv.volumes_mm3[0], out.split[0].signed_volume()) < 1e-12);
+    assert!(rel(pv.volumes_mm3[1], out.split[1].signed_volume()) < 1e-12);
+    assert!(rel(pv.face_area_mm2, out.info.face_area_mm2) < 1e-12);
+    // The nominal bolt is where the wall check starts: the built one is that size or the
+    // next smaller ones (on the arm the wall check steps M24 down to M20).
+    assert_eq!(pv.connector.diameter_mm, 24.0);
+    assert!(out.info.connector.nominal_diameter_mm <= pv.connector.diameter_mm);
+    assert!(out.info.connector.nominal_diameter_mm >= 5.0);
+    // A section away from the model says so.
+    let far = params((DVec3::new(0.0, 1000.0, 0.0), DVec3::Y), 10.0);
+    let e = preview_cut(&m, &far, &tol).unwrap_err().to_string();
+    assert!(e.contains("does not cross the model"), "{e}");
+}
+
+#[test]
+fn a_click_on_a_cylinder_places_a_section_across_its_axis() {
+    use screwsplit_core::mesh::bvh::Bvh;
+    use screwsplit_core::place::thinnest_section;
+    use screwsplit_core::tolerance::Tolerances;
+    // A 20 mm-radius rod, 200 mm long along z, on a wide base slab so that the rod is the
+    // limb; click its side from +x.
+    let rod = cylinder(20.0, 0.0, 200.0, 96);
+    let slab = grid_box(
+        DVec3::new(-80.0, -80.0, -40.0),
+        DVec3::new(80.0, 80.0, 0.5),
+        2,
+    );
+    let m = boolean(&rod, &slab, screwsplit_core::boolean::BoolOp::Union);
+    let bvh = Bvh::build(&m);
+    let origin = DVec3::new(300.0, 0.5, 120.0);
+    let hit = bvh.ray_cast(&m, origin, -DVec3::X, 0.0).unwrap();
+    let pl = thinnest_section(&m, &bvh, hit.point, -DVec3::X, &Tolerances::default()).unwrap();
+    let n = pl.section.normal;
+    assert!(
+        n.z > 0.99,
+        "normal {n:?} is not the rod's axis (pointing away from the base)"
+    );
+    assert!((pl.section.center_mm.x).abs() < 0.5 && (pl.section.center_mm.z - 120.0).abs() < 1e-6);
+    // The area is the rod's cross-section (a 96-gon of radius 20).
+    let a = 0.5 * 96.0 * 400.0 * (std::f64::consts::TAU / 96.0).sin();
+    assert!(rel(pl.area_mm2, a) < 1e-3, "area {} vs {a}", pl.area_mm2);
+}

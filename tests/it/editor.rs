@@ -211,3 +211,72 @@ fn a_click_on_the_model_places_the_thinnest_section() {
     assert!(n.x > 0.0, "the normal points away from the body: {n:?}");
     assert!(e.preview.is_ok(), "{:?}", e.preview.as_ref().err());
 }
+
+#[test]
+fn save_open_and_export_from_the_editor() {
+    use screwsplit_app::editor::DialogKind;
+    let dir = std::env::temp_dir().join(format!("ss-editor-files-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut h = harness();
+    h.run_steps(2);
+    h.state_mut().ed.new_section(
+        screwsplit_core::contour::Section::new(
+            glam::DVec3::new(85.0, 45.0, 5.0),
+            glam::DVec3::X,
+            30.0,
+        )
+        .unwrap(),
+    );
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(leaves(&h).len(), 2);
+    assert!(h.state().ed.dirty());
+    // Save as (what the dialog returns), then the project is clean.
+    let proj = dir.join("bear");
+    h.state_mut().file_chosen(DialogKind::SaveAs, proj.clone());
+    assert!(!h.state().ed.dirty());
+    let proj = proj.with_extension("screwsplit");
+    assert!(proj.exists());
+    // Export the parts folder.
+    let out = dir.join("parts");
+    h.state_mut().file_chosen(DialogKind::Export, out.clone());
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("assembly.json")).unwrap()).unwrap();
+    assert!(manifest.to_string().contains("piece-1"));
+    let stls = std::fs::read_dir(&out)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "stl")
+        })
+        .count();
+    assert_eq!(stls, 2);
+    // Open the saved project in a fresh editor: the same parts.
+    let mut h2 = harness();
+    h2.run_steps(1);
+    h2.state_mut()
+        .file_chosen(DialogKind::OpenProject, proj.clone());
+    settle(&mut h2);
+    assert_eq!(errors(&h2), Vec::<String>::new());
+    assert_eq!(h2.state().ed.leaf_summary(), h.state().ed.leaf_summary());
+    assert_eq!(h2.state().ed.project_path.as_deref(), Some(proj.as_path()));
+    // A broken model is an error message, not a crash, and the bear stays open.
+    let bad = dir.join("broken.stl");
+    std::fs::write(&bad, b"solid x\nfacet normal 0 0 1\n").unwrap();
+    h2.state_mut().file_chosen(DialogKind::OpenModel, bad);
+    settle(&mut h2);
+    assert!(
+        errors(&h2).iter().any(|e| e.contains("broken.stl")),
+        "{:?}",
+        errors(&h2)
+    );
+    assert_eq!(h2.state().ed.leaf_summary(), h.state().ed.leaf_summary());
+    let _ = std::fs::remove_dir_all(&dir);
+}

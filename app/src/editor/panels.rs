@@ -253,6 +253,7 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     let mut discard = false;
     let mut remove: Option<u32> = None;
     let mut screw: Option<u32> = None;
+    let ed_cuts = ed.tree.cuts.clone();
     if let Some(e) = &mut ed.edit {
         ui.separator();
         ui.label(
@@ -393,6 +394,30 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                 });
             }
             EditTarget::Cut(id) => {
+                if let Some((_, out)) = ed_cuts.iter().find(|(c, _)| *c == id) {
+                    let c = &out.info.connector;
+                    ui.label(match c.kind {
+                        ConnectorKind::Dowel => format!(
+                            "Built: dowel Ø{:.1} mm, {:.0} mm deep",
+                            c.nominal_diameter_mm, c.length_mm
+                        ),
+                        k => format!(
+                            "Built: {} M{:.0} × {:.2}, {:.0} mm, {:.1} turns",
+                            if k == ConnectorKind::Stud {
+                                "stud"
+                            } else {
+                                "bolt"
+                            },
+                            c.nominal_diameter_mm,
+                            c.pitch_mm,
+                            c.length_mm,
+                            c.turns
+                        ),
+                    });
+                    for w in c.warnings.iter().chain(c.fallback.iter()) {
+                        ui.colored_label(Color32::from_rgb(255, 200, 80), w);
+                    }
+                }
                 ui.horizontal(|ui| {
                     if ui
                         .add_enabled(!busy, egui::Button::new("Remove cut"))

@@ -124,6 +124,8 @@ enum Outcome {
     Opened {
         project_file: Option<PathBuf>,
         model: Option<String>,
+        /// A recovered session: its changes are not saved anywhere.
+        restored: bool,
     },
     Exported(ExportSummary),
     Nothing,
@@ -453,8 +455,13 @@ impl Editor {
                     Outcome::Opened {
                         project_file,
                         model,
+                        restored,
                     } => {
-                        self.saved_json = self.project.to_json();
+                        self.saved_json = if restored {
+                            String::new()
+                        } else {
+                            self.project.to_json()
+                        };
                         self.project_path = project_file.clone();
                         if let Some(m) = model {
                             self.model = m;
@@ -884,6 +891,7 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
             Ok(Outcome::Opened {
                 project_file: None,
                 model: Some(m),
+                restored: false,
             })
         }
         Work::OpenProject(p) => {
@@ -898,6 +906,7 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
             Ok(Outcome::Opened {
                 project_file: Some(p),
                 model: Some(model),
+                restored: false,
             })
         }
         Work::Restore(project) => {
@@ -912,6 +921,7 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
             Ok(Outcome::Opened {
                 project_file: None,
                 model: Some(model),
+                restored: true,
             })
         }
         Work::Export(dir) => {
