@@ -50,6 +50,8 @@ pub struct Ui {
     pub max_busy_frame_ms: f64,
     /// Last frame's time, ms.
     pub last_frame_ms: f64,
+    /// Longest time between two frames while a job ran, ms (includes GL drawing).
+    pub max_busy_interval_ms: f64,
 }
 
 impl Ui {
@@ -134,11 +136,21 @@ impl EditorApp {
 
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         self.ui.last_frame_ms = ms;
+        if std::env::var_os("SCREWSPLIT_TRACE_FRAMES").is_some() && !self.ed.busy() {
+            let dt = ui.input(|i| i.unstable_dt as f64) * 1e3;
+            eprintln!("idle frame: ui {ms:.2} ms, interval {dt:.1} ms");
+        }
         if self.ed.busy() {
             self.ui.max_busy_frame_ms = self.ui.max_busy_frame_ms.max(ms);
+            let dt = ui.input(|i| i.unstable_dt as f64) * 1e3;
+            self.ui.max_busy_interval_ms = self.ui.max_busy_interval_ms.max(dt);
+            if std::env::var_os("SCREWSPLIT_TRACE_FRAMES").is_some() {
+                eprintln!("busy frame: ui {ms:.2} ms, interval {dt:.1} ms");
+            }
         }
         if let Some(s) = &mut self.script {
             s.max_busy_frame_ms = self.ui.max_busy_frame_ms;
+            s.max_busy_interval_ms = self.ui.max_busy_interval_ms;
         }
     }
 
@@ -579,6 +591,27 @@ impl eframe::App for EditorApp {
     }
 }
 
+/// MSAA samples: `$SCREWSPLIT_MSAA` if set; else 4 where a GPU render node exists, and 0
+/// where Mesa must rasterize in software (no `/dev/dri/renderD*`): there 4× MSAA alone
+/// takes a 110k-triangle frame from ~40 ms to ~105 ms on 2 cores.
+fn multisampling() -> u16 {
+    if let Some(n) = std::env::var("SCREWSPLIT_MSAA")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        return n;
+    }
+    let gpu = std::fs::read_dir("/dev/dri").is_ok_and(|d| {
+        d.flatten()
+            .any(|e| e.file_name().to_string_lossy().starts_with("renderD"))
+    });
+    if gpu {
+        4
+    } else {
+        0
+    }
+}
+
 /// Opens the editor window on the demo model (or `model`), blocking until it closes.
 pub fn run(model: Option<String>) -> anyhow::Result<()> {
     run_with(model, false)
@@ -609,7 +642,7 @@ pub fn run_with(model: Option<String>, any_thread: bool) -> anyhow::Result<()> {
             .with_inner_size([1280.0, 800.0])
             .with_drag_and_drop(true),
         depth_buffer: 24,
-        multisampling: 4,
+        multisampling: multisampling(),
         renderer: eframe::Renderer::Glow,
         event_loop_builder: any_thread.then(|| {
             Box::new(|b: &mut eframe::EventLoopBuilder<eframe::UserEvent>| {

@@ -28,6 +28,8 @@ pub struct Script {
     shot: Arc<AtomicU8>,
     /// Longest frame seen while a job ran, ms (reported by `dump`).
     pub max_busy_frame_ms: f64,
+    /// Longest interval between frames while a job ran, ms (reported by `dump`).
+    pub max_busy_interval_ms: f64,
 }
 
 impl Script {
@@ -75,6 +77,7 @@ impl Script {
             frames_left: 0,
             shot: Arc::new(AtomicU8::new(0)),
             max_busy_frame_ms: 0.0,
+            max_busy_interval_ms: 0.0,
         })
     }
 
@@ -151,6 +154,7 @@ impl Script {
                     "cuts": ed.project.cuts.len(),
                     "errors": errors,
                     "max_busy_frame_ms": self.max_busy_frame_ms,
+                    "max_busy_interval_ms": self.max_busy_interval_ms,
                 });
                 let _ = std::fs::write(self.out.join(format!("{arg}.json")), v.to_string());
             }
