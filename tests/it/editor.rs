@@ -280,3 +280,81 @@ fn save_open_and_export_from_the_editor() {
     assert_eq!(h2.state().ed.leaf_summary(), h.state().ed.leaf_summary());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step() {
+    use screwsplit_app::editor::viewport::Handle;
+    let mut h = harness();
+    h.run_steps(2);
+    h.get_by_label("New section").click();
+    h.run_steps(2);
+    type_into(&mut h, "Section", "85,45,5,1,0,0,30");
+    h.run_steps(2);
+    let drag = |h: &mut Harness<'static, EditorApp>, which: Handle, by: egui::Vec2| {
+        let p0 = h
+            .state()
+            .view
+            .handle_pos(&h.state().ed, which)
+            .expect("handle on screen");
+        h.drag_at(p0);
+        h.run_steps(1);
+        for k in 1..=5 {
+            h.hover_at(p0 + by * (k as f32 / 5.0));
+            h.run_steps(1);
+        }
+        h.drop_at(p0 + by);
+        h.run_steps(2);
+    };
+    let s0 = h.state().ed.edit.as_ref().unwrap().params.section;
+    // Move: drag the green handle toward the body (screen direction of −n).
+    let tip = h
+        .state()
+        .view
+        .handle_pos(&h.state().ed, Handle::Move)
+        .unwrap();
+    let base = {
+        let v = &h.state().view;
+        let q = v.camera.project(s0.center_mm, v.size_px).unwrap();
+        egui::pos2(v.rect.min.x + q.x as f32, v.rect.min.y + q.y as f32)
+    };
+    let toward = (base - tip).normalized() * 20.0;
+    drag(&mut h, Handle::Move, toward);
+    let s1 = h.state().ed.edit.as_ref().unwrap().params.section;
+    let d = s1.center_mm - s0.center_mm;
+    assert!(
+        d.dot(s0.normal) < -1.0,
+        "the centre did not move back along the normal: {d:?}"
+    );
+    assert!(
+        (d - s0.normal * d.dot(s0.normal)).length() < 1e-9,
+        "moved off the normal"
+    );
+    assert_eq!(s1.normal, s0.normal);
+    // Tilt: the normal turns, the centre stays.
+    drag(&mut h, Handle::Tilt, egui::vec2(25.0, 15.0));
+    let s2 = h.state().ed.edit.as_ref().unwrap().params.section;
+    assert!(s2.normal.dot(s1.normal) < 0.9999, "the normal did not tilt");
+    assert!((s2.normal.length() - 1.0).abs() < 1e-12);
+    assert_eq!(s2.center_mm, s1.center_mm);
+    // Nothing was committed by dragging a new section.
+    assert_eq!(h.state().ed.project.cuts.len(), 0);
+
+    // Cut with the first placement, then drag the cut's handle: one EditCut step.
+    type_into(&mut h, "Section", "85,45,5,1,0,0,30");
+    h.get_by_label("Cut").click();
+    h.run_steps(1);
+    settle(&mut h);
+    h.get_by_label("Cut 1 (splits root)").click();
+    h.run_steps(2);
+    let steps = h.state().ed.history.0.len();
+    drag(&mut h, Handle::Resize, egui::vec2(12.0, 0.0));
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    let r = h.state().ed.project.cuts[0].params.section.radius_mm;
+    assert!((r - 30.0).abs() > 0.5, "radius still {r}");
+    assert_eq!(
+        h.state().ed.history.0.len(),
+        steps + 1,
+        "a drag is one undo step"
+    );
+}

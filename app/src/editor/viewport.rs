@@ -30,10 +30,14 @@ pub const PALETTE: [[u8; 3]; 8] = [
 /// Background colour of the viewport.
 pub const BACKGROUND: Color32 = Color32::from_rgb(38, 40, 46);
 
+/// The section's handles.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum Handle {
+pub enum Handle {
+    /// Moves the section along its normal.
     Move,
+    /// Resizes the brush.
     Resize,
+    /// Tilts the normal.
     Tilt,
 }
 
@@ -53,6 +57,8 @@ pub struct Viewport {
     drag: Option<HandleDrag>,
     /// Size of the last drawn viewport, px.
     pub size_px: DVec2,
+    /// Where the viewport was drawn last, in egui points.
+    pub rect: egui::Rect,
 }
 
 impl Default for Viewport {
@@ -62,6 +68,7 @@ impl Default for Viewport {
             framed: None,
             drag: None,
             size_px: DVec2::new(800.0, 600.0),
+            rect: egui::Rect::NOTHING,
         }
     }
 }
@@ -97,12 +104,36 @@ impl Viewport {
         }
     }
 
+    /// Where handle `h` of the edited section is on screen (egui points), if shown.
+    pub fn handle_pos(&self, ed: &Editor, h: Handle) -> Option<Pos2> {
+        let e = ed.edit.as_ref()?;
+        let model_size = ed
+            .tree
+            .parts
+            .get("root")
+            .map(|p| p.mesh.bbox().size().max_element())
+            .unwrap_or(100.0);
+        let (r, c, t) = e
+            .part
+            .as_ref()
+            .map(|p| ed.part_motion(p, model_size))
+            .unwrap_or((DMat3::IDENTITY, DVec3::ZERO, DVec3::ZERO));
+        let (_, p) = handle_points(&self.camera, &e.params.section, self.size_px.y)
+            .into_iter()
+            .find(|(k, _)| *k == h)?;
+        let w = r * (p - c) + c + t;
+        self.camera
+            .project(w, self.size_px)
+            .map(|q| pos(self.rect, q))
+    }
+
     /// Draws the viewport into the rest of `ui` and handles its input. `gpu` is false where
     /// there is no GL context (tests): the overlays and input still work.
     pub fn show(&mut self, ui: &mut egui::Ui, ed: &mut Editor, gpu: bool) {
         let (rect, resp) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
         let size = DVec2::new(rect.width().max(1.0) as f64, rect.height().max(1.0) as f64);
         self.size_px = size;
+        self.rect = rect;
         let model_key = format!("{}:{}", ed.model, ed.project.source.sha256);
         if self.framed.as_deref() != Some(model_key.as_str()) {
             self.camera.up = if ed.model.to_ascii_lowercase().ends_with(".obj")
