@@ -5,7 +5,8 @@
 //! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it), `wait`
 //! (until no job runs), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
 //! the recovery prompt), `dump:NAME` (leaf parts to NAME.json), `touch:NAME` (an empty
-//! file), `hold` (stay open), `quit`.
+//! file), `hold` (stay open), `quit`. With `SCREWSPLIT_TRACE_FRAMES` set, the editor prints
+//! every frame's UI time and frame interval to stderr (how the responsiveness was measured).
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU8, Ordering};
