@@ -695,9 +695,8 @@ impl Editor {
         if cut.params == params {
             return;
         }
-        if let Err(why) = preview {
-            // Leave the cut as it is until the section is valid again.
-            let _ = why;
+        // Leave the cut as it is until the section is valid again.
+        if preview.is_err() {
             return;
         }
         self.submit(Work::Apply(Command::EditCut { id, params }, None), wake);
@@ -870,6 +869,16 @@ impl Editor {
     }
 }
 
+/// The model argument a session was opened on: its file, or `@demo`.
+fn model_arg(s: &Session) -> String {
+    s.project()
+        .source
+        .path
+        .as_ref()
+        .map(|x| x.display().to_string())
+        .unwrap_or_else(|| open::DEMO_ARG.into())
+}
+
 fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, String>) {
     let r: anyhow::Result<Outcome> = (|| match work {
         Work::Apply(cmd, key) => {
@@ -896,13 +905,7 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
         }
         Work::OpenProject(p) => {
             s = open::open_project_file(&p)?;
-            let model = s
-                .project()
-                .source
-                .path
-                .as_ref()
-                .map(|x| x.display().to_string())
-                .unwrap_or_else(|| open::DEMO_ARG.into());
+            let model = model_arg(&s);
             Ok(Outcome::Opened {
                 project_file: Some(p),
                 model: Some(model),
@@ -911,13 +914,7 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
         }
         Work::Restore(project) => {
             s = open::open_project(project, Path::new("."))?;
-            let model = s
-                .project()
-                .source
-                .path
-                .as_ref()
-                .map(|x| x.display().to_string())
-                .unwrap_or_else(|| open::DEMO_ARG.into());
+            let model = model_arg(&s);
             Ok(Outcome::Opened {
                 project_file: None,
                 model: Some(model),

@@ -371,22 +371,29 @@ impl Viewport {
         if let Some(e) = &ed.edit {
             let s = e.params.section;
             let f = PlaneFrame::new(s.center_mm, s.normal);
-            let ring: Vec<Pos2> = (0..64)
-                .filter_map(|k| {
-                    let a = k as f64 / 64.0 * std::f64::consts::TAU;
-                    proj(to_world(
-                        s.center_mm + (f.u * a.cos() + f.v * a.sin()) * s.radius_mm,
-                    ))
-                })
-                .collect();
+            // A circle in the section plane on screen; empty if any point is behind the eye.
+            let circle = |c: DVec3, r: f64, n: usize| -> Vec<Pos2> {
+                let pts: Vec<Pos2> = (0..n)
+                    .filter_map(|k| {
+                        let a = k as f64 / n as f64 * std::f64::consts::TAU;
+                        proj(to_world(c + (f.u * a.cos() + f.v * a.sin()) * r))
+                    })
+                    .collect();
+                if pts.len() == n {
+                    pts
+                } else {
+                    Vec::new()
+                }
+            };
+            let ring = circle(s.center_mm, s.radius_mm, 64);
             let disc_col = if e.preview.is_ok() {
                 Color32::from_rgba_unmultiplied(90, 200, 255, 40)
             } else {
                 Color32::from_rgba_unmultiplied(255, 90, 90, 40)
             };
-            if ring.len() == 64 {
+            if !ring.is_empty() {
                 painter.add(Shape::convex_polygon(
-                    ring.clone(),
+                    ring,
                     disc_col,
                     Stroke::new(1.5, disc_col.to_opaque()),
                 ));
@@ -405,17 +412,10 @@ impl Viewport {
                             painter.add(Shape::closed_line(pts, st));
                         }
                     }
-                    let circle: Vec<Pos2> = (0..48)
-                        .filter_map(|k| {
-                            let a = k as f64 / 48.0 * std::f64::consts::TAU;
-                            proj(to_world(
-                                pv.center_mm + (f.u * a.cos() + f.v * a.sin()) * pv.radius_mm,
-                            ))
-                        })
-                        .collect();
-                    if circle.len() == 48 {
+                    let r_circle = circle(pv.center_mm, pv.radius_mm, 48);
+                    if !r_circle.is_empty() {
                         painter.add(Shape::closed_line(
-                            circle,
+                            r_circle,
                             Stroke::new(1.5, Color32::from_rgb(255, 140, 40)),
                         ));
                     }
