@@ -342,6 +342,8 @@ fn cut(
         let params = CutParams {
             section: *section,
             center_method: center,
+            voxel_resolution: None,
+            collision: Default::default(),
             method: SegmentationMethod::Exact,
             connector: spec,
         };

@@ -84,6 +84,8 @@ fn stages(c: &mut Criterion) {
         let params = CutParams {
             section,
             center_method: Default::default(),
+            voxel_resolution: None,
+            collision: Default::default(),
             method: Default::default(),
             connector: Default::default(),
         };

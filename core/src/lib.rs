@@ -12,6 +12,7 @@
 
 pub mod boolean;
 pub mod center;
+pub mod collision;
 pub mod connector;
 pub mod contour;
 pub mod cut;
@@ -20,9 +21,11 @@ pub mod error;
 pub mod export;
 pub mod geom;
 pub mod mesh;
+pub mod paper;
 pub mod pipeline;
 pub mod place;
 pub mod progress;
+pub mod sdf;
 pub mod thread;
 pub mod tolerance;
 

@@ -8,11 +8,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::boolean::BooleanEngine;
 use crate::center::{self, CenterMethod, PolygonWithHoles};
+use crate::collision::{self, CollisionMethod, CollisionReport};
 use crate::connector::{self, ConnectorReport, ConnectorSolids, ConnectorSpec};
 use crate::contour::{self, Section};
 use crate::cut;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::paper::{self, PaperReport};
 use crate::progress::Progress;
 use crate::tolerance::Tolerances;
 
@@ -23,7 +25,7 @@ pub enum SegmentationMethod {
     /// Our exact topological cut (the default).
     #[default]
     Exact,
-    /// The paper's voxel bounding volume + Booleans. Reserved: not built yet.
+    /// The paper's voxel bounding volume V and M1 = M ∩ V, M2 = M − V (`crate::paper`).
     Paper,
 }
 
@@ -41,6 +43,28 @@ pub struct CutParams {
     /// The connector.
     #[serde(default)]
     pub connector: ConnectorSpec,
+    /// Voxels along the longest side for the paper's method (`None`: the default,
+    /// [`crate::paper::DEFAULT_RESOLUTION`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub voxel_resolution: Option<usize>,
+    /// The screwing collision check run after the cut.
+    #[serde(default)]
+    pub collision: CollisionMethod,
+}
+
+impl CutParams {
+    /// A cut at `section` with every other setting at its default (inscribed centre,
+    /// exact method, the default connector, the revolve collision check).
+    pub fn new(section: Section) -> CutParams {
+        CutParams {
+            section,
+            center_method: CenterMethod::default(),
+            method: SegmentationMethod::default(),
+            connector: ConnectorSpec::default(),
+            voxel_resolution: None,
+            collision: CollisionMethod::default(),
+        }
+    }
 }
 
 /// Milliseconds per stage.
@@ -50,8 +74,11 @@ pub struct StageTimings {
     pub contour: f64,
     /// Both centres (K3M and inscribed).
     pub center: f64,
-    /// Split, caps and flood.
+    /// Split, caps and flood (exact), or field, flood, V and both Booleans (paper).
     pub segmentation: f64,
+    /// The screwing collision check.
+    #[serde(default)]
+    pub collision: f64,
     /// Thread sizing, wall check and the two Booleans.
     pub connector: f64,
     /// All of it.
@@ -83,6 +110,15 @@ pub struct CutInfo {
     pub volume_split_mm3: [f64; 2],
     /// The connector made.
     pub connector: ConnectorReport,
+    /// Which method split the mesh.
+    #[serde(default)]
+    pub method: SegmentationMethod,
+    /// The paper method's report (voxels, flood, merges), when it ran.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper: Option<PaperReport>,
+    /// The screwing collision check, unless it was off.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub collision: Option<CollisionReport>,
     /// Stage timings (not part of any exported file).
     pub timings_ms: StageTimings,
 }
@@ -100,6 +136,11 @@ pub struct CutOutput {
     pub split: [Mesh; 2],
     /// The connector's solids in world coordinates.
     pub solids: ConnectorSolids,
+    /// The paper's bounding volume V, when that method ran.
+    pub bounding_volume: Option<Mesh>,
+    /// The collision check's swept volume S and collision region I (for display), when
+    /// it ran and made them.
+    pub collision_meshes: Option<collision::CollisionMeshes>,
     /// The report.
     pub info: CutInfo,
 }
@@ -138,11 +179,6 @@ pub fn run_cut_with(
     progress: &Progress,
 ) -> Result<CutOutput> {
     progress.check()?;
-    if params.method == SegmentationMethod::Paper {
-        return Err(Error::Section(
-            "the paper's voxel/Boolean segmentation is not built yet; use the exact method".into(),
-        ));
-    }
     let t_all = Instant::now();
     let mut timings = StageTimings::default();
     let t = Instant::now();
@@ -172,7 +208,45 @@ pub fn run_cut_with(
     progress.check()?;
 
     let t = Instant::now();
-    let pieces = cut::exact_cut(mesh, &contour, region)?;
+    let (pieces, paper_out) = match params.method {
+        SegmentationMethod::Exact => (cut::exact_cut(mesh, &contour, region)?, None),
+        SegmentationMethod::Paper => {
+            let sdf = crate::sdf::SignedDistance::new(mesh);
+            let p = paper::segment(
+                mesh,
+                &sdf,
+                &contour,
+                region,
+                origin,
+                params.voxel_resolution.unwrap_or(paper::DEFAULT_RESOLUTION),
+                engine,
+                progress,
+            )?;
+            let poly = region_polygon(&contour, region);
+            let area: f64 = poly
+                .rings
+                .iter()
+                .enumerate()
+                .map(|(i, r)| {
+                    let a = crate::geom::signed_area(r).abs();
+                    if i == 0 {
+                        a
+                    } else {
+                        -a
+                    }
+                })
+                .sum();
+            let outer = &contour.loops[contour.regions[region].outer];
+            let pieces = cut::CutPieces {
+                m1: p.m1,
+                m2: p.m2,
+                cap_triangles: p.report.cap_triangles,
+                cap_area_mm2: area,
+                face_probe_mm: outer.points.first().copied().unwrap_or(origin),
+            };
+            (pieces, Some((p.report, p.v)))
+        }
+    };
     timings.segmentation = ms(t);
     let v_all = mesh.signed_volume();
     let v1 = pieces.m1.signed_volume();
@@ -194,7 +268,9 @@ pub fn run_cut_with(
                 "exact cut produced an open part: {rep:?}"
             );
         }
-        debug_assert!(((v1 + v2) - v_all).abs() <= 1e-9 * v_all.abs().max(1.0));
+        if params.method == SegmentationMethod::Exact {
+            debug_assert!(((v1 + v2) - v_all).abs() <= 1e-9 * v_all.abs().max(1.0));
+        }
     }
 
     progress.advance(1);
@@ -210,14 +286,36 @@ pub fn run_cut_with(
         engine,
     )?;
     timings.connector = ms(t);
+    let t = Instant::now();
+    let coll = match params.collision {
+        CollisionMethod::Off => None,
+        m => Some(collision::check(
+            &pieces.m1,
+            &pieces.m2,
+            &collision::Motion::of(&conn.report, section.normal),
+            m,
+            engine,
+        )?),
+    };
+    timings.collision = ms(t);
     progress.advance(1);
     timings.total = ms(t_all);
+    let (paper_report, v_mesh) = match paper_out {
+        Some((r, v)) => (Some(r), Some(v)),
+        None => (None, None),
+    };
+    let (coll_report, coll_meshes) = match coll {
+        Some(c) => (Some(c.report), c.meshes),
+        None => (None, None),
+    };
     Ok(CutOutput {
         m1: conn.m1,
         m2: conn.m2,
         stud: conn.stud,
         split: [pieces.m1, pieces.m2],
         solids: conn.solids,
+        bounding_volume: v_mesh,
+        collision_meshes: coll_meshes,
         info: CutInfo {
             center_mm: origin,
             normal: section.normal,
@@ -230,6 +328,9 @@ pub fn run_cut_with(
             face_probe_mm: pieces.face_probe_mm,
             volume_split_mm3: [v1, v2],
             connector: conn.report,
+            method: params.method,
+            paper: paper_report,
+            collision: coll_report,
             timings_ms: timings,
         },
     })

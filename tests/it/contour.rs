@@ -88,6 +88,8 @@ fn sections_that_miss_or_graze_are_refused_in_words() {
     let p = CutParams {
         section: Section::new(DVec3::new(50.0, 50.0, 100.0), DVec3::Z, 5.0).unwrap(),
         center_method: Default::default(),
+        voxel_resolution: None,
+        collision: Default::default(),
         method: Default::default(),
         connector: Default::default(),
     };

@@ -69,6 +69,8 @@ fn params(m: &Mesh, kind: ConnectorKind) -> CutParams {
     CutParams {
         section: find_limb_section(m),
         center_method: Default::default(),
+        voxel_resolution: None,
+        collision: Default::default(),
         method: Default::default(),
         connector: ConnectorSpec {
             kind,

@@ -16,6 +16,8 @@ fn params(s: (DVec3, DVec3), r: f64) -> CutParams {
     CutParams {
         section: Section::new(s.0, s.1, r).unwrap(),
         center_method: Default::default(),
+        voxel_resolution: None,
+        collision: Default::default(),
         method: Default::default(),
         connector: Default::default(),
     }

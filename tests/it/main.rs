@@ -8,6 +8,7 @@ mod document;
 mod editor;
 mod gui;
 mod io;
+mod paper;
 mod props;
 mod slicer;
 mod support;

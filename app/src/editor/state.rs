@@ -553,6 +553,8 @@ impl Editor {
         let params = CutParams {
             section,
             center_method: Default::default(),
+            voxel_resolution: None,
+            collision: Default::default(),
             method: Default::default(),
             connector: self.new_connector,
         };

@@ -39,6 +39,92 @@ pub struct Bvh {
 
 const LEAF: usize = 4;
 
+/// Where on a triangle its closest point lies: the face, an edge, or a corner. Edge `i`
+/// joins corners `i` and `(i + 1) % 3`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Feature {
+    /// Inside the face.
+    Face,
+    /// On edge `i` (corners `i`, `i + 1`).
+    Edge(u8),
+    /// At corner `i`.
+    Vertex(u8),
+}
+
+/// A closest-point answer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Closest {
+    /// Distance from the query point, mm.
+    pub distance_mm: f64,
+    /// The triangle.
+    pub triangle: usize,
+    /// The closest point, mm.
+    pub point: DVec3,
+    /// Which feature of the triangle holds it.
+    pub feature: Feature,
+}
+
+fn box_distance2(b: &Aabb, p: DVec3) -> f64 {
+    let d = (b.min - p).max(p - b.max).max(DVec3::ZERO);
+    d.length_squared()
+}
+
+/// Closest point of triangle `abc` to `p` and its feature (Ericson, *Real-Time Collision
+/// Detection*, §5.1.5).
+pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, Feature) {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(ap);
+    let d2 = ac.dot(ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (a, Feature::Vertex(0));
+    }
+    let bp = p - b;
+    let d3 = ab.dot(bp);
+    let d4 = ac.dot(bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return (b, Feature::Vertex(1));
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (a + ab * v, Feature::Edge(0));
+    }
+    let cp = p - c;
+    let d5 = ab.dot(cp);
+    let d6 = ac.dot(cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return (c, Feature::Vertex(2));
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (a + ac * w, Feature::Edge(2));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (b + (c - b) * w, Feature::Edge(1));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < 1e-300 {
+        // Degenerate triangle: fall back to its nearest corner.
+        let (q, i) = [(a, 0u8), (b, 1), (c, 2)]
+            .into_iter()
+            .min_by(|x, y| {
+                (x.0 - p)
+                    .length_squared()
+                    .total_cmp(&(y.0 - p).length_squared())
+            })
+            .unwrap_or((a, 0));
+        return (q, Feature::Vertex(i));
+    }
+    let v = vb / denom;
+    let w = vc / denom;
+    (a + ab * v + ac * w, Feature::Face)
+}
+
 impl Bvh {
     /// Builds the hierarchy (median split on the longest axis; deterministic).
     pub fn build(mesh: &Mesh) -> Bvh {
@@ -95,6 +181,57 @@ impl Bvh {
             } else {
                 stack.push(n.left as usize);
                 stack.push(n.right as usize);
+            }
+        }
+        best
+    }
+
+    /// The point of the surface nearest to `p` within `max_dist_mm` (pass `f64::INFINITY`
+    /// for no bound), or `None` when no triangle is that close (or the mesh is empty).
+    pub fn closest_point(&self, mesh: &Mesh, p: DVec3, max_dist_mm: f64) -> Option<Closest> {
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let mut best: Option<Closest> = None;
+        let mut best_d2 = max_dist_mm * max_dist_mm;
+        let mut stack: Vec<(usize, f64)> = Vec::with_capacity(64);
+        stack.push((0, box_distance2(&self.nodes[0].bbox, p)));
+        while let Some((ni, d2)) = stack.pop() {
+            if d2 > best_d2 {
+                continue;
+            }
+            let n = &self.nodes[ni];
+            if n.count > 0 {
+                for &t in &self.order[n.start as usize..(n.start + n.count) as usize] {
+                    if box_distance2(&self.tri_boxes[t as usize], p) > best_d2 {
+                        continue;
+                    }
+                    let [a, b, c] = mesh.corners(t as usize);
+                    let (q, feature) = closest_on_triangle(p, a, b, c);
+                    let dq = (q - p).length_squared();
+                    if dq <= best_d2 {
+                        best_d2 = dq;
+                        best = Some(Closest {
+                            distance_mm: dq.sqrt(),
+                            triangle: t as usize,
+                            point: q,
+                            feature,
+                        });
+                    }
+                }
+            } else {
+                let l = n.left as usize;
+                let r = n.right as usize;
+                let dl = box_distance2(&self.nodes[l].bbox, p);
+                let dr = box_distance2(&self.nodes[r].bbox, p);
+                // Nearer child last, so it is popped first.
+                if dl < dr {
+                    stack.push((r, dr));
+                    stack.push((l, dl));
+                } else {
+                    stack.push((l, dl));
+                    stack.push((r, dr));
+                }
             }
         }
         best

@@ -1,0 +1,808 @@
+//! Screwing collision (SPEC §2.8, paper §6.1): does the cut-off piece M1 hit the rest M2
+//! while it is screwed out?
+//!
+//! The motion f(θ) turns M1 about the bolt axis by θ and slides it θ·P/2π along the
+//! section normal n (toward M1, away from M2), for as many turns as the thread engages; a
+//! dowel is pulled straight out. Two checks:
+//! - [`CollisionMethod::Revolve`] (ours, the default): after one turn the swept set is a
+//!   solid of revolution, so M1 and M2 are sampled by lines parallel to the axis, at
+//!   radii r and angles φ. The axial intervals of M1 at radius r, united over all φ and
+//!   stretched by the travel, are the swept set S at r; the part of each M2 line inside
+//!   them is the collision region I. The volume of I sums line length × r·Δr·Δφ. Each
+//!   triangle is tested only on the lines its (r, φ) range covers, so the cost is linear
+//!   in the triangles (milliseconds at 100k).
+//! - [`CollisionMethod::Swept`] (the paper's): the signed distance of M1 sampled over the
+//!   motion, S its zero iso-surface (marching tetrahedra), and I = S ∩ M2 by a Boolean.
+//!
+//! Both use the split pieces before the connector, which is how "the bolt inside its
+//! hole" is left out: the bolt leaves its hole along the same screw motion, so it never
+//! collides. The contact across the cut face has no volume and is left out too: the
+//! revolve check keeps only positive-length overlaps, and the swept check removes I's
+//! part within two voxels of the face.
+
+use std::f64::consts::TAU;
+
+use glam::{DMat3, DQuat, DVec2, DVec3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::boolean::{BoolOp, BooleanEngine};
+use crate::connector::{ConnectorKind, ConnectorReport};
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::paper::section_axes;
+use crate::sdf::{sample_grid, GridFrame, SignedDistance};
+use crate::thread::Handedness;
+
+/// Which collision check runs after a cut.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CollisionMethod {
+    /// The fast check in the (axial, radial) half-plane (the default).
+    #[default]
+    Revolve,
+    /// The paper's swept volume and Boolean.
+    Swept,
+    /// No check.
+    Off,
+}
+
+/// The unscrewing motion of M1.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Motion {
+    /// A point of the bolt axis (O, on the section plane), mm.
+    pub origin_mm: DVec3,
+    /// Unit axis, the section normal: M1 moves this way when unscrewed.
+    pub axis: DVec3,
+    /// Thread pitch, mm (0 for a dowel).
+    pub pitch_mm: f64,
+    /// How far M1 travels before it is free, mm (the engagement length).
+    pub travel_mm: f64,
+    /// False for a dowel (pulled straight out).
+    pub rotates: bool,
+    /// Thread hand: a right-hand thread unscrews turning positively about `axis`.
+    pub handedness: Handedness,
+}
+
+impl Motion {
+    /// The motion of a built connector at a section with unit normal `normal` (toward
+    /// M1).
+    pub fn of(report: &ConnectorReport, normal: DVec3) -> Motion {
+        let rotates = report.kind != ConnectorKind::Dowel && report.pitch_mm > 0.0;
+        Motion {
+            origin_mm: report.origin_mm,
+            axis: normal.normalize(),
+            pitch_mm: if rotates { report.pitch_mm } else { 0.0 },
+            travel_mm: report.length_mm.max(0.0),
+            rotates,
+            handedness: report.handedness,
+        }
+    }
+    /// Turns until M1 is free.
+    pub fn turns(&self) -> f64 {
+        if self.rotates && self.pitch_mm > 0.0 {
+            self.travel_mm / self.pitch_mm
+        } else {
+            0.0
+        }
+    }
+    /// The rigid motion at travel `s_mm` ∈ [0, travel]: rotation and translation, as
+    /// `x ↦ R·(x − o) + o + s·axis`.
+    pub fn at(&self, s_mm: f64) -> (DMat3, DVec3) {
+        let angle = if self.rotates && self.pitch_mm > 0.0 {
+            let a = TAU * s_mm / self.pitch_mm;
+            match self.handedness {
+                Handedness::Right => a,
+                Handedness::Left => -a,
+            }
+        } else {
+            0.0
+        };
+        let r = DMat3::from_quat(DQuat::from_axis_angle(self.axis, angle));
+        (r, self.origin_mm - r * self.origin_mm + self.axis * s_mm)
+    }
+}
+
+/// The verdict of a collision check.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CollisionReport {
+    /// True when M1 hits M2 while it is screwed out.
+    pub collides: bool,
+    /// Volume of the collision region I, mm³.
+    pub volume_mm3: f64,
+    /// Which check ran.
+    pub method: CollisionMethod,
+    /// Points of I (at most [`MAX_POINTS`]), mm, for highlighting.
+    pub points_mm: Vec<DVec3>,
+    /// Travel (mm along the axis) at which M1 first touches M2, when it collides
+    /// (revolve check; the swept check does not time the contact).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_contact_mm: Option<f64>,
+    /// Turns the motion takes in all.
+    pub turns: f64,
+    /// Milliseconds the check took.
+    pub ms: f64,
+}
+
+/// The swept volume and collision region as meshes, for display.
+#[derive(Clone, Debug)]
+pub struct CollisionMeshes {
+    /// S: the swept volume (revolve: the outer envelope of revolution).
+    pub swept: Mesh,
+    /// I, when the check builds it as a mesh (swept check).
+    pub region: Option<Mesh>,
+}
+
+/// A check's result.
+#[derive(Clone, Debug)]
+pub struct Collision {
+    /// The verdict.
+    pub report: CollisionReport,
+    /// S and I for display.
+    pub meshes: Option<CollisionMeshes>,
+}
+
+/// Most points of I a report carries.
+pub const MAX_POINTS: usize = 256;
+
+/// Settings of the checks.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CollisionSettings {
+    /// Revolve: sample radii across M1's reach.
+    pub radii: usize,
+    /// Revolve: sample angles per turn.
+    pub angles: usize,
+    /// Swept: voxels along the longest side of S's box.
+    pub swept_resolution: usize,
+}
+
+impl Default for CollisionSettings {
+    fn default() -> Self {
+        CollisionSettings {
+            radii: 256,
+            angles: 180,
+            swept_resolution: 64,
+        }
+    }
+}
+
+/// Checks screwing `m1` out of `m2` (the split pieces, closed) along `motion` with
+/// `method` (not `Off`) and default settings.
+pub fn check(
+    m1: &Mesh,
+    m2: &Mesh,
+    motion: &Motion,
+    method: CollisionMethod,
+    engine: &dyn BooleanEngine,
+) -> Result<Collision> {
+    check_with(
+        m1,
+        m2,
+        motion,
+        method,
+        &CollisionSettings::default(),
+        engine,
+    )
+}
+
+/// [`check`] with explicit settings.
+pub fn check_with(
+    m1: &Mesh,
+    m2: &Mesh,
+    motion: &Motion,
+    method: CollisionMethod,
+    settings: &CollisionSettings,
+    engine: &dyn BooleanEngine,
+) -> Result<Collision> {
+    let t = std::time::Instant::now();
+    let mut c = match method {
+        CollisionMethod::Revolve => revolve(m1, m2, motion, settings),
+        CollisionMethod::Swept => swept(m1, m2, motion, settings, engine)?,
+        CollisionMethod::Off => {
+            return Err(Error::Section(
+                "no collision method chosen; pick revolve or swept".into(),
+            ))
+        }
+    };
+    c.report.ms = t.elapsed().as_secs_f64() * 1e3;
+    Ok(c)
+}
+
+/// A mesh seen in the axis frame: per triangle, its corners' (x, z) in the plane ⟂ axis
+/// and their axial heights.
+struct AxialTriangles {
+    xz: Vec<[DVec2; 3]>,
+    h: Vec<[f64; 3]>,
+}
+
+fn axial(
+    mesh: &Mesh,
+    frame: &DMat3,
+    origin: DVec3,
+    h_range: Option<(f64, f64)>,
+    r_max: f64,
+) -> AxialTriangles {
+    let inv = frame.transpose();
+    let mut xz = Vec::new();
+    let mut hs = Vec::new();
+    for t in 0..mesh.triangle_count() {
+        let c = mesh.corners(t).map(|p| inv * (p - origin));
+        let h = [c[0].y, c[1].y, c[2].y];
+        if let Some((lo, hi)) = h_range {
+            let (a, b) = (h[0].min(h[1]).min(h[2]), h[0].max(h[1]).max(h[2]));
+            if b < lo || a > hi {
+                continue;
+            }
+        }
+        let q = c.map(|p| DVec2::new(p.x, p.z));
+        if tri_min_radius(&q) > r_max {
+            continue;
+        }
+        xz.push(q);
+        hs.push(h);
+    }
+    AxialTriangles { xz, h: hs }
+}
+
+fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
+    let o = DVec2::ZERO;
+    let s = |a: DVec2, b: DVec2| (b - a).perp_dot(o - a);
+    let (s0, s1, s2) = (s(q[0], q[1]), s(q[1], q[2]), s(q[2], q[0]));
+    if (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0) {
+        return 0.0;
+    }
+    (0..3)
+        .map(|i| crate::geom::point_segment_distance(o, q[i], q[(i + 1) % 3]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Sample lines: radius index j, angle index k.
+struct Lines {
+    dr: f64,
+    dphi: f64,
+    nr: usize,
+    nphi: usize,
+}
+
+impl Lines {
+    // A tiny irrational offset keeps the lines off the exact angles and radii of
+    // axis-aligned test geometry.
+    fn r(&self, j: usize) -> f64 {
+        (j as f64 + 0.5 + 1.234_567e-6) * self.dr
+    }
+    fn phi(&self, k: usize) -> f64 {
+        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi
+    }
+    fn point(&self, j: usize, k: usize) -> DVec2 {
+        let (s, c) = self.phi(k).sin_cos();
+        DVec2::new(c, s) * self.r(j)
+    }
+}
+
+/// For every line (j, k), the triangles whose (r, φ) range covers it.
+fn bucket(tris: &AxialTriangles, lines: &Lines) -> Vec<Vec<u32>> {
+    let mut buckets = vec![Vec::new(); lines.nr * lines.nphi];
+    for (t, q) in tris.xz.iter().enumerate() {
+        let rmin = tri_min_radius(q);
+        let rmax = q.iter().map(|p| p.length()).fold(0.0, f64::max);
+        let j0 = ((rmin / lines.dr) - 0.5).floor().max(0.0) as usize;
+        let j1 = (((rmax / lines.dr) - 0.5).ceil().max(0.0) as usize).min(lines.nr - 1);
+        if j0 > j1 || j0 >= lines.nr {
+            continue;
+        }
+        let (k0, k1) = if rmin == 0.0 {
+            (0i64, lines.nphi as i64 - 1)
+        } else {
+            let a0 = q[0].y.atan2(q[0].x);
+            let mut lo: f64 = 0.0;
+            let mut hi: f64 = 0.0;
+            for p in &q[1..] {
+                let mut d = p.y.atan2(p.x) - a0;
+                while d > std::f64::consts::PI {
+                    d -= TAU;
+                }
+                while d <= -std::f64::consts::PI {
+                    d += TAU;
+                }
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            let k0 = ((a0 + lo) / lines.dphi - 0.5).floor() as i64;
+            let k1 = ((a0 + hi) / lines.dphi - 0.5).ceil() as i64;
+            (k0, k1.min(k0 + lines.nphi as i64 - 1))
+        };
+        for j in j0..=j1 {
+            for k in k0..=k1 {
+                let k = k.rem_euclid(lines.nphi as i64) as usize;
+                buckets[j * lines.nphi + k].push(t as u32);
+            }
+        }
+    }
+    buckets
+}
+
+/// The solid's intervals along line (j, k): sorted, disjoint `[a, b]` in axial height.
+fn line_intervals(tris: &AxialTriangles, ids: &[u32], p: DVec2) -> Vec<(f64, f64)> {
+    let mut hits: Vec<(f64, i32)> = Vec::new();
+    for &t in ids {
+        let q = &tris.xz[t as usize];
+        let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
+        if area == 0.0 {
+            continue;
+        }
+        let w0 = (q[1] - p).perp_dot(q[2] - p) / area;
+        let w1 = (q[2] - p).perp_dot(q[0] - p) / area;
+        let w2 = 1.0 - w0 - w1;
+        if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
+            continue;
+        }
+        let h = &tris.h[t as usize];
+        let y = w0 * h[0] + w1 * h[1] + w2 * h[2];
+        // Normal·axis > 0 ⇔ the projected (x, z) triangle is clockwise: the line leaves
+        // the solid there going up.
+        hits.push((y, if area < 0.0 { -1 } else { 1 }));
+    }
+    hits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out = Vec::new();
+    let mut wind = 0;
+    let mut start = 0.0;
+    for (y, s) in hits {
+        let before = wind;
+        wind += s;
+        if before <= 0 && wind > 0 {
+            start = y;
+        } else if before > 0 && wind <= 0 && y > start {
+            out.push((start, y));
+        }
+    }
+    out
+}
+
+fn union_intervals(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for (a, b) in v {
+        match out.last_mut() {
+            Some(l) if a <= l.1 => l.1 = l.1.max(b),
+            _ => out.push((a, b)),
+        }
+    }
+    out
+}
+
+fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Collision {
+    let axes = section_axes(motion.axis);
+    let o = motion.origin_mm;
+    let t1 = axial(m1, &axes, o, None, f64::INFINITY);
+    let r_max = t1
+        .xz
+        .iter()
+        .flat_map(|q| q.iter().map(|p| p.length()))
+        .fold(0.0, f64::max);
+    let (h_lo, h_hi) =
+        t1.h.iter()
+            .flatten()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
+                (a.min(h), b.max(h))
+            });
+    let travel = motion.travel_mm;
+    let turns = motion.turns();
+    let lines = Lines {
+        dr: r_max.max(1e-9) / s.radii as f64,
+        dphi: TAU / s.angles as f64,
+        nr: s.radii,
+        nphi: s.angles,
+    };
+    let t2 = axial(m2, &axes, o, Some((h_lo, h_hi + travel)), r_max);
+    let b1 = bucket(&t1, &lines);
+    let b2 = bucket(&t2, &lines);
+    let eps = 1e-9 * (r_max + (h_hi - h_lo) + travel).max(1.0);
+    let rotates = motion.rotates;
+    // Per radius: swept intervals (rotating) and the collision segments of every line.
+    let per_radius: Vec<(Vec<(f64, f64)>, Vec<(usize, f64, f64, f64)>)> = (0..lines.nr)
+        .into_par_iter()
+        .map(|j| {
+            let m1_lines: Vec<Vec<(f64, f64)>> = (0..lines.nphi)
+                .map(|k| line_intervals(&t1, &b1[j * lines.nphi + k], lines.point(j, k)))
+                .collect();
+            let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
+                union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
+            };
+            let all = union_intervals(m1_lines.iter().flatten().copied().collect());
+            let swept_all = stretch(&all);
+            let mut hits = Vec::new();
+            for k in 0..lines.nphi {
+                let ids = &b2[j * lines.nphi + k];
+                if ids.is_empty() {
+                    continue;
+                }
+                let w = line_intervals(&t2, ids, lines.point(j, k));
+                let own;
+                let (base, swept) = if rotates {
+                    (&all, &swept_all)
+                } else {
+                    own = (m1_lines[k].clone(), stretch(&m1_lines[k]));
+                    (&own.0, &own.1)
+                };
+                for &(a, b) in &w {
+                    for &(c, d) in swept {
+                        let lo = a.max(c);
+                        let hi = b.min(d);
+                        if hi - lo > eps {
+                            // Travel at first contact: from the highest M1 point below.
+                            let below = base
+                                .iter()
+                                .filter(|iv| iv.0 <= lo + eps)
+                                .map(|iv| iv.1)
+                                .fold(f64::NEG_INFINITY, f64::max);
+                            let s_contact = (lo - below).max(0.0);
+                            hits.push((k, lo, hi, s_contact));
+                        }
+                    }
+                }
+            }
+            (swept_all, hits)
+        })
+        .collect();
+    let mut volume = 0.0;
+    let mut points = Vec::new();
+    let mut first: Option<f64> = None;
+    let mut all_hits = 0usize;
+    for (j, (_, hits)) in per_radius.iter().enumerate() {
+        let area = lines.r(j) * lines.dr * lines.dphi;
+        for &(k, lo, hi, sc) in hits {
+            volume += (hi - lo) * area;
+            all_hits += 1;
+            first = Some(first.map_or(sc, |f: f64| f.min(sc)));
+            let p2 = lines.point(j, k);
+            points.push(o + axes * DVec3::new(p2.x, 0.5 * (lo + hi), p2.y));
+        }
+    }
+    let points = thin(points, all_hits);
+    // S for display: the outer radius of the swept set per height, revolved.
+    let swept = envelope_mesh(
+        &per_radius.iter().map(|p| p.0.clone()).collect::<Vec<_>>(),
+        &lines,
+        &axes,
+        o,
+    );
+    Collision {
+        report: CollisionReport {
+            collides: volume > 0.0,
+            volume_mm3: volume,
+            method: CollisionMethod::Revolve,
+            points_mm: points,
+            first_contact_mm: first,
+            turns,
+            ms: 0.0,
+        },
+        meshes: swept.map(|swept| CollisionMeshes {
+            swept,
+            region: None,
+        }),
+    }
+}
+
+fn thin(points: Vec<DVec3>, n: usize) -> Vec<DVec3> {
+    if n <= MAX_POINTS {
+        return points;
+    }
+    let step = n.div_ceil(MAX_POINTS);
+    points.into_iter().step_by(step).collect()
+}
+
+/// A surface of revolution through the outermost swept radius at each sampled height.
+fn envelope_mesh(swept: &[Vec<(f64, f64)>], lines: &Lines, axes: &DMat3, o: DVec3) -> Option<Mesh> {
+    let (lo, hi) = swept
+        .iter()
+        .flatten()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), iv| {
+            (a.min(iv.0), b.max(iv.1))
+        });
+    if lo >= hi {
+        return None;
+    }
+    const ROWS: usize = 48;
+    const SEG: usize = 48;
+    let dh = (hi - lo) / ROWS as f64;
+    let radius_at = |h: f64| -> f64 {
+        (0..lines.nr)
+            .rev()
+            .find(|&j| swept[j].iter().any(|iv| iv.0 <= h && h <= iv.1))
+            .map_or(0.0, |j| lines.r(j) + 0.5 * lines.dr)
+    };
+    let mut positions = Vec::new();
+    let mut triangles = Vec::new();
+    for row in 0..=ROWS {
+        let h = lo + dh * row as f64;
+        let r = radius_at(h.clamp(lo + 1e-9, hi - 1e-9)).max(1e-3);
+        for s in 0..SEG {
+            let a = TAU * s as f64 / SEG as f64;
+            positions.push(o + *axes * DVec3::new(r * a.cos(), h, r * a.sin()));
+        }
+    }
+    let bottom = positions.len() as u32;
+    positions.push(o + *axes * DVec3::new(0.0, lo, 0.0));
+    let top = positions.len() as u32;
+    positions.push(o + *axes * DVec3::new(0.0, hi, 0.0));
+    let id = |row: usize, s: usize| (row * SEG + s % SEG) as u32;
+    for row in 0..ROWS {
+        for s in 0..SEG {
+            let (a, b, c, d) = (
+                id(row, s),
+                id(row, s + 1),
+                id(row + 1, s + 1),
+                id(row + 1, s),
+            );
+            triangles.push([a, c, b]);
+            triangles.push([a, d, c]);
+        }
+    }
+    for s in 0..SEG {
+        triangles.push([bottom, id(0, s), id(0, s + 1)]);
+        triangles.push([top, id(ROWS, s + 1), id(ROWS, s)]);
+    }
+    Some(Mesh::new(positions, triangles))
+}
+
+// ---------------------------------------------------------------------------------------
+// The paper's swept volume.
+
+fn swept(
+    m1: &Mesh,
+    m2: &Mesh,
+    motion: &Motion,
+    s: &CollisionSettings,
+    engine: &dyn BooleanEngine,
+) -> Result<Collision> {
+    let axes = section_axes(motion.axis);
+    let o = motion.origin_mm;
+    let inv = axes.transpose();
+    let local: Vec<DVec3> = m1.positions.iter().map(|p| inv * (*p - o)).collect();
+    let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+    for p in &local {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let r_max = local
+        .iter()
+        .map(|p| DVec2::new(p.x, p.z).length())
+        .fold(0.0, f64::max);
+    let travel = motion.travel_mm;
+    // S's box in the axis frame: the cylinder M1 sweeps.
+    let s_lo = DVec3::new(-r_max, lo.y, -r_max);
+    let s_hi = DVec3::new(r_max, hi.y + travel, r_max);
+    let h = (s_hi - s_lo).max_element() / s.swept_resolution.max(8) as f64;
+    let pad = 2.0 * h;
+    let band = 3.0 * h;
+    let sdf = SignedDistance::new(m1);
+    // M1's field, in the same frame, over M1's own box.
+    let g1 = grid_over(o, axes, lo - DVec3::splat(pad), hi + DVec3::splat(pad), h);
+    let v1 = sample_grid(&sdf, &g1, band);
+    let gs = grid_over(
+        o,
+        axes,
+        s_lo - DVec3::splat(pad),
+        s_hi + DVec3::splat(pad),
+        h,
+    );
+    let m1_box = (lo, hi);
+    let speed_at = |r: f64| (r * r + (motion.pitch_mm / TAU).powi(2)).sqrt().max(1e-9);
+    let rot_sign = match motion.handedness {
+        Handedness::Right => 1.0,
+        Handedness::Left => -1.0,
+    };
+    let eps = 0.5 * h;
+    let [nx, ny, _] = gs.corners;
+    let mut field = vec![band; gs.len()];
+    field.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+        let j = row % ny;
+        let k = row / ny;
+        for (i, v) in out.iter_mut().enumerate() {
+            let x = gs.local(i, j, k);
+            let r = DVec2::new(x.x, x.z).length();
+            // d as a function of travel s is Lipschitz: a point at radius r moves
+            // sqrt(r² + (P/2π)²) per radian, i.e. that over P/2π per mm of travel.
+            let per_mm = if motion.rotates {
+                speed_at(r) / (motion.pitch_mm / TAU)
+            } else {
+                1.0
+            };
+            let mut best = f64::INFINITY;
+            let mut t = 0.0;
+            loop {
+                // Pre-image of x at travel t: undo the slide, then the turn.
+                let y = x - DVec3::Y * t;
+                let a = if motion.rotates {
+                    -rot_sign * TAU * t / motion.pitch_mm
+                } else {
+                    0.0
+                };
+                let (sa, ca) = a.sin_cos();
+                // Rotation about the local y axis (the motion axis).
+                let p = DVec3::new(ca * y.x + sa * y.z, y.y, -sa * y.x + ca * y.z);
+                let d = lower_bound(&g1, &v1, band, m1_box, p);
+                best = best.min(d);
+                if best <= -band || t >= travel {
+                    break;
+                }
+                let target = best.min(band) - eps;
+                let step = ((d - target) / per_mm).max(eps / per_mm);
+                t = (t + step).min(travel);
+            }
+            *v = best.clamp(-band, band);
+        }
+    });
+    let s_mesh = marching_tetrahedra(&gs, &field, 0.0);
+    if s_mesh.is_empty() {
+        return Err(Error::Section(
+            "the swept volume came out empty; the cut-off piece is smaller than a voxel".into(),
+        ));
+    }
+    let i_raw = engine.apply(&s_mesh, m2, BoolOp::Intersection)?;
+    // Leave out the contact across the cut face: I within two voxels of the plane, inside
+    // the piece's reach.
+    let slab_r = r_max + pad;
+    let slab = crate::thread::cylinder(slab_r, -2.0 * h, 2.0 * h, 0.0, 96);
+    let mut slab_w = slab;
+    slab_w.transform(axes * DMat3::from_cols(DVec3::X, -DVec3::Z, DVec3::Y), o);
+    let region = if i_raw.is_empty() {
+        i_raw
+    } else {
+        engine.apply(&i_raw, &slab_w, BoolOp::Difference)?
+    };
+    let volume = region.signed_volume().max(0.0);
+    let collides = volume > 1e-3 * h * h * h;
+    let points = if collides {
+        thin(region.positions.clone(), region.positions.len())
+    } else {
+        Vec::new()
+    };
+    Ok(Collision {
+        report: CollisionReport {
+            collides,
+            volume_mm3: if collides { volume } else { 0.0 },
+            method: CollisionMethod::Swept,
+            points_mm: points,
+            first_contact_mm: None,
+            turns: motion.turns(),
+            ms: 0.0,
+        },
+        meshes: Some(CollisionMeshes {
+            swept: s_mesh,
+            region: collides.then_some(region),
+        }),
+    })
+}
+
+fn grid_over(o: DVec3, axes: DMat3, lo: DVec3, hi: DVec3, h: f64) -> GridFrame {
+    let n = ((hi - lo) / h).ceil();
+    GridFrame {
+        origin_mm: o,
+        axes,
+        min_local_mm: lo,
+        h_mm: h,
+        corners: [n.x as usize + 1, n.y as usize + 1, n.z as usize + 1],
+    }
+}
+
+/// A lower bound of M1's signed distance at local point `p`: trilinear in the sampled
+/// band, and the distance to M1's box outside the grid.
+fn lower_bound(g: &GridFrame, v: &[f64], band: f64, (lo, hi): (DVec3, DVec3), p: DVec3) -> f64 {
+    let outside = (lo - p).max(p - hi).max(DVec3::ZERO).length();
+    let q = (p - g.min_local_mm) / g.h_mm;
+    let [nx, ny, nz] = g.corners;
+    if q.x < 0.0
+        || q.y < 0.0
+        || q.z < 0.0
+        || q.x >= (nx - 1) as f64
+        || q.y >= (ny - 1) as f64
+        || q.z >= (nz - 1) as f64
+    {
+        return outside.max(band);
+    }
+    let (i, j, k) = (q.x as usize, q.y as usize, q.z as usize);
+    let f = q - DVec3::new(i as f64, j as f64, k as f64);
+    let at = |a: usize, b: usize, c: usize| v[g.index(i + a, j + b, k + c)];
+    let lerp = |a: f64, b: f64, t: f64| a + (b - a) * t;
+    let x00 = lerp(at(0, 0, 0), at(1, 0, 0), f.x);
+    let x10 = lerp(at(0, 1, 0), at(1, 1, 0), f.x);
+    let x01 = lerp(at(0, 0, 1), at(1, 0, 1), f.x);
+    let x11 = lerp(at(0, 1, 1), at(1, 1, 1), f.x);
+    let d = lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z);
+    if d >= band - 1e-12 {
+        d.max(outside)
+    } else {
+        d
+    }
+}
+
+/// The `iso` level set of `values` on `grid` as a closed, oriented triangle mesh
+/// (outward = toward larger values), by marching tetrahedra on the Freudenthal split of
+/// each cube (every cube split the same way, so faces match and the surface is
+/// watertight). Corners on the grid's border must be above `iso` for a closed surface.
+pub fn marching_tetrahedra(grid: &GridFrame, values: &[f64], iso: f64) -> Mesh {
+    const TETS: [[usize; 4]; 6] = [
+        [0, 1, 3, 7],
+        [0, 1, 5, 7],
+        [0, 2, 3, 7],
+        [0, 2, 6, 7],
+        [0, 4, 5, 7],
+        [0, 4, 6, 7],
+    ];
+    let [nx, ny, nz] = grid.corners;
+    let tiny = 1e-9 * grid.h_mm;
+    let val = |n: usize| {
+        let v = values[n] - iso;
+        if v.abs() < tiny {
+            tiny
+        } else {
+            v
+        }
+    };
+    let mut index: std::collections::HashMap<(usize, usize), u32> = Default::default();
+    let mut positions: Vec<DVec3> = Vec::new();
+    let mut triangles: Vec<[u32; 3]> = Vec::new();
+    for k in 0..nz.saturating_sub(1) {
+        for j in 0..ny.saturating_sub(1) {
+            for i in 0..nx.saturating_sub(1) {
+                let ids: [usize; 8] = std::array::from_fn(|c| {
+                    grid.index(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1))
+                });
+                let vs = ids.map(val);
+                if vs.iter().all(|v| *v > 0.0) || vs.iter().all(|v| *v < 0.0) {
+                    continue;
+                }
+                let ps: [DVec3; 8] = std::array::from_fn(|c| {
+                    grid.world(i + (c & 1), j + ((c >> 1) & 1), k + ((c >> 2) & 1))
+                });
+                for tet in TETS {
+                    let inside: Vec<usize> = tet.iter().copied().filter(|&c| vs[c] < 0.0).collect();
+                    let outside: Vec<usize> =
+                        tet.iter().copied().filter(|&c| vs[c] >= 0.0).collect();
+                    if inside.is_empty() || outside.is_empty() {
+                        continue;
+                    }
+                    let mut e = |a: usize, b: usize| {
+                        let key = (ids[a].min(ids[b]), ids[a].max(ids[b]));
+                        *index.entry(key).or_insert_with(|| {
+                            let t = vs[a] / (vs[a] - vs[b]);
+                            positions.push(ps[a] + (ps[b] - ps[a]) * t);
+                            (positions.len() - 1) as u32
+                        })
+                    };
+                    let polys: Vec<[u32; 3]> = match inside.len() {
+                        1 => {
+                            let a = inside[0];
+                            vec![[e(a, outside[0]), e(a, outside[1]), e(a, outside[2])]]
+                        }
+                        3 => {
+                            let b = outside[0];
+                            vec![[e(inside[0], b), e(inside[1], b), e(inside[2], b)]]
+                        }
+                        _ => {
+                            let (a, b) = (inside[0], inside[1]);
+                            let (c, d) = (outside[0], outside[1]);
+                            let q = [e(a, c), e(a, d), e(b, d), e(b, c)];
+                            vec![[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+                        }
+                    };
+                    let cin = inside.iter().map(|&c| ps[c]).sum::<DVec3>() / inside.len() as f64;
+                    let cout = outside.iter().map(|&c| ps[c]).sum::<DVec3>() / outside.len() as f64;
+                    let out_dir = cout - cin;
+                    for mut t in polys {
+                        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+                            continue;
+                        }
+                        let [a, b, c] = t.map(|v| positions[v as usize]);
+                        if (b - a).cross(c - a).dot(out_dir) < 0.0 {
+                            t.swap(1, 2);
+                        }
+                        triangles.push(t);
+                    }
+                }
+            }
+        }
+    }
+    Mesh::new(positions, triangles)
+}
