@@ -393,7 +393,8 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
         nr: s.radii,
         nphi: s.angles,
     };
-    let t2 = axial(m2, &axes, o, Some((h_lo, h_hi + travel)), r_max);
+    // All of M2 within reach: a line's intervals need every crossing, even far ones.
+    let t2 = axial(m2, &axes, o, None, r_max);
     let b1 = bucket(&t1, &lines);
     let b2 = bucket(&t2, &lines);
     let eps = 1e-9 * (r_max + (h_hi - h_lo) + travel).max(1.0);
@@ -579,6 +580,7 @@ fn swept(
     // M1's field, in the same frame, over M1's own box.
     let g1 = grid_over(o, axes, lo - DVec3::splat(pad), hi + DVec3::splat(pad), h);
     let v1 = sample_grid(&sdf, &g1, band);
+    let d1 = |p: DVec3| trilinear(&g1, &v1, band, p);
     let gs = grid_over(
         o,
         axes,
@@ -586,53 +588,11 @@ fn swept(
         s_hi + DVec3::splat(pad),
         h,
     );
-    let m1_box = (lo, hi);
-    let speed_at = |r: f64| (r * r + (motion.pitch_mm / TAU).powi(2)).sqrt().max(1e-9);
-    let rot_sign = match motion.handedness {
-        Handedness::Right => 1.0,
-        Handedness::Left => -1.0,
+    let field = if motion.rotates {
+        helical_min(&d1, &gs, motion, (lo.y, hi.y), r_max + pad, h, band)
+    } else {
+        straight_min(&d1, &gs, travel, band)
     };
-    let eps = 0.5 * h;
-    let [nx, ny, _] = gs.corners;
-    let mut field = vec![band; gs.len()];
-    field.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
-        let j = row % ny;
-        let k = row / ny;
-        for (i, v) in out.iter_mut().enumerate() {
-            let x = gs.local(i, j, k);
-            let r = DVec2::new(x.x, x.z).length();
-            // d as a function of travel s is Lipschitz: a point at radius r moves
-            // sqrt(r² + (P/2π)²) per radian, i.e. that over P/2π per mm of travel.
-            let per_mm = if motion.rotates {
-                speed_at(r) / (motion.pitch_mm / TAU)
-            } else {
-                1.0
-            };
-            let mut best = f64::INFINITY;
-            let mut t = 0.0;
-            loop {
-                // Pre-image of x at travel t: undo the slide, then the turn.
-                let y = x - DVec3::Y * t;
-                let a = if motion.rotates {
-                    -rot_sign * TAU * t / motion.pitch_mm
-                } else {
-                    0.0
-                };
-                let (sa, ca) = a.sin_cos();
-                // Rotation about the local y axis (the motion axis).
-                let p = DVec3::new(ca * y.x + sa * y.z, y.y, -sa * y.x + ca * y.z);
-                let d = lower_bound(&g1, &v1, band, m1_box, p);
-                best = best.min(d);
-                if best <= -band || t >= travel {
-                    break;
-                }
-                let target = best.min(band) - eps;
-                let step = ((d - target) / per_mm).max(eps / per_mm);
-                t = (t + step).min(travel);
-            }
-            *v = best.clamp(-band, band);
-        }
-    });
     let s_mesh = marching_tetrahedra(&gs, &field, 0.0);
     if s_mesh.is_empty() {
         return Err(Error::Section(
@@ -642,14 +602,13 @@ fn swept(
     let i_raw = engine.apply(&s_mesh, m2, BoolOp::Intersection)?;
     // Leave out the contact across the cut face: I within two voxels of the plane, inside
     // the piece's reach.
-    let slab_r = r_max + pad;
-    let slab = crate::thread::cylinder(slab_r, -2.0 * h, 2.0 * h, 0.0, 96);
-    let mut slab_w = slab;
-    slab_w.transform(axes * DMat3::from_cols(DVec3::X, -DVec3::Z, DVec3::Y), o);
+    let mut slab = crate::thread::cylinder(r_max + pad, -2.0 * h, 2.0 * h, 0.0, 96);
+    // The cylinder runs along its z; the frame's axis is its y (a rotation, det +1).
+    slab.transform(axes * DMat3::from_cols(DVec3::X, -DVec3::Z, DVec3::Y), o);
     let region = if i_raw.is_empty() {
         i_raw
     } else {
-        engine.apply(&i_raw, &slab_w, BoolOp::Difference)?
+        engine.apply(&i_raw, &slab, BoolOp::Difference)?
     };
     let volume = region.signed_volume().max(0.0);
     let collides = volume > 1e-3 * h * h * h;
@@ -675,6 +634,164 @@ fn swept(
     })
 }
 
+/// Sliding-window minimum: `out[i] = min(v[i..=i + w])` (clamped to the end), by a
+/// monotonic deque in O(n).
+fn window_min(v: &[f64], w: usize, out: &mut [f64]) {
+    let mut dq: std::collections::VecDeque<usize> = std::collections::VecDeque::new();
+    let n = v.len();
+    let mut next = 0;
+    for i in 0..out.len().min(n) {
+        let end = (i + w).min(n - 1);
+        while next <= end {
+            while dq.back().is_some_and(|&b| v[b] >= v[next]) {
+                dq.pop_back();
+            }
+            dq.push_back(next);
+            next += 1;
+        }
+        while dq.front().is_some_and(|&f| f < i) {
+            dq.pop_front();
+        }
+        out[i] = dq.front().map_or(f64::INFINITY, |&f| v[f]);
+    }
+}
+
+/// A dowel pulled out by `travel`: d_S(x) = min over t ∈ [0, travel] of d(x − t·axis),
+/// a sliding minimum down each grid column.
+fn straight_min(d1: &dyn Fn(DVec3) -> f64, gs: &GridFrame, travel: f64, band: f64) -> Vec<f64> {
+    let [nx, ny, nz] = gs.corners;
+    let w = (travel / gs.h_mm).ceil() as usize;
+    let mut field = vec![band; gs.len()];
+    for k in 0..nz {
+        for i in 0..nx {
+            // Column bottom-up, reversed so the window looks down.
+            let col: Vec<f64> = (0..ny).rev().map(|j| d1(gs.local(i, j, k))).collect();
+            let mut out = vec![band; ny];
+            window_min(&col, w, &mut out);
+            for (r, j) in (0..ny).rev().enumerate() {
+                field[gs.index(i, j, k)] = out[r].min(band);
+            }
+        }
+    }
+    field
+}
+
+/// A screw motion: d_S(x) = min over θ ∈ [0, Θ] of d(f_θ⁻¹ x). The motion's helices are
+/// straight lines on a sheared cylindrical grid (radius r_i, angle ψ_k = ±kΔψ, height
+/// H0 + lΔh − kP/N with Δh = P/q), where the pre-image of sample (k, l) at θ = mΔψ is
+/// sample (k + m, l), and one turn later the same angle q rows lower. So each sample's
+/// minimum over the motion is a sliding-window minimum along a line: O(samples), where
+/// sampling θ point by point costs O(samples × steps).
+fn helical_min(
+    d1: &(dyn Fn(DVec3) -> f64 + Sync),
+    gs: &GridFrame,
+    motion: &Motion,
+    (y_lo, y_hi): (f64, f64),
+    r_reach: f64,
+    h: f64,
+    band: f64,
+) -> Vec<f64> {
+    let p = motion.pitch_mm;
+    let sgn = match motion.handedness {
+        Handedness::Right => 1.0,
+        Handedness::Left => -1.0,
+    };
+    let nr = (r_reach / h).ceil() as usize + 2;
+    let nphi = ((TAU * r_reach / h).ceil() as usize).max(16);
+    let dpsi = TAU / nphi as f64;
+    let q = (p / h).ceil().max(1.0) as usize;
+    let dh = p / q as f64;
+    let shear = p / nphi as f64;
+    let m_steps = (motion.turns() * nphi as f64).ceil() as usize;
+    // Heights covered: M1's range and the travel, with a turn of margin for the shear.
+    let h0 = y_lo - 2.0 * h - p;
+    let nl = ((y_hi + motion.travel_mm + 2.0 * h + p - h0) / dh).ceil() as usize + 2;
+    let psi = |k: usize| sgn * k as f64 * dpsi;
+    let height = |k: usize, l: i64| h0 + l as f64 * dh - k as f64 * shear;
+    let at = |i: usize, k: usize, l: i64| {
+        let r = i as f64 * h;
+        let (sn, cs) = psi(k).sin_cos();
+        d1(DVec3::new(r * cs, height(k, l), r * sn))
+    };
+    // D on the sheared grid, then its minimum along the helices, per radius.
+    let result: Vec<Vec<f64>> = (0..nr)
+        .into_par_iter()
+        .map(|i| {
+            let mut e = vec![band; nphi * nl];
+            for l in 0..nl {
+                for k in 0..nphi {
+                    e[l * nphi + k] = at(i, k, l as i64);
+                }
+            }
+            let get = |n: usize, l: i64| -> f64 {
+                let (k, w) = (n % nphi, n / nphi);
+                let ll = l - (w * q) as i64;
+                if ll < 0 || ll >= nl as i64 {
+                    at(i, k, ll)
+                } else {
+                    e[ll as usize * nphi + k]
+                }
+            };
+            let mut out = vec![band; nphi * nl];
+            let mut line = vec![0.0; nphi + m_steps];
+            let mut mins = vec![0.0; nphi];
+            for l in 0..nl {
+                for (n, v) in line.iter_mut().enumerate() {
+                    *v = get(n, l as i64);
+                }
+                window_min(&line, m_steps, &mut mins);
+                out[l * nphi..(l + 1) * nphi].copy_from_slice(&mins);
+            }
+            out
+        })
+        .collect();
+    // Back to the Cartesian grid by trilinear interpolation in (r, k, l).
+    let [nx, ny, _] = gs.corners;
+    let mut field = vec![band; gs.len()];
+    field.par_chunks_mut(nx).enumerate().for_each(|(row, out)| {
+        let (j, k) = (row % ny, row / ny);
+        for (i, v) in out.iter_mut().enumerate() {
+            let x = gs.local(i, j, k);
+            let r = DVec2::new(x.x, x.z).length();
+            let fi = r / h;
+            if fi >= (nr - 1) as f64 {
+                continue;
+            }
+            let mut ang = (sgn * x.z.atan2(x.x)).rem_euclid(TAU);
+            if !ang.is_finite() {
+                ang = 0.0;
+            }
+            let fk = ang / dpsi;
+            let i0 = fi.floor() as usize;
+            let k0 = (fk.floor() as usize).min(nphi - 1);
+            let (ti, tk) = (fi - i0 as f64, fk - k0 as f64);
+            let sample = |ii: usize, kk: usize| -> f64 {
+                // kk may be nphi: the same angle as 0, one turn on (q rows lower).
+                let (kw, turn) = if kk >= nphi {
+                    (kk - nphi, q as f64)
+                } else {
+                    (kk, 0.0)
+                };
+                let fl = (x.y - h0 + kk as f64 * shear) / dh - turn;
+                let l0 = fl.floor();
+                let tl = fl - l0;
+                let g = |l: f64| -> f64 {
+                    if l < 0.0 || l >= nl as f64 {
+                        band
+                    } else {
+                        result[ii][l as usize * nphi + kw]
+                    }
+                };
+                g(l0) * (1.0 - tl) + g(l0 + 1.0) * tl
+            };
+            let a = sample(i0, k0) * (1.0 - tk) + sample(i0, k0 + 1) * tk;
+            let b = sample(i0 + 1, k0) * (1.0 - tk) + sample(i0 + 1, k0 + 1) * tk;
+            *v = (a * (1.0 - ti) + b * ti).min(band);
+        }
+    });
+    field
+}
+
 fn grid_over(o: DVec3, axes: DMat3, lo: DVec3, hi: DVec3, h: f64) -> GridFrame {
     let n = ((hi - lo) / h).ceil();
     GridFrame {
@@ -686,10 +803,9 @@ fn grid_over(o: DVec3, axes: DMat3, lo: DVec3, hi: DVec3, h: f64) -> GridFrame {
     }
 }
 
-/// A lower bound of M1's signed distance at local point `p`: trilinear in the sampled
-/// band, and the distance to M1's box outside the grid.
-fn lower_bound(g: &GridFrame, v: &[f64], band: f64, (lo, hi): (DVec3, DVec3), p: DVec3) -> f64 {
-    let outside = (lo - p).max(p - hi).max(DVec3::ZERO).length();
+/// M1's signed distance at local point `p`: trilinear in the sampled grid, `band` (the
+/// clamp) outside it.
+fn trilinear(g: &GridFrame, v: &[f64], band: f64, p: DVec3) -> f64 {
     let q = (p - g.min_local_mm) / g.h_mm;
     let [nx, ny, nz] = g.corners;
     if q.x < 0.0
@@ -699,7 +815,7 @@ fn lower_bound(g: &GridFrame, v: &[f64], band: f64, (lo, hi): (DVec3, DVec3), p:
         || q.y >= (ny - 1) as f64
         || q.z >= (nz - 1) as f64
     {
-        return outside.max(band);
+        return band;
     }
     let (i, j, k) = (q.x as usize, q.y as usize, q.z as usize);
     let f = q - DVec3::new(i as f64, j as f64, k as f64);
@@ -709,12 +825,7 @@ fn lower_bound(g: &GridFrame, v: &[f64], band: f64, (lo, hi): (DVec3, DVec3), p:
     let x10 = lerp(at(0, 1, 0), at(1, 1, 0), f.x);
     let x01 = lerp(at(0, 0, 1), at(1, 0, 1), f.x);
     let x11 = lerp(at(0, 1, 1), at(1, 1, 1), f.x);
-    let d = lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z);
-    if d >= band - 1e-12 {
-        d.max(outside)
-    } else {
-        d
-    }
+    lerp(lerp(x00, x10, f.y), lerp(x01, x11, f.y), f.z)
 }
 
 /// The `iso` level set of `values` on `grid` as a closed, oriented triangle mesh

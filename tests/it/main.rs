@@ -2,6 +2,7 @@
 
 mod center;
 mod cli;
+mod collision;
 mod contour;
 mod cut;
 mod document;

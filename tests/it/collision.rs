@@ -1,0 +1,150 @@
+//! Screwing collision: constructed cases with known answers, both checks.
+
+use glam::DVec3;
+use screwsplit_core::boolean::{BoolOp, ManifoldEngine};
+use screwsplit_core::collision::{self, CollisionMethod, CollisionSettings, Motion};
+use screwsplit_core::contour::{self, Section};
+use screwsplit_core::cut::exact_cut;
+use screwsplit_core::thread::Handedness;
+use screwsplit_core::tolerance::Tolerances;
+use screwsplit_core::Mesh;
+
+use crate::support::*;
+
+/// A body slab (z 60..80) with a leg of radius 6 hanging to z = 10, an optional foot
+/// (x 0..20, y ±5, z 10..18) and an optional wall hanging from the body at x
+/// `-wall_x - 4 .. -wall_x`, y ±30, z 0..60.
+pub fn leg_model(foot: bool, wall_x: Option<f64>) -> Mesh {
+    leg_model_with(foot, wall_x, false)
+}
+
+/// With `hook`: instead of a wall, a post out of reach (x −34..−30, z 6..61) carrying a
+/// bar (x −34..−12, z 6..8) and a plate (x −16..−12, z 6..14), all y ±30.
+fn leg_model_with(foot: bool, wall_x: Option<f64>, hook: bool) -> Mesh {
+    let mut m = grid_box(
+        DVec3::new(-40.0, -40.0, 60.0),
+        DVec3::new(40.0, 40.0, 80.0),
+        1,
+    );
+    let leg = cylinder(6.0, 10.0, 61.0, 64);
+    m = boolean(&m, &leg, BoolOp::Union);
+    if foot {
+        let f = grid_box(DVec3::new(0.0, -5.0, 10.0), DVec3::new(20.0, 5.0, 18.0), 1);
+        m = boolean(&m, &f, BoolOp::Union);
+    }
+    if let Some(x) = wall_x {
+        let w = grid_box(
+            DVec3::new(-x - 4.0, -30.0, 0.0),
+            DVec3::new(-x, 30.0, 61.0),
+            1,
+        );
+        m = boolean(&m, &w, BoolOp::Union);
+    }
+    if hook {
+        for (lo, hi) in [
+            (DVec3::new(-34.0, -30.0, 6.0), DVec3::new(-30.0, 30.0, 61.0)),
+            (DVec3::new(-34.0, -30.0, 6.0), DVec3::new(-12.0, 30.0, 8.0)),
+            (DVec3::new(-16.0, -30.0, 6.0), DVec3::new(-12.0, 30.0, 14.0)),
+        ] {
+            m = boolean(&m, &grid_box(lo, hi, 1), BoolOp::Union);
+        }
+    }
+    m
+}
+
+/// The leg cut at z = 40 (normal −z, toward the leg): M1, M2 and the motion with
+/// `travel` mm of a 1.5 mm right-hand thread.
+pub fn split_leg(m: &Mesh, travel: f64) -> (Mesh, Mesh, Motion) {
+    let s = Section::new(DVec3::new(0.0, 0.0, 40.0), -DVec3::Z, 8.0).unwrap();
+    let c = contour::compute(m, &s, &Tolerances::default()).unwrap();
+    let r = c.pick_region(&s).unwrap();
+    let p = exact_cut(m, &c, r).unwrap();
+    let motion = Motion {
+        origin_mm: s.center_mm,
+        axis: s.normal,
+        pitch_mm: 1.5,
+        travel_mm: travel,
+        rotates: true,
+        handedness: Handedness::Right,
+    };
+    (p.m1, p.m2, motion)
+}
+
+/// Volume of the hook inside the swept foot. With 6 mm of travel at 1.5 mm pitch every
+/// height z ∈ [6, 14] is swept by the foot for at least 2 mm of travel (more than a
+/// turn), so there the swept set is the full disc the foot's far corner draws (radius
+/// √(20² + 5²)). I is the plate's band 12 ≤ −x ≤ 16 of that disc over z 6..14, plus the
+/// bar's segment −x ≥ 16 over z 6..8.
+fn analytic_l_volume() -> f64 {
+    let r: f64 = (20.0f64 * 20.0 + 5.0 * 5.0).sqrt();
+    let seg = |a: f64| r * r * (a / r).acos() - a * (r * r - a * a).sqrt();
+    (seg(12.0) - seg(16.0)) * 8.0 + seg(16.0) * 2.0
+}
+
+fn run(m1: &Mesh, m2: &Mesh, motion: &Motion, method: CollisionMethod) -> collision::Collision {
+    let s = CollisionSettings {
+        swept_resolution: 96,
+        ..Default::default()
+    };
+    collision::check_with(m1, m2, motion, method, &s, &ManifoldEngine::default()).expect("check")
+}
+
+#[test]
+fn straight_leg_next_to_a_wall_never_collides() {
+    let m = leg_model(false, Some(12.0));
+    let (m1, m2, motion) = split_leg(&m, 12.0);
+    for method in [CollisionMethod::Revolve, CollisionMethod::Swept] {
+        let c = run(&m1, &m2, &motion, method);
+        assert!(!c.report.collides, "{method:?}: {:?}", c.report.volume_mm3);
+        assert_eq!(c.report.volume_mm3, 0.0);
+        assert!(c.report.points_mm.is_empty());
+        assert!((c.report.turns - 8.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn l_leg_next_to_a_wall_collides_with_the_analytic_volume() {
+    let m = leg_model_with(true, None, true);
+    let (m1, m2, motion) = split_leg(&m, 6.0);
+    let want = analytic_l_volume();
+    for method in [CollisionMethod::Revolve, CollisionMethod::Swept] {
+        let c = run(&m1, &m2, &motion, method);
+        let got = c.report.volume_mm3;
+        eprintln!("{method:?}: {got} vs {want} ({} ms)", c.report.ms);
+        assert!(c.report.collides, "{method:?}");
+        assert!(
+            rel(got, want) < 0.05,
+            "{method:?}: {got} vs analytic {want}"
+        );
+        assert!(!c.report.points_mm.is_empty());
+        // Every point of I lies in the hook, within the foot's reach.
+        for p in &c.report.points_mm {
+            assert!(p.x <= -12.0 + 0.3, "{method:?}: {p}");
+            assert!(p.z <= 14.5 && p.z >= 5.5, "{method:?}: {p}");
+            assert!(
+                DVec3::new(p.x, p.y, 0.0).length() <= 20.62 + 0.5,
+                "{method:?}: {p}"
+            );
+        }
+    }
+}
+
+#[test]
+fn foot_clearing_a_wall_by_one_mm_does_not_collide() {
+    let reach = (20.0f64 * 20.0 + 5.0 * 5.0).sqrt();
+    let m = leg_model(true, Some(reach + 1.0));
+    let (m1, m2, motion) = split_leg(&m, 6.0);
+    for method in [CollisionMethod::Revolve, CollisionMethod::Swept] {
+        let c = run(&m1, &m2, &motion, method);
+        assert!(
+            !c.report.collides,
+            "{method:?}: {} mm³",
+            c.report.volume_mm3
+        );
+    }
+    // And 1 mm inside the reach it does.
+    let m = leg_model(true, Some(reach - 1.0));
+    let (m1, m2, motion) = split_leg(&m, 6.0);
+    let c = run(&m1, &m2, &motion, CollisionMethod::Revolve);
+    assert!(c.report.collides);
+}
