@@ -9,13 +9,18 @@ use clap::{Parser, Subcommand, ValueEnum};
 use glam::DVec3;
 use serde_json::json;
 
+use std::collections::BTreeMap;
+
 use screwsplit_core::center::CenterMethod;
+use screwsplit_core::collision::CollisionMethod;
 use screwsplit_core::connector::{ConnectorKind, ConnectorSpec};
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
 use screwsplit_core::export;
 use screwsplit_core::mesh::report::MeshReport;
+use screwsplit_core::optimize::{self, OptimizeSettings, Optimized};
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
+use screwsplit_core::progress::Progress;
 use screwsplit_core::tolerance::Tolerances;
 
 use crate::{demo, open};
@@ -91,6 +96,20 @@ enum Cmd {
         /// What joins the parts.
         #[arg(long, value_enum, default_value_t = ConnectorArg::Bolt)]
         connector: ConnectorArg,
+        /// How to split: our exact cut, or the paper's voxel bounding volume + Booleans.
+        #[arg(long, value_enum, default_value_t = MethodArg::Exact)]
+        method: MethodArg,
+        /// Voxels along the longest side for --method paper (default 96).
+        #[arg(long, value_name = "N")]
+        voxels: Option<usize>,
+        /// The screwing collision check: the fast revolve check, the paper's swept volume,
+        /// or none.
+        #[arg(long, value_enum, default_value_t = CollisionArg::Revolve)]
+        collision: CollisionArg,
+        /// Replace each section that collides by the nearest collision-free one (the
+        /// paper's rotation steps, then a search around it).
+        #[arg(long)]
+        optimize: bool,
         /// The output folder (replaced atomically).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
@@ -98,6 +117,25 @@ enum Cmd {
         #[arg(long, value_name = "FILE")]
         save: Option<PathBuf>,
         /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Time every stage of a cut by the paper's method and by ours, beside the paper's
+    /// Table 1 (median of N runs).
+    Bench {
+        /// Models: @demo, @demo:N (the demo subdivided N times, 4^N × 27.6k triangles), or
+        /// a file (give --section). Default: @demo and @demo:2 (442k triangles).
+        models: Vec<String>,
+        /// The section for file models (CX,CY,CZ,NX,NY,NZ[,R]); the demo uses its arm.
+        #[arg(long, value_name = "C,N[,R]", allow_hyphen_values = true)]
+        section: Option<String>,
+        /// Runs per stage.
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Voxels along the longest side for the paper's bounding volume.
+        #[arg(long, default_value_t = screwsplit_core::paper::DEFAULT_RESOLUTION)]
+        voxels: usize,
+        /// Print one JSON object instead of the table.
         #[arg(long)]
         json: bool,
     },
@@ -118,6 +156,19 @@ enum Cmd {
 enum CenterArg {
     Inscribed,
     K3m,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum MethodArg {
+    Exact,
+    Paper,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum CollisionArg {
+    Revolve,
+    Swept,
+    Off,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -172,6 +223,10 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             pitch,
             length,
             connector,
+            method,
+            voxels,
+            collision,
+            optimize,
             out: dir,
             save,
             json,
@@ -194,12 +249,26 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 CenterArg::Inscribed => CenterMethod::Inscribed,
                 CenterArg::K3m => CenterMethod::K3m,
             };
+            let settings = CutSettings {
+                center,
+                spec,
+                method: match method {
+                    MethodArg::Exact => SegmentationMethod::Exact,
+                    MethodArg::Paper => SegmentationMethod::Paper,
+                },
+                voxels,
+                collision: match collision {
+                    CollisionArg::Revolve => CollisionMethod::Revolve,
+                    CollisionArg::Swept => CollisionMethod::Swept,
+                    CollisionArg::Off => CollisionMethod::Off,
+                },
+                optimize,
+            };
             cut(
                 &model,
                 &sections,
                 &scale,
-                center,
-                spec,
+                &settings,
                 &dir,
                 save.as_deref(),
                 json,
@@ -207,6 +276,13 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 err,
             )
         }
+        Some(Cmd::Bench {
+            models,
+            section,
+            runs,
+            voxels,
+            json,
+        }) => bench(&models, section.as_deref(), runs, voxels, json, out),
         Some(Cmd::Run {
             project,
             out: dir,
@@ -226,7 +302,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
 /// True when `arg` names a command-line subcommand (else `screwsplit ARG` opens the editor
 /// on the model or project ARG).
 pub fn is_subcommand(arg: &str) -> bool {
-    matches!(arg, "info" | "cut" | "run" | "help")
+    matches!(arg, "info" | "cut" | "run" | "bench" | "help")
 }
 
 fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
@@ -317,13 +393,22 @@ fn parse_section(s: &str) -> Result<Section> {
     )?)
 }
 
+/// What `cut` applies to every section.
+struct CutSettings {
+    center: CenterMethod,
+    spec: ConnectorSpec,
+    method: SegmentationMethod,
+    voxels: Option<usize>,
+    collision: CollisionMethod,
+    optimize: bool,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cut(
     model: &str,
     sections: &[String],
     s: &ScaleArgs,
-    center: CenterMethod,
-    spec: ConnectorSpec,
+    settings: &CutSettings,
     dir: &Path,
     save: Option<&Path>,
     json: bool,
@@ -338,15 +423,45 @@ fn cut(
     let tol = Tolerances::default();
     let (mesh, _rep) = document::prepare_source(mesh, &source, &tol)?;
     let mut session = Session::new(Project::new(source), mesh, Evaluator::default())?;
+    let mut optimized = BTreeMap::new();
     for (i, section) in sections.iter().enumerate() {
-        let params = CutParams {
+        let mut params = CutParams {
             section: *section,
-            center_method: center,
-            voxel_resolution: None,
-            collision: Default::default(),
-            method: SegmentationMethod::Exact,
-            connector: spec,
+            center_method: settings.center,
+            method: settings.method,
+            connector: settings.spec,
+            voxel_resolution: settings.voxels,
+            collision: settings.collision,
         };
+        if settings.optimize {
+            let target = document::resolve_target(session.tree(), section, &tol)
+                .with_context(|| format!("section {}", i + 1))?;
+            let part = session
+                .tree()
+                .parts
+                .get(&target)
+                .ok_or_else(|| anyhow!("section {}: part {target} vanished", i + 1))?;
+            let o = optimize::optimize(
+                &part.mesh,
+                &params,
+                &tol,
+                &OptimizeSettings::default(),
+                &Progress::new(),
+            )
+            .with_context(|| format!("section {}", i + 1))?;
+            if !o.collision_free {
+                writeln!(
+                    err,
+                    "screwsplit: section {}: no collision-free section found near it after {} rotation steps and {} candidates; cutting it as given",
+                    i + 1,
+                    o.steps.len(),
+                    o.searched
+                )?;
+            } else if o.found_by != "none" {
+                params.section = o.section;
+            }
+            optimized.insert(session.project().next_cut_id, o);
+        }
         session
             .apply(Command::AddCut {
                 params,
@@ -357,7 +472,142 @@ fn cut(
     if let Some(p) = save {
         session.project().save(p)?;
     }
-    finish(&session, dir, model_path(model).as_deref(), json, out, err)
+    finish(
+        &session,
+        dir,
+        model_path(model).as_deref(),
+        json,
+        &optimized,
+        out,
+        err,
+    )
+}
+
+fn bench(
+    models: &[String],
+    section: Option<&str>,
+    runs: usize,
+    voxels: usize,
+    json: bool,
+    out: &mut dyn Write,
+) -> Result<()> {
+    use screwsplit_core::bench::{self, Stage};
+    let models: Vec<String> = if models.is_empty() {
+        vec!["@demo".into(), "@demo:2".into()]
+    } else {
+        models.to_vec()
+    };
+    let tol = Tolerances::default();
+    let mut results = Vec::new();
+    for name in &models {
+        let (mesh, sec) = if let Some(rest) = name.strip_prefix(open::DEMO_ARG) {
+            let n: u32 = match rest.strip_prefix(':') {
+                Some(k) => k
+                    .parse()
+                    .map_err(|_| anyhow!("{name}: write @demo:N with N a small whole number"))?,
+                None if rest.is_empty() => 0,
+                None => bail!("{name}: write @demo or @demo:N"),
+            };
+            if n > 3 {
+                bail!("{name}: at most @demo:3 (1.8M triangles)");
+            }
+            let (m, src) = open::load_model(
+                open::DEMO_ARG,
+                Some(Scaling::MaxExtent(demo::HEIGHT_MM)),
+                false,
+            )?;
+            let (mut m, _) = document::prepare_source(m, &src, &tol)?;
+            for _ in 0..n {
+                m = m.subdivided();
+            }
+            let sec = match section {
+                Some(s) => parse_section(s)?,
+                None => bench::demo_section(),
+            };
+            (m, sec)
+        } else {
+            let (m, src) = open::load_model(name, None, false)?;
+            let (m, _) = document::prepare_source(m, &src, &tol)?;
+            let s = section.ok_or_else(|| {
+                anyhow!("{name}: give --section CX,CY,CZ,NX,NY,NZ for a model file")
+            })?;
+            (m, parse_section(s)?)
+        };
+        let label = format!("{name} ({}k triangles)", mesh.triangle_count() / 1000);
+        results.push(bench::bench_model(&label, &mesh, sec, runs, voxels)?);
+    }
+    if json {
+        writeln!(
+            out,
+            "{}",
+            serde_json::to_string(&json!({ "runs": runs, "voxels": voxels, "models": results }))?
+        )?;
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "screwsplit bench: median of {runs} runs per stage, this machine; the paper's Table 1 ran on an i7-6700K"
+    )?;
+    for r in &results {
+        let s = r.section;
+        writeln!(
+            out,
+            "\n{}  section ({:.1}, {:.1}, {:.1}) normal ({:.2}, {:.2}, {:.2})",
+            r.model,
+            s.center_mm.x,
+            s.center_mm.y,
+            s.center_mm.z,
+            s.normal.x,
+            s.normal.y,
+            s.normal.z
+        )?;
+        writeln!(
+            out,
+            "  {:<34} {:>10}  {:>15}  {:>10}",
+            "stage", "here ms", "Table 1 s", "Table1/here"
+        )?;
+        for st in &r.stages {
+            let (paper, ratio) = match st.paper_s {
+                Some((a, b)) => (
+                    format!("{a:.2}–{b:.2}"),
+                    format!("{:.0}×", a * 1e3 / st.median_ms.max(1e-9)),
+                ),
+                None => ("—".to_string(), String::new()),
+            };
+            writeln!(
+                out,
+                "  {:<34} {:>10.1}  {:>15}  {:>10}",
+                st.stage.label(),
+                st.median_ms,
+                paper,
+                ratio
+            )?;
+        }
+        let get = |s: Stage| {
+            r.stages
+                .iter()
+                .find(|x| x.stage == s)
+                .map_or(0.0, |x| x.median_ms)
+        };
+        writeln!(
+            out,
+            "  paper's method (BBG+BS+SR+BP): {:.0} ms, {:.1}× faster than Table 1's fastest (14.55 s)",
+            r.paper_pipeline_ms, r.speedup_vs_table1
+        )?;
+        writeln!(
+            out,
+            "  ours (exact cut + revolve + BP): {:.0} ms; exact cut {:.0}× faster than BBG+BS here; revolve {:.0}× faster than swept here",
+            r.our_pipeline_ms,
+            r.exact_vs_paper_segmentation,
+            get(Stage::SweptCollision) / get(Stage::RevolveCheck).max(1e-9)
+        )?;
+        writeln!(
+            out,
+            "  M1 volume, paper vs exact: {:.1e} relative",
+            r.m1_volume_rel_diff
+        )?;
+    }
+    Ok(())
 }
 
 fn model_path(model: &str) -> Option<PathBuf> {
@@ -382,6 +632,7 @@ fn run_project(
         dir,
         protect.filter(|_| !builtin).as_deref(),
         json,
+        &BTreeMap::new(),
         out,
         err,
     )
@@ -392,6 +643,7 @@ fn finish(
     dir: &Path,
     protect: Option<&Path>,
     json: bool,
+    optimized: &BTreeMap<u32, Optimized>,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
@@ -400,6 +652,20 @@ fn finish(
     for (id, o) in &tree.cuts {
         for w in &o.info.connector.warnings {
             writeln!(err, "screwsplit: cut {id}: {w}")?;
+        }
+        for w in o.info.paper.iter().flat_map(|p| &p.warnings) {
+            writeln!(err, "screwsplit: cut {id}: warning: {w}")?;
+        }
+        if let Some(c) = o.info.collision.as_ref().filter(|c| c.collides) {
+            writeln!(
+                err,
+                "screwsplit: cut {id}: warning: the cut-off piece hits the rest while it is screwed out ({:.1} mm³ overlap, {} check); exported anyway: try --optimize or move the section",
+                c.volume_mm3,
+                match c.method {
+                    CollisionMethod::Swept => "swept-volume",
+                    _ => "revolve",
+                }
+            )?;
         }
     }
     for p in &summary.parts {
@@ -436,6 +702,18 @@ fn finish(
                     "connector": c.kind, "fallback": c.fallback, "nominal_diameter_mm": c.nominal_diameter_mm,
                     "pitch_mm": c.pitch_mm, "length_mm": c.length_mm, "clearance_mm": c.clearance_mm,
                     "turns": c.turns, "warnings": c.warnings, "timings_ms": i.timings_ms,
+                    "method": i.method, "paper": i.paper,
+                    "collision": i.collision.as_ref().map(|k| json!({
+                        "collides": k.collides, "volume_mm3": k.volume_mm3, "method": k.method,
+                        "points_mm": k.points_mm, "first_contact_mm": k.first_contact_mm,
+                        "turns": k.turns, "ms": k.ms,
+                    })),
+                    "optimized_section": optimized.get(id).map(|o| json!({
+                        "center_mm": o.section.center_mm, "normal": o.section.normal,
+                        "radius_mm": o.section.radius_mm, "collision_free": o.collision_free,
+                        "found_by": o.found_by, "searched": o.searched,
+                    })),
+                    "optimize_steps": optimized.get(id).map(|o| &o.steps),
                 })
             })
             .collect();

@@ -118,6 +118,12 @@ pub struct CollisionReport {
     /// (revolve check; the swept check does not time the contact).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_contact_mm: Option<f64>,
+    /// The point of I nearest the bolt axis, mm (the paper's p_c).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub nearest_axis_mm: Option<DVec3>,
+    /// The point of I farthest from the bolt axis, mm (the paper's p_f).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub farthest_axis_mm: Option<DVec3>,
     /// Turns the motion takes in all.
     pub turns: f64,
     /// Milliseconds the check took.
@@ -159,8 +165,8 @@ pub struct CollisionSettings {
 impl Default for CollisionSettings {
     fn default() -> Self {
         CollisionSettings {
-            radii: 256,
-            angles: 180,
+            radii: 160,
+            angles: 120,
             swept_resolution: 64,
         }
     }
@@ -204,6 +210,22 @@ pub fn check_with(
             ))
         }
     };
+    // The extremes from the axis (the optimizer's p_c and p_f) before thinning.
+    let dist = |p: &DVec3| {
+        let d = *p - motion.origin_mm;
+        (d - motion.axis * d.dot(motion.axis)).length()
+    };
+    let pts = &c.report.points_mm;
+    c.report.nearest_axis_mm = pts
+        .iter()
+        .copied()
+        .min_by(|a, b| dist(a).total_cmp(&dist(b)));
+    c.report.farthest_axis_mm = pts
+        .iter()
+        .copied()
+        .max_by(|a, b| dist(a).total_cmp(&dist(b)));
+    let n = pts.len();
+    c.report.points_mm = thin(std::mem::take(&mut c.report.points_mm), n);
     c.report.ms = t.elapsed().as_secs_f64() * 1e3;
     Ok(c)
 }
@@ -279,46 +301,89 @@ impl Lines {
     }
 }
 
-/// For every line (j, k), the triangles whose (r, φ) range covers it.
-fn bucket(tris: &AxialTriangles, lines: &Lines) -> Vec<Vec<u32>> {
-    let mut buckets = vec![Vec::new(); lines.nr * lines.nphi];
-    for (t, q) in tris.xz.iter().enumerate() {
-        let rmin = tri_min_radius(q);
-        let rmax = q.iter().map(|p| p.length()).fold(0.0, f64::max);
-        let j0 = ((rmin / lines.dr) - 0.5).floor().max(0.0) as usize;
-        let j1 = (((rmax / lines.dr) - 0.5).ceil().max(0.0) as usize).min(lines.nr - 1);
-        if j0 > j1 || j0 >= lines.nr {
-            continue;
+/// For every line (j, k), the triangles whose (r, φ) range covers it, as one flat array
+/// (compressed rows: line `l` owns `ids[start[l]..start[l + 1]]`).
+struct Buckets {
+    start: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl Buckets {
+    fn of(&self, line: usize) -> &[u32] {
+        &self.ids[self.start[line] as usize..self.start[line + 1] as usize]
+    }
+}
+
+/// The lines a triangle covers: radius indices `j0..=j1`, angle indices `k0..=k1`
+/// (unwrapped; taken modulo the count).
+fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<(usize, usize, i64, i64)> {
+    let rmin = tri_min_radius(q);
+    let rmax = q.iter().map(|p| p.length()).fold(0.0, f64::max);
+    let j0 = ((rmin / lines.dr) - 0.5).floor().max(0.0) as usize;
+    let j1 = (((rmax / lines.dr) - 0.5).ceil().max(0.0) as usize).min(lines.nr - 1);
+    if j0 > j1 || j0 >= lines.nr {
+        return None;
+    }
+    if rmin == 0.0 {
+        return Some((j0, j1, 0, lines.nphi as i64 - 1));
+    }
+    let a0 = q[0].y.atan2(q[0].x);
+    let mut lo: f64 = 0.0;
+    let mut hi: f64 = 0.0;
+    for p in &q[1..] {
+        let mut d = p.y.atan2(p.x) - a0;
+        while d > std::f64::consts::PI {
+            d -= TAU;
         }
-        let (k0, k1) = if rmin == 0.0 {
-            (0i64, lines.nphi as i64 - 1)
-        } else {
-            let a0 = q[0].y.atan2(q[0].x);
-            let mut lo: f64 = 0.0;
-            let mut hi: f64 = 0.0;
-            for p in &q[1..] {
-                let mut d = p.y.atan2(p.x) - a0;
-                while d > std::f64::consts::PI {
-                    d -= TAU;
+        while d <= -std::f64::consts::PI {
+            d += TAU;
+        }
+        lo = lo.min(d);
+        hi = hi.max(d);
+    }
+    let k0 = ((a0 + lo) / lines.dphi - 0.5).floor() as i64;
+    let k1 = ((a0 + hi) / lines.dphi - 0.5).ceil() as i64;
+    Some((j0, j1, k0, k1.min(k0 + lines.nphi as i64 - 1)))
+}
+
+fn bucket(tris: &AxialTriangles, lines: &Lines) -> Buckets {
+    let n_lines = lines.nr * lines.nphi;
+    let covers: Vec<Option<(usize, usize, i64, i64)>> =
+        tris.xz.iter().map(|q| cover(q, lines)).collect();
+    let nphi = lines.nphi;
+    fn each(c: &(usize, usize, i64, i64), nphi: usize, mut f: impl FnMut(usize)) {
+        let k_start = c.2.rem_euclid(nphi as i64) as usize;
+        let span = (c.3 - c.2) as usize + 1;
+        for j in c.0..=c.1 {
+            let row = j * nphi;
+            let mut k = k_start;
+            for _ in 0..span {
+                f(row + k);
+                k += 1;
+                if k == nphi {
+                    k = 0;
                 }
-                while d <= -std::f64::consts::PI {
-                    d += TAU;
-                }
-                lo = lo.min(d);
-                hi = hi.max(d);
-            }
-            let k0 = ((a0 + lo) / lines.dphi - 0.5).floor() as i64;
-            let k1 = ((a0 + hi) / lines.dphi - 0.5).ceil() as i64;
-            (k0, k1.min(k0 + lines.nphi as i64 - 1))
-        };
-        for j in j0..=j1 {
-            for k in k0..=k1 {
-                let k = k.rem_euclid(lines.nphi as i64) as usize;
-                buckets[j * lines.nphi + k].push(t as u32);
             }
         }
     }
-    buckets
+    let mut count = vec![0u32; n_lines + 1];
+    for c in covers.iter().flatten() {
+        each(c, nphi, |l| count[l + 1] += 1);
+    }
+    for l in 0..n_lines {
+        count[l + 1] += count[l];
+    }
+    let mut fill = count.clone();
+    let mut ids = vec![0u32; count[n_lines] as usize];
+    for (t, c) in covers.iter().enumerate() {
+        if let Some(c) = c {
+            each(c, nphi, |l| {
+                ids[fill[l] as usize] = t as u32;
+                fill[l] += 1;
+            });
+        }
+    }
+    Buckets { start: count, ids }
 }
 
 /// The solid's intervals along line (j, k): sorted, disjoint `[a, b]` in axial height.
@@ -395,8 +460,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     };
     // All of M2 within reach: a line's intervals need every crossing, even far ones.
     let t2 = axial(m2, &axes, o, None, r_max);
-    let b1 = bucket(&t1, &lines);
-    let b2 = bucket(&t2, &lines);
+    let (b1, b2) = rayon::join(|| bucket(&t1, &lines), || bucket(&t2, &lines));
     let eps = 1e-9 * (r_max + (h_hi - h_lo) + travel).max(1.0);
     let rotates = motion.rotates;
     // Per radius: swept intervals (rotating) and the collision segments of every line.
@@ -404,7 +468,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
         .into_par_iter()
         .map(|j| {
             let m1_lines: Vec<Vec<(f64, f64)>> = (0..lines.nphi)
-                .map(|k| line_intervals(&t1, &b1[j * lines.nphi + k], lines.point(j, k)))
+                .map(|k| line_intervals(&t1, b1.of(j * lines.nphi + k), lines.point(j, k)))
                 .collect();
             let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
                 union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
@@ -413,7 +477,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             let swept_all = stretch(&all);
             let mut hits = Vec::new();
             for k in 0..lines.nphi {
-                let ids = &b2[j * lines.nphi + k];
+                let ids = b2.of(j * lines.nphi + k);
                 if ids.is_empty() {
                     continue;
                 }
@@ -459,7 +523,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             points.push(o + axes * DVec3::new(p2.x, 0.5 * (lo + hi), p2.y));
         }
     }
-    let points = thin(points, all_hits);
+    debug_assert_eq!(points.len(), all_hits);
     // S for display: the outer radius of the swept set per height, revolved.
     let swept = envelope_mesh(
         &per_radius.iter().map(|p| p.0.clone()).collect::<Vec<_>>(),
@@ -474,6 +538,8 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             method: CollisionMethod::Revolve,
             points_mm: points,
             first_contact_mm: first,
+            nearest_axis_mm: None,
+            farthest_axis_mm: None,
             turns,
             ms: 0.0,
         },
@@ -613,7 +679,7 @@ fn swept(
     let volume = region.signed_volume().max(0.0);
     let collides = volume > 1e-3 * h * h * h;
     let points = if collides {
-        thin(region.positions.clone(), region.positions.len())
+        region.positions.clone()
     } else {
         Vec::new()
     };
@@ -624,6 +690,8 @@ fn swept(
             method: CollisionMethod::Swept,
             points_mm: points,
             first_contact_mm: None,
+            nearest_axis_mm: None,
+            farthest_axis_mm: None,
             turns: motion.turns(),
             ms: 0.0,
         },

@@ -10,6 +10,7 @@
 //! (`SegmentationMethod::Paper` is reserved in the project file), the screwing collision
 //! check, and section optimization.
 
+pub mod bench;
 pub mod boolean;
 pub mod center;
 pub mod collision;
@@ -21,6 +22,7 @@ pub mod error;
 pub mod export;
 pub mod geom;
 pub mod mesh;
+pub mod optimize;
 pub mod paper;
 pub mod pipeline;
 pub mod place;

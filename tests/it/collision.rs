@@ -148,3 +148,66 @@ fn foot_clearing_a_wall_by_one_mm_does_not_collide() {
     let c = run(&m1, &m2, &motion, CollisionMethod::Revolve);
     assert!(c.report.collides);
 }
+
+#[test]
+fn optimizer_frees_the_l_leg_within_the_step_limit_by_the_papers_formula() {
+    use screwsplit_core::optimize::{self, OptimizeSettings};
+    use screwsplit_core::pipeline::CutParams;
+    use screwsplit_core::progress::Progress;
+    let m = leg_model_with(true, None, true);
+    let tol = Tolerances::default();
+    let mut p = CutParams::new(Section::new(DVec3::new(0.0, 0.0, 40.0), -DVec3::Z, 8.0).unwrap());
+    p.connector.pitch_mm = Some(1.5);
+    p.connector.length_mm = Some(6.0);
+    let settings = OptimizeSettings::default();
+    let first = optimize::evaluate(&m, &p, p.section, &tol).unwrap();
+    assert!(first.collision.collides);
+    let o = optimize::optimize(&m, &p, &tol, &settings, &Progress::new()).unwrap();
+    eprintln!(
+        "found by {} after {} steps, {} searched: {:?}",
+        o.found_by,
+        o.steps.len(),
+        o.searched,
+        o.section
+    );
+    assert!(o.collision_free, "{o:?}");
+    assert!(o.steps.len() <= settings.max_steps);
+    assert!(
+        !o.steps.is_empty(),
+        "a colliding section takes at least one step"
+    );
+    // The section handed back really is collision-free.
+    let again = optimize::evaluate(&m, &p, o.section, &tol).unwrap();
+    assert!(!again.collision.collides);
+    // Each step follows the paper: γ = ∠(O→p_c, O→p_f), v = O→p_c − O→p_f, and p_c, p_f
+    // are the nearest and farthest points of I from the line through O along n.
+    for s in &o.steps {
+        let ev = optimize::evaluate(&m, &p, s.section, &tol).unwrap();
+        let dist = |q: DVec3| {
+            let d = q - s.center_mm;
+            (d - s.normal * d.dot(s.normal)).length()
+        };
+        for q in &ev.collision.points_mm {
+            assert!(dist(*q) >= dist(s.p_c_mm) - 1e-9 && dist(*q) <= dist(s.p_f_mm) + 1e-9);
+        }
+        let a = s.p_c_mm - s.center_mm;
+        let b = s.p_f_mm - s.center_mm;
+        let gamma = (a.dot(b) / (a.length() * b.length()))
+            .clamp(-1.0, 1.0)
+            .acos();
+        assert!(
+            (s.gamma_rad - gamma).abs() < 1e-9,
+            "{} vs {gamma}",
+            s.gamma_rad
+        );
+        assert!((s.v - (a - b)).length() < 1e-9);
+        let axis = s.normal.cross(a - b).normalize();
+        assert!((s.axis - axis).length() < 1e-9);
+        assert!((s.section.center_mm - ev.section.center_mm).length() < 1e-9);
+    }
+    // Consecutive steps: the next section is the previous one turned by γ about the axis.
+    for w in o.steps.windows(2) {
+        let turned = glam::DQuat::from_axis_angle(w[0].axis, w[0].gamma_rad) * w[0].normal;
+        assert!((turned - w[1].normal).length() < 1e-9);
+    }
+}

@@ -1,0 +1,283 @@
+//! The stage benchmark behind `screwsplit bench` and the criterion benches: every stage of
+//! one cut, by the paper's method and by ours, timed as the median of N runs, beside the
+//! paper's Table 1 (i7-6700K).
+//!
+//! Stages (paper's name → what runs here):
+//! - section placement (SP) → `place::thinnest_section` for a click on the limb's side;
+//! - bounding box generation (BBG) → signed distance + tri-value field + flood + V;
+//! - Boolean segmentation (BS) → M ∩ V and M − V; ours: contour + exact cut;
+//! - swept volume + rotation collision (SR) → `collision` swept; ours: revolve;
+//! - bolt placement (BP) → `connector::build` (sizing, wall check, M1 ∪ B, M2 − H).
+
+use std::time::Instant;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::boolean::{BoolOp, BooleanEngine, ManifoldEngine};
+use crate::center;
+use crate::collision::{self, CollisionMethod, Motion};
+use crate::connector::{self, ConnectorSpec};
+use crate::contour::{self, Section};
+use crate::cut;
+use crate::error::Result;
+use crate::mesh::bvh::Bvh;
+use crate::mesh::Mesh;
+use crate::paper;
+use crate::pipeline::region_polygon;
+use crate::place;
+use crate::sdf::SignedDistance;
+use crate::tolerance::Tolerances;
+
+/// The paper's Table 1 range for a stage, seconds (min, max over its six cuts).
+pub fn paper_table1_s(stage: Stage) -> Option<(f64, f64)> {
+    match stage {
+        Stage::SectionPlacement => Some((0.172, 0.213)),
+        Stage::BoundingVolume => Some((2.368, 3.023)),
+        Stage::BooleanSegmentation => Some((2.532, 3.555)),
+        Stage::SweptCollision => Some((8.207, 18.376)),
+        Stage::BoltPlacement => Some((1.447, 2.368)),
+        Stage::ExactCut | Stage::RevolveCheck => None,
+    }
+}
+
+/// One timed stage.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    /// Click → section (ours; the paper's SP is a hand placement).
+    SectionPlacement,
+    /// The paper's bounding volume V (BBG).
+    BoundingVolume,
+    /// The paper's two Booleans (BS).
+    BooleanSegmentation,
+    /// Our exact cut (contour + split + caps), the counterpart of BBG + BS.
+    ExactCut,
+    /// The paper's swept volume + collision (SR).
+    SweptCollision,
+    /// Our revolve check, the counterpart of SR.
+    RevolveCheck,
+    /// Bolt and nut (BP).
+    BoltPlacement,
+}
+
+impl Stage {
+    /// Every stage, in pipeline order.
+    pub const ALL: [Stage; 7] = [
+        Stage::SectionPlacement,
+        Stage::BoundingVolume,
+        Stage::BooleanSegmentation,
+        Stage::ExactCut,
+        Stage::SweptCollision,
+        Stage::RevolveCheck,
+        Stage::BoltPlacement,
+    ];
+    /// A short label.
+    pub fn label(self) -> &'static str {
+        match self {
+            Stage::SectionPlacement => "section placement",
+            Stage::BoundingVolume => "bounding volume (paper)",
+            Stage::BooleanSegmentation => "Boolean segmentation (paper)",
+            Stage::ExactCut => "exact cut (ours)",
+            Stage::SweptCollision => "swept volume + collision (paper)",
+            Stage::RevolveCheck => "revolve collision check (ours)",
+            Stage::BoltPlacement => "bolt placement",
+        }
+    }
+}
+
+/// The timings of one stage on one model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StageResult {
+    /// Which stage.
+    pub stage: Stage,
+    /// Median over the runs, ms.
+    pub median_ms: f64,
+    /// Every run, ms.
+    pub runs_ms: Vec<f64>,
+    /// The paper's Table 1 range, s.
+    pub paper_s: Option<(f64, f64)>,
+}
+
+/// The benchmark of one model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModelBench {
+    /// The model's name.
+    pub model: String,
+    /// Its triangles.
+    pub triangles: usize,
+    /// The section cut.
+    pub section: Section,
+    /// Every stage.
+    pub stages: Vec<StageResult>,
+    /// Paper method, BBG + BS + SR + BP, ms (medians).
+    pub paper_pipeline_ms: f64,
+    /// Ours, exact cut + revolve + BP, ms (medians).
+    pub our_pipeline_ms: f64,
+    /// The paper's Table 1 BBG + BS + SR + BP at its fastest, s, over ours here.
+    pub speedup_vs_table1: f64,
+    /// (BBG + BS) / exact cut, both measured here.
+    pub exact_vs_paper_segmentation: f64,
+    /// Did the two methods' pieces agree: relative volume difference of M1.
+    pub m1_volume_rel_diff: f64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        0.0
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn time<T>(runs: usize, mut f: impl FnMut() -> Result<T>) -> Result<(Vec<f64>, T)> {
+    let mut out = Vec::with_capacity(runs);
+    let mut last = None;
+    for _ in 0..runs.max(1) {
+        let t = Instant::now();
+        let v = f()?;
+        out.push(t.elapsed().as_secs_f64() * 1e3);
+        last = Some(v);
+    }
+    match last {
+        Some(v) => Ok((out, v)),
+        None => unreachable!("runs.max(1) ran at least once"),
+    }
+}
+
+/// Benchmarks every stage on `mesh` (closed, oriented) cut at `section`, `runs` times
+/// each. `voxels`: the paper method's resolution.
+pub fn bench_model(
+    name: &str,
+    mesh: &Mesh,
+    section: Section,
+    runs: usize,
+    voxels: usize,
+) -> Result<ModelBench> {
+    let tol = Tolerances::default();
+    let engine = ManifoldEngine::default();
+    let mut stages = Vec::new();
+    let mut push = |stage: Stage, mut runs_ms: Vec<f64>| {
+        let median_ms = median(&mut runs_ms.clone());
+        runs_ms.shrink_to_fit();
+        stages.push(StageResult {
+            stage,
+            median_ms,
+            runs_ms: std::mem::take(&mut runs_ms),
+            paper_s: paper_table1_s(stage),
+        });
+        median_ms
+    };
+    // A click on the limb's side, through the section's centre.
+    let bvh = Bvh::build(mesh);
+    let f = section.frame();
+    let far = mesh.bbox().diagonal();
+    let origin = section.center_mm + f.u * far;
+    let hit = bvh
+        .ray_cast(mesh, origin, -f.u, 0.0)
+        .map(|h| h.point)
+        .unwrap_or(section.center_mm);
+    let (t, _) = time(runs, || {
+        place::thinnest_section(mesh, &bvh, hit, -f.u, &tol)
+    })?;
+    push(Stage::SectionPlacement, t);
+
+    let con = contour::compute(mesh, &section, &tol)?;
+    let region = con.pick_region(&section)?;
+    let poly = region_polygon(&con, region);
+    let ins = center::inscribed_center(&poly, tol.inscribed_precision_rel)?;
+    let o = con.frame.to_3d(ins.point);
+
+    let (t, bv) = time(runs, || {
+        let sdf = SignedDistance::new(mesh);
+        let field = paper::voxel_field(&sdf, o, section.normal, voxels)?;
+        paper::flood(&field)
+    })?;
+    let bbg = push(Stage::BoundingVolume, t);
+    let (t, (pm1, _pm2)) = time(runs, || {
+        Ok((
+            engine.apply(mesh, &bv.mesh, BoolOp::Intersection)?,
+            engine.apply(mesh, &bv.mesh, BoolOp::Difference)?,
+        ))
+    })?;
+    let bs = push(Stage::BooleanSegmentation, t);
+    let (t, pieces) = time(runs, || {
+        let c = contour::compute(mesh, &section, &tol)?;
+        let r = c.pick_region(&section)?;
+        cut::exact_cut(mesh, &c, r)
+    })?;
+    let ex = push(Stage::ExactCut, t);
+
+    let spec = ConnectorSpec::default();
+    let (t, conn) = time(runs, || {
+        connector::build(
+            &pieces.m1,
+            &pieces.m2,
+            o,
+            section.normal,
+            ins.radius_mm,
+            &spec,
+            &engine,
+        )
+    })?;
+    let motion = Motion::of(&conn.report, section.normal);
+    let (t_sw, _) = time(runs, || {
+        collision::check(
+            &pieces.m1,
+            &pieces.m2,
+            &motion,
+            CollisionMethod::Swept,
+            &engine,
+        )
+    })?;
+    let sr = push(Stage::SweptCollision, t_sw);
+    let (t_rv, _) = time(runs, || {
+        collision::check(
+            &pieces.m1,
+            &pieces.m2,
+            &motion,
+            CollisionMethod::Revolve,
+            &engine,
+        )
+    })?;
+    let rv = push(Stage::RevolveCheck, t_rv);
+    let bp = push(Stage::BoltPlacement, t);
+
+    let paper_ms = bbg + bs + sr + bp;
+    let ours_ms = ex + rv + bp;
+    let table1_fastest_s = [
+        Stage::BoundingVolume,
+        Stage::BooleanSegmentation,
+        Stage::SweptCollision,
+        Stage::BoltPlacement,
+    ]
+    .iter()
+    .filter_map(|s| paper_table1_s(*s))
+    .map(|r| r.0)
+    .sum::<f64>();
+    let v_exact = pieces.m1.signed_volume();
+    Ok(ModelBench {
+        model: name.to_string(),
+        triangles: mesh.triangle_count(),
+        section,
+        stages,
+        paper_pipeline_ms: paper_ms,
+        our_pipeline_ms: ours_ms,
+        speedup_vs_table1: table1_fastest_s * 1e3 / paper_ms.max(1e-9),
+        exact_vs_paper_segmentation: (bbg + bs) / ex.max(1e-9),
+        m1_volume_rel_diff: (pm1.signed_volume() - v_exact).abs() / v_exact.abs().max(1e-300),
+    })
+}
+
+/// The default section of the demo bear (its right arm), mm, for the bear at 300 mm.
+pub fn demo_section() -> Section {
+    Section {
+        center_mm: DVec3::new(85.0, 45.0, 5.0),
+        normal: DVec3::X,
+        radius_mm: 20.0,
+    }
+}
