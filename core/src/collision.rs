@@ -4,13 +4,16 @@
 //! The motion f(θ) turns M1 about the bolt axis by θ and slides it θ·P/2π along the
 //! section normal n (toward M1, away from M2), for as many turns as the thread engages; a
 //! dowel is pulled straight out. Two checks:
-//! - [`CollisionMethod::Revolve`] (ours, the default): after one turn the swept set is a
-//!   solid of revolution, so M1 and M2 are sampled by lines parallel to the axis, at
-//!   radii r and angles φ. The axial intervals of M1 at radius r, united over all φ and
-//!   stretched by the travel, are the swept set S at r; the part of each M2 line inside
-//!   them is the collision region I. The volume of I sums line length × r·Δr·Δφ. Each
-//!   triangle is tested only on the lines its (r, φ) range covers, so the cost is linear
-//!   in the triangles (milliseconds at 100k).
+//! - [`CollisionMethod::Revolve`] (ours, the default): M1 and M2 are sampled by lines
+//!   parallel to the axis, at radii r and angles φ, each line giving the solid's axial
+//!   intervals. After a turn the swept set is a solid of revolution, so the union of M1's
+//!   intervals at radius r over all φ, stretched by the travel, is a superset of S there:
+//!   an M2 line that misses it cannot collide, and most lines stop at that test. On the
+//!   lines that do not, the sweep is followed exactly: M1's line at angle φ' passes angle
+//!   φ after turning Δ = φ' − φ and again every turn, each time raised by the travel so
+//!   far, which also times the first contact. The volume of I sums overlap length ×
+//!   r·Δr·Δφ. Each triangle is tested only on the lines its (r, φ) range covers, so the
+//!   cost is linear in the triangles (12 ms at 110k on this machine).
 //! - [`CollisionMethod::Swept`] (the paper's): the signed distance of M1 sampled over the
 //!   motion, S its zero iso-surface (marching tetrahedra), and I = S ∩ M2 by a Boolean.
 //!
@@ -18,9 +21,14 @@
 //! hole" is left out: the bolt leaves its hole along the same screw motion, so it never
 //! collides. The contact across the cut face has no volume and is left out too: the
 //! revolve check keeps only positive-length overlaps, and the swept check removes I's
-//! part within two voxels of the face.
+//! part within ¾ voxel of the face.
+//!
+//! Near the start of the motion, where M1 has turned less than a turn, the sweep is not a
+//! solid of revolution; the exact pass handles that (on the demo's belly cut the full
+//! revolution alone over-counts I by half: 18 008 against 11 969 mm³).
 
 use std::f64::consts::TAU;
+use std::sync::Arc;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};
 use rayon::prelude::*;
@@ -114,8 +122,8 @@ pub struct CollisionReport {
     pub method: CollisionMethod,
     /// Points of I (at most [`MAX_POINTS`]), mm, for highlighting.
     pub points_mm: Vec<DVec3>,
-    /// Travel (mm along the axis) at which M1 first touches M2, when it collides
-    /// (revolve check; the swept check does not time the contact).
+    /// Travel (mm along the axis) at which M1 first touches M2, when it collides (from the
+    /// revolve lines, for both checks).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_contact_mm: Option<f64>,
     /// The point of I nearest the bolt axis, mm (the paper's p_c).
@@ -134,9 +142,9 @@ pub struct CollisionReport {
 #[derive(Clone, Debug)]
 pub struct CollisionMeshes {
     /// S: the swept volume (revolve: the outer envelope of revolution).
-    pub swept: Mesh,
+    pub swept: Arc<Mesh>,
     /// I, when the check builds it as a mesh (swept check).
-    pub region: Option<Mesh>,
+    pub region: Option<Arc<Mesh>>,
 }
 
 /// A check's result.
@@ -203,7 +211,15 @@ pub fn check_with(
     let t = std::time::Instant::now();
     let mut c = match method {
         CollisionMethod::Revolve => revolve(m1, m2, motion, settings),
-        CollisionMethod::Swept => swept(m1, m2, motion, settings, engine)?,
+        CollisionMethod::Swept => {
+            let mut c = swept(m1, m2, motion, settings, engine)?;
+            if c.report.collides {
+                // The swept volume does not time the contact; the revolve lines do.
+                c.report.first_contact_mm =
+                    revolve(m1, m2, motion, settings).report.first_contact_mm;
+            }
+            c
+        }
         CollisionMethod::Off => {
             return Err(Error::Section(
                 "no collision method chosen; pick revolve or swept".into(),
@@ -435,6 +451,10 @@ fn union_intervals(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
     out
 }
 
+/// Per radius: the swept intervals (full revolution) and the collision segments
+/// `(angle index, lo, hi, travel at first contact)`.
+type RadiusResult = (Vec<(f64, f64)>, Vec<(usize, f64, f64, f64)>);
+
 fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Collision {
     let axes = section_axes(motion.axis);
     let o = motion.origin_mm;
@@ -463,8 +483,12 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let (b1, b2) = rayon::join(|| bucket(&t1, &lines), || bucket(&t2, &lines));
     let eps = 1e-9 * (r_max + (h_hi - h_lo) + travel).max(1.0);
     let rotates = motion.rotates;
+    let sgn: i64 = match motion.handedness {
+        Handedness::Right => 1,
+        Handedness::Left => -1,
+    };
     // Per radius: swept intervals (rotating) and the collision segments of every line.
-    let per_radius: Vec<(Vec<(f64, f64)>, Vec<(usize, f64, f64, f64)>)> = (0..lines.nr)
+    let per_radius: Vec<RadiusResult> = (0..lines.nr)
         .into_par_iter()
         .map(|j| {
             let m1_lines: Vec<Vec<(f64, f64)>> = (0..lines.nphi)
@@ -482,28 +506,60 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
                     continue;
                 }
                 let w = line_intervals(&t2, ids, lines.point(j, k));
-                let own;
-                let (base, swept) = if rotates {
-                    (&all, &swept_all)
+                // Filter: the full revolution (a superset of the sweep) at this radius.
+                let filter = if rotates {
+                    &swept_all
                 } else {
-                    own = (m1_lines[k].clone(), stretch(&m1_lines[k]));
-                    (&own.0, &own.1)
+                    &stretch(&m1_lines[k])
                 };
+                let candidate = w
+                    .iter()
+                    .any(|&(a, b)| filter.iter().any(|&(c, d)| b.min(d) - a.max(c) > eps));
+                if !candidate {
+                    continue;
+                }
+                // Exact (to the sampling): M1's line k2 passes angle k after turning Δ and
+                // then every full turn; each pass lays its intervals up by the travel then.
+                let mut arrivals: Vec<(f64, f64, f64)> = Vec::new(); // (lo, hi, travel)
+                if rotates {
+                    for (k2, base) in m1_lines.iter().enumerate() {
+                        if base.is_empty() {
+                            continue;
+                        }
+                        let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(lines.nphi as i64);
+                        let mut s0 = steps as f64 / lines.nphi as f64 * motion.pitch_mm;
+                        while s0 <= travel + eps {
+                            for &(a, b) in base {
+                                arrivals.push((a + s0, b + s0, s0));
+                            }
+                            s0 += motion.pitch_mm;
+                        }
+                    }
+                } else {
+                    for &(a, b) in &m1_lines[k] {
+                        arrivals.push((a, b + travel, 0.0));
+                    }
+                }
+                let mut covered: Vec<(f64, f64)> = Vec::new();
+                let mut contact = f64::INFINITY;
                 for &(a, b) in &w {
-                    for &(c, d) in swept {
+                    for &(c, d, s_at) in &arrivals {
                         let lo = a.max(c);
                         let hi = b.min(d);
                         if hi - lo > eps {
-                            // Travel at first contact: from the highest M1 point below.
-                            let below = base
-                                .iter()
-                                .filter(|iv| iv.0 <= lo + eps)
-                                .map(|iv| iv.1)
-                                .fold(f64::NEG_INFINITY, f64::max);
-                            let s_contact = (lo - below).max(0.0);
-                            hits.push((k, lo, hi, s_contact));
+                            covered.push((lo, hi));
+                            // A pulled dowel touches when its top reaches the interval.
+                            let sc = if rotates {
+                                s_at
+                            } else {
+                                (a - (d - travel)).max(0.0)
+                            };
+                            contact = contact.min(sc);
                         }
                     }
+                }
+                for (lo, hi) in union_intervals(covered) {
+                    hits.push((k, lo, hi, contact));
                 }
             }
             (swept_all, hits)
@@ -544,7 +600,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             ms: 0.0,
         },
         meshes: swept.map(|swept| CollisionMeshes {
-            swept,
+            swept: Arc::new(swept),
             region: None,
         }),
     }
@@ -666,9 +722,17 @@ fn swept(
         ));
     }
     let i_raw = engine.apply(&s_mesh, m2, BoolOp::Intersection)?;
-    // Leave out the contact across the cut face: I within two voxels of the plane, inside
-    // the piece's reach.
-    let mut slab = crate::thread::cylinder(r_max + pad, -2.0 * h, 2.0 * h, 0.0, 96);
+    // Leave out the contact across the cut face: I within ¾ voxel of the plane, over the
+    // cut face (M1's vertices on the plane give its reach). The cap is flat, so the field
+    // is linear there and S's bottom is accurate to far less; only the rim is rounded by
+    // interpolation.
+    let on_plane = 1e-9 * (s_hi - s_lo).max_element().max(1.0);
+    let face_reach = local
+        .iter()
+        .filter(|p| p.y.abs() <= on_plane)
+        .map(|p| DVec2::new(p.x, p.z).length())
+        .fold(0.0, f64::max);
+    let mut slab = crate::thread::cylinder(face_reach + pad, -0.75 * h, 0.75 * h, 0.0, 96);
     // The cylinder runs along its z; the frame's axis is its y (a rotation, det +1).
     slab.transform(axes * DMat3::from_cols(DVec3::X, -DVec3::Z, DVec3::Y), o);
     let region = if i_raw.is_empty() {
@@ -696,8 +760,8 @@ fn swept(
             ms: 0.0,
         },
         meshes: Some(CollisionMeshes {
-            swept: s_mesh,
-            region: collides.then_some(region),
+            swept: Arc::new(s_mesh),
+            region: collides.then(|| Arc::new(region)),
         }),
     })
 }

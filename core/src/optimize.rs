@@ -6,10 +6,11 @@
 //! angle between O→p_c and O→p_f, with v = O→p_c − O→p_f the rotating orientation; (4)
 //! re-centre the section at O and rotate it by γ "along v". The paper does not spell out
 //! the rotation axis; we tilt the normal toward v, i.e. rotate about `n × v` (so a section
-//! leans away from a collision on one side). Then, when the steps run out, a search of
-//! the sections around the user's: tilts of 5° to 45° in 12 directions and shifts along
-//! the normal of ¼ R to 1 R, nearest first (cost: degrees/5 + shift/(¼R)), returning the
-//! first collision-free one. Every candidate is checked with the fast revolve check.
+//! leans away from a collision on one side). γ can be large (75° on the demo's belly cut,
+//! one step), so then a search of the sections around the user's: tilts of 5° to 45° in
+//! 12 directions and shifts along the normal of ¼ R to 1 R, nearest first (cost:
+//! degrees/5 + shift/(¼R)), up to the rotation's own cost. The nearer of the two is handed
+//! back. Every candidate is checked with the fast revolve check.
 
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
@@ -58,8 +59,11 @@ pub struct Optimized {
     pub collision_free: bool,
     /// The paper's rotation steps taken.
     pub steps: Vec<RotationStep>,
-    /// "none" (it did not collide), "rotation" (the paper's steps fixed it), "search"
-    /// (the search around the user's section did), or "failed".
+    /// The collision-free section the paper's rotation steps reached, if they did.
+    pub rotation_section: Option<Section>,
+    /// "none" (it did not collide), "rotation" (the paper's steps gave the nearest),
+    /// "search" (the search found one nearer than the rotation's, or the rotation found
+    /// none), or "failed".
     pub found_by: String,
     /// Candidates the search checked.
     pub searched: usize,
@@ -171,7 +175,7 @@ pub fn rotation_step(ev: &Evaluated) -> Option<(RotationStep, Section)> {
     let gamma = a.angle_between(b);
     let v = a - b;
     let axis = n.cross(v).normalize_or_zero();
-    if !(gamma > 1e-9) || axis == DVec3::ZERO {
+    if gamma.is_nan() || gamma <= 1e-9 || axis == DVec3::ZERO {
         return None;
     }
     let r = DMat3::from_quat(DQuat::from_axis_angle(axis, gamma));
@@ -208,11 +212,13 @@ pub fn optimize(
     progress: &Progress,
 ) -> Result<Optimized> {
     let first = evaluate(mesh, params, params.section, tol)?;
+    let (r0, o0) = (first.radius_mm, first.section.center_mm);
     if !first.collision.collides {
         return Ok(Optimized {
             section: first.section,
             collision_free: true,
             steps: Vec::new(),
+            rotation_section: None,
             found_by: "none".into(),
             searched: 0,
             collision: first.collision,
@@ -236,48 +242,50 @@ pub fn optimize(
             Err(_) => break,
         }
     }
-    if let Some(ev) = best {
-        return Ok(Optimized {
-            section: ev.section,
-            collision_free: true,
-            steps,
-            found_by: "rotation".into(),
-            searched: 0,
-            collision: ev.collision,
-        });
-    }
+    let user = params.section;
+    let n = user.normal.normalize();
+    let start_o = o0;
+    let r = r0.max(1e-3);
+    // How far a section is from the user's: 1 per 5° of tilt, 1 per ¼ R of shift.
+    let cost = |s: &Section| {
+        s.normal.angle_between(n).to_degrees() / 5.0
+            + ((s.center_mm - start_o).dot(n) / (0.25 * r)).abs()
+    };
+    let rotation = best;
+    let bound = rotation
+        .as_ref()
+        .map_or(f64::INFINITY, |ev| cost(&ev.section));
     let mut searched = 0;
     if settings.search {
-        let user = params.section;
-        let start = evaluate(mesh, params, user, tol)?;
-        let r = start.radius_mm.max(1e-3);
-        let n = user.normal.normalize();
         let f = crate::geom::PlaneFrame::new(DVec3::ZERO, n);
-        let mut cands: Vec<(f64, f64, f64, f64)> = Vec::new(); // (cost, tilt°, azimuth, shift)
+        let mut cands: Vec<(f64, f64, f64, f64)> = Vec::new(); // (cost, tilt°, azimuth°, shift)
         for ti in 0..=9 {
             let tilt = 5.0 * ti as f64;
             for si in -4i32..=4 {
                 let shift = 0.25 * r * si as f64;
-                let cost = tilt / 5.0 + si.unsigned_abs() as f64;
+                let c = tilt / 5.0 + si.unsigned_abs() as f64;
                 if ti == 0 {
                     if si != 0 {
-                        cands.push((cost, 0.0, 0.0, shift));
+                        cands.push((c, 0.0, 0.0, shift));
                     }
                     continue;
                 }
                 for az in 0..12 {
-                    cands.push((cost, tilt, az as f64 * 30.0, shift));
+                    cands.push((c, tilt, az as f64 * 30.0, shift));
                 }
             }
         }
+        cands.retain(|c| c.0 < bound);
         cands.sort_by(|a, b| a.0.total_cmp(&b.0));
+        progress.begin(cands.len() as u32);
         for (_, tilt, az, shift) in cands {
             progress.check()?;
+            progress.advance(1);
             searched += 1;
             let (sa, ca) = az.to_radians().sin_cos();
             let dir = f.u * ca + f.v * sa;
             let nn = (n * tilt.to_radians().cos() + dir * tilt.to_radians().sin()).normalize();
-            let c = start.section.center_mm + n * shift;
+            let c = start_o + n * shift;
             let Ok(sec) = Section::new(c, nn, user.radius_mm) else {
                 continue;
             };
@@ -287,6 +295,7 @@ pub fn optimize(
                         section: ev.section,
                         collision_free: true,
                         steps,
+                        rotation_section: rotation.map(|r| r.section),
                         found_by: "search".into(),
                         searched,
                         collision: ev.collision,
@@ -295,10 +304,22 @@ pub fn optimize(
             }
         }
     }
+    if let Some(ev) = rotation {
+        return Ok(Optimized {
+            section: ev.section,
+            collision_free: true,
+            steps,
+            rotation_section: Some(ev.section),
+            found_by: "rotation".into(),
+            searched,
+            collision: ev.collision,
+        });
+    }
     Ok(Optimized {
         section: cur.section,
         collision_free: false,
         steps,
+        rotation_section: None,
         found_by: "failed".into(),
         searched,
         collision: cur.collision,

@@ -450,6 +450,9 @@ fn block_is_manifold(block: &[bool; 8]) -> bool {
     connected(true) && connected(false)
 }
 
+/// A voxel face: the neighbour's offset and the quad's corner offsets.
+type Face = ((i64, i64, i64), [(usize, usize, usize); 4]);
+
 /// The closed surface of the member voxels: one quad (two triangles) per face between a
 /// member and a non-member, outward, vertices welded by grid corner.
 fn boundary_mesh(field: &VoxelField, member: &[bool]) -> Mesh {
@@ -481,7 +484,7 @@ fn boundary_mesh(field: &VoxelField, member: &[bool]) -> Mesh {
                 }
                 let (a, b, c) = (i as i64, j as i64, k as i64);
                 // Quads as corner offsets, counter-clockwise seen from outside.
-                let faces: [((i64, i64, i64), [(usize, usize, usize); 4]); 6] = [
+                let faces: [Face; 6] = [
                     ((1, 0, 0), [(1, 0, 0), (1, 1, 0), (1, 1, 1), (1, 0, 1)]),
                     ((-1, 0, 0), [(0, 0, 0), (0, 0, 1), (0, 1, 1), (0, 1, 0)]),
                     ((0, 1, 0), [(0, 1, 0), (0, 1, 1), (1, 1, 1), (1, 1, 0)]),

@@ -357,6 +357,12 @@ pub struct CutPreview {
     pub volumes_mm3: [f64; 2],
     /// The connector the sizing rule gives (before the wall check).
     pub connector: connector::NominalConnector,
+    /// The revolve collision verdict for that connector's motion (unless the params turn
+    /// the check off; the swept check is too slow to follow a drag, so the preview always
+    /// uses the revolve check).
+    pub collision: Option<CollisionReport>,
+    /// The swept set's envelope for display, with the verdict.
+    pub swept: Option<std::sync::Arc<Mesh>>,
 }
 
 /// Previews cutting `mesh` (closed, oriented) with `params`; errors say why the section is
@@ -383,14 +389,36 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
     let reg = &contour.regions[region];
     let mut region_loops = vec![reg.outer];
     region_loops.extend(reg.holes.iter().copied());
+    let nominal = connector::nominal(&params.connector, c.radius_mm);
+    let o = contour.frame.to_3d(c.point);
+    let (collision, swept) = if params.collision == CollisionMethod::Off {
+        (None, None)
+    } else {
+        let motion = crate::optimize::nominal_motion(
+            &nominal,
+            params.connector.handedness,
+            o,
+            section.normal,
+        );
+        let col = collision::check(
+            &pieces.m1,
+            &pieces.m2,
+            &motion,
+            CollisionMethod::Revolve,
+            &crate::boolean::ManifoldEngine::default(),
+        )?;
+        (Some(col.report), col.meshes.map(|m| m.swept))
+    };
     Ok(CutPreview {
         loops: contour.loops.iter().map(|l| l.points.clone()).collect(),
         region_loops,
-        center_mm: contour.frame.to_3d(c.point),
+        center_mm: o,
         normal: section.normal,
         radius_mm: c.radius_mm,
         face_area_mm2: pieces.cap_area_mm2,
         volumes_mm3: [v1, v2],
-        connector: connector::nominal(&params.connector, c.radius_mm),
+        connector: nominal,
+        collision,
+        swept,
     })
 }

@@ -211,3 +211,77 @@ fn optimizer_frees_the_l_leg_within_the_step_limit_by_the_papers_formula() {
         assert!((turned - w[1].normal).length() < 1e-9);
     }
 }
+
+/// The demo bear cut at `s`: M1, M2 and the motion of the default bolt there.
+fn demo_split(m: &Mesh, s: Section) -> (Mesh, Mesh, Motion) {
+    use screwsplit_core::boolean::ManifoldEngine;
+    use screwsplit_core::pipeline::{run_cut, CutParams};
+    let mut p = CutParams::new(s);
+    p.collision = CollisionMethod::Off;
+    let out = run_cut(m, &p, &Tolerances::default(), &ManifoldEngine::default()).unwrap();
+    let motion = Motion::of(&out.info.connector, out.info.normal);
+    let [m1, m2] = out.split;
+    (m1, m2, motion)
+}
+
+#[test]
+fn demo_arm_and_head_screw_out_freely_and_the_belly_front_collides() {
+    let m = demo_300();
+    for s in [
+        Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 20.0).unwrap(),
+        Section::new(DVec3::new(0.0, 75.0, 0.0), DVec3::Y, 60.0).unwrap(),
+    ] {
+        let (m1, m2, motion) = demo_split(&m, s);
+        for method in [CollisionMethod::Revolve, CollisionMethod::Swept] {
+            let c = run(&m1, &m2, &motion, method);
+            assert!(
+                !c.report.collides,
+                "{method:?} at {s:?}: {} mm³",
+                c.report.volume_mm3
+            );
+        }
+    }
+    // The belly front with both legs, turned about the belly's normal, sweeps the arms.
+    let s = Section::new(DVec3::new(45.0, -100.0, 25.0), DVec3::Z, 30.0).unwrap();
+    let (m1, m2, motion) = demo_split(&m, s);
+    let revolve = run(&m1, &m2, &motion, CollisionMethod::Revolve);
+    let swept = run(&m1, &m2, &motion, CollisionMethod::Swept);
+    assert!(revolve.report.collides && swept.report.collides);
+    // Two independent computations of the same helical sweep (lines vs. a sampled field
+    // on 96 voxels; measured 11 969 and 10 343 mm³) agree.
+    let (a, b) = (revolve.report.volume_mm3, swept.report.volume_mm3);
+    assert!(rel(a, b) < 0.25, "revolve {a} mm³, swept {b} mm³");
+    let fc = revolve.report.first_contact_mm.expect("first contact");
+    assert!(fc > 0.0 && fc < motion.travel_mm, "{fc}");
+    // Ground truth by brute force: each reported point of I is inside M1 moved by some
+    // travel s ∈ [0, L] (sampled every 0.01 mm).
+    let sdf = screwsplit_core::sdf::SignedDistance::new(&m1);
+    let pts: Vec<DVec3> = revolve
+        .report
+        .points_mm
+        .iter()
+        .step_by(6)
+        .copied()
+        .collect();
+    let inside = pts
+        .iter()
+        .filter(|q| {
+            let n = (motion.travel_mm / 0.01) as usize;
+            (0..=n).any(|i| {
+                let (rot, tr) = motion.at(motion.travel_mm * i as f64 / n as f64);
+                sdf.distance(rot.transpose() * (**q - tr)) < 0.5
+            })
+        })
+        .count();
+    assert!(
+        inside * 10 >= pts.len() * 9,
+        "{inside} of {} points in the sweep",
+        pts.len()
+    );
+    // Its points lie in M2, off the cut plane on M1's side.
+    let m2_bvh = screwsplit_core::mesh::bvh::Bvh::build(&m2);
+    for p in &revolve.report.points_mm {
+        assert!((*p - motion.origin_mm).dot(motion.axis) > 0.0);
+        assert!(m2_bvh.contains(&m2, *p), "{p}");
+    }
+}

@@ -43,6 +43,8 @@ pub struct Ui {
     pub section_text: Option<String>,
     /// Why the section text does not parse.
     pub section_error: Option<String>,
+    /// The editor's section revision the text was made from.
+    pub section_revision: u64,
     dialog: Option<(DialogKind, mpsc::Receiver<Option<PathBuf>>)>,
     /// A typed path, for machines without a file-dialog portal.
     pub path_prompt: Option<(DialogKind, String)>,

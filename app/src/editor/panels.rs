@@ -5,10 +5,12 @@ use egui::{Color32, RichText};
 use glam::DVec3;
 
 use screwsplit_core::center::CenterMethod;
+use screwsplit_core::collision::{CollisionMethod, CollisionReport};
 use screwsplit_core::connector::{BoltSide, ConnectorKind};
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{Command, PartKind, PrinterSettings};
-use screwsplit_core::pipeline::CutParams;
+use screwsplit_core::paper;
+use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 
 use super::state::{EditTarget, Editor, Selection, Work};
 use super::Ui as EditorUi;
@@ -172,6 +174,43 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
             );
             ui.selectable_value(&mut p.center_method, CenterMethod::K3m, "K3M skeleton");
         });
+    egui::ComboBox::from_label("Segmentation")
+        .selected_text(match p.method {
+            SegmentationMethod::Exact => "exact cut",
+            SegmentationMethod::Paper => "paper (voxels + Booleans)",
+        })
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut p.method, SegmentationMethod::Exact, "exact cut");
+            ui.selectable_value(
+                &mut p.method,
+                SegmentationMethod::Paper,
+                "paper (voxels + Booleans)",
+            );
+        });
+    if p.method == SegmentationMethod::Paper {
+        ui.horizontal(|ui| {
+            let mut v = p.voxel_resolution.unwrap_or(paper::DEFAULT_RESOLUTION);
+            let l = ui.label("Voxels");
+            if ui
+                .add(egui::DragValue::new(&mut v).range(16..=256).speed(1.0))
+                .labelled_by(l.id)
+                .changed()
+            {
+                p.voxel_resolution = Some(v);
+            }
+        });
+    }
+    egui::ComboBox::from_label("Collision check")
+        .selected_text(collision_name(p.collision))
+        .show_ui(ui, |ui| {
+            for m in [
+                CollisionMethod::Revolve,
+                CollisionMethod::Swept,
+                CollisionMethod::Off,
+            ] {
+                ui.selectable_value(&mut p.collision, m, collision_name(m));
+            }
+        });
     let c = &mut p.connector;
     egui::ComboBox::from_label("Connector")
         .selected_text(format!("{:?}", c.kind).to_lowercase())
@@ -236,6 +275,42 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
     });
 }
 
+fn collision_name(m: CollisionMethod) -> &'static str {
+    match m {
+        CollisionMethod::Revolve => "revolve (fast)",
+        CollisionMethod::Swept => "swept volume (paper)",
+        CollisionMethod::Off => "off",
+    }
+}
+
+/// The screwing verdict in words, coloured.
+fn verdict(ui: &mut egui::Ui, what: &str, c: &CollisionReport) {
+    if c.collides {
+        ui.colored_label(
+            Color32::from_rgb(255, 110, 90),
+            format!(
+                "{what}: the piece hits the rest while screwed out ({:.1} mm³{}); try Optimize section",
+                c.volume_mm3,
+                c.first_contact_mm
+                    .map(|f| format!(", first contact after {f:.1} mm"))
+                    .unwrap_or_default()
+            ),
+        );
+    } else {
+        ui.colored_label(
+            Color32::from_rgb(120, 220, 140),
+            format!(
+                "{what}: screws out freely ({:.1} turns, {} check)",
+                c.turns,
+                match c.method {
+                    CollisionMethod::Swept => "swept-volume",
+                    _ => "revolve",
+                }
+            ),
+        );
+    }
+}
+
 /// The inspector (right panel): the edited section, the selected part, printer settings.
 pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     ui.heading("Inspector");
@@ -253,7 +328,12 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     let mut discard = false;
     let mut remove: Option<u32> = None;
     let mut screw: Option<u32> = None;
+    let mut optimize = false;
     let ed_cuts = ed.tree.cuts.clone();
+    if eu.section_revision != ed.section_revision {
+        eu.section_revision = ed.section_revision;
+        eu.section_text = None;
+    }
     if let Some(e) = &mut ed.edit {
         ui.separator();
         ui.label(
@@ -375,6 +455,18 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                 if let Some(f) = &c.fallback {
                     ui.colored_label(Color32::from_rgb(255, 200, 80), f);
                 }
+                if let Some(k) = &pv.collision {
+                    verdict(ui, "Preview", k);
+                }
+                if ui
+                    .add_enabled(!busy, egui::Button::new("Optimize section"))
+                    .on_hover_text(
+                        "turn the section (the paper's rotation steps), then search nearby, for one that screws out without collision",
+                    )
+                    .clicked()
+                {
+                    optimize = true;
+                }
             }
             Err(why) => {
                 ui.colored_label(
@@ -417,6 +509,12 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                     for w in c.warnings.iter().chain(c.fallback.iter()) {
                         ui.colored_label(Color32::from_rgb(255, 200, 80), w);
                     }
+                    if let Some(k) = &out.info.collision {
+                        verdict(ui, "Built", k);
+                    }
+                    for w in out.info.paper.iter().flat_map(|p| &p.warnings) {
+                        ui.colored_label(Color32::from_rgb(255, 200, 80), w);
+                    }
                 }
                 ui.horizontal(|ui| {
                     if ui
@@ -445,6 +543,11 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
         ed.edit = None;
         eu.section_text = None;
     }
+    if optimize {
+        let w = eu.waker();
+        ed.optimize_section(w);
+        eu.section_text = None;
+    }
     if let Some(id) = remove {
         let w = eu.waker();
         ed.submit(Work::Apply(Command::RemoveCut { id }, None), w);
@@ -468,7 +571,16 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                     "pulled straight out"
                 }
             ));
-            ui.label(RichText::new("Collision verdict: not checked yet (the screwing collision check is its own issue).").weak());
+            match out.info.collision.as_ref().filter(|k| k.collides) {
+                Some(k) => ui.colored_label(
+                    Color32::from_rgb(255, 110, 90),
+                    format!(
+                        "It stops at the first contact, after {:.1} mm of travel.",
+                        k.first_contact_mm.unwrap_or(0.0)
+                    ),
+                ),
+                None => ui.label("No contact on the way out."),
+            };
         }
     }
 

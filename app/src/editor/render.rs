@@ -8,8 +8,9 @@ use std::sync::Arc;
 
 use glam::{DMat4, DVec3};
 use three_d::{
-    AmbientLight, Camera, ClearState, Context, CpuMaterial, CpuMesh, DirectionalLight, Gm, Mat4,
-    Mesh, PhysicalMaterial, Positions, RenderTarget, ScissorBox, Srgba, Vec3, Viewport,
+    AmbientLight, Blend, Camera, ClearState, Context, CpuMaterial, CpuMesh, Cull, DirectionalLight,
+    Gm, Mat4, Mesh, PhysicalMaterial, Positions, RenderStates, RenderTarget, ScissorBox, Srgba,
+    Vec3, Viewport, WriteMask,
 };
 
 use super::render_mesh::RenderMesh;
@@ -27,6 +28,9 @@ pub struct Item {
     pub color: [u8; 3],
     /// Drawn brighter (selected).
     pub highlight: bool,
+    /// Opacity: 255 opaque; less is drawn blended, after the opaque items, without
+    /// writing depth (the swept volume S).
+    pub alpha: u8,
 }
 
 /// What one frame draws: plain data, `Send + Sync`, captured by the paint callback.
@@ -181,7 +185,16 @@ fn render(
     for it in &frame.items {
         if let Some(gm) = gpu.meshes.get_mut(&it.key) {
             let [r, g, b] = it.color;
-            gm.material.albedo = Srgba::new(r, g, b, 255);
+            gm.material.albedo = Srgba::new(r, g, b, it.alpha);
+            if it.alpha < 255 {
+                gm.material.is_transparent = true;
+                gm.material.render_states = RenderStates {
+                    write_mask: WriteMask::COLOR,
+                    blend: Blend::TRANSPARENCY,
+                    cull: Cull::Back,
+                    ..Default::default()
+                };
+            }
             gm.material.emissive = if it.highlight {
                 Srgba::new(r / 4, g / 4, b / 4, 255)
             } else {
@@ -190,9 +203,12 @@ fn render(
             gm.set_transformation(mat4(it.model));
         }
     }
-    for it in &frame.items {
-        if let Some(gm) = gpu.meshes.get(&it.key) {
-            objs.push(gm);
+    // Opaque first, then the translucent ones over them.
+    for opaque in [true, false] {
+        for it in frame.items.iter().filter(|i| (i.alpha == 255) == opaque) {
+            if let Some(gm) = gpu.meshes.get(&it.key) {
+                objs.push(gm);
+            }
         }
     }
     screen

@@ -2,12 +2,17 @@
 //! separated by `;`, run one after another between frames, through the same editor calls as
 //! the UI; files go to `SCREWSPLIT_SCRIPT_OUT` (default: the working folder).
 //!
-//! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it), `wait`
+//! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it),
+//! `optimize` (optimize the edited section), `select:ID` (open cut ID), `screw:ID` (start
+//! cut ID's screwing preview), `method:M` (the
+//! edited section's collision check `swept`/`revolve`, or `paper` segmentation), `wait`
 //! (until no job runs), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
 //! the recovery prompt), `dump:NAME` (leaf parts to NAME.json), `touch:NAME` (an empty
 //! file), `hold` (stay open), `quit`. With `SCREWSPLIT_TRACE_FRAMES` set, the editor prints
 //! every frame's UI time and frame interval to stderr (how the responsiveness was measured).
 
+use screwsplit_core::collision::CollisionMethod;
+use screwsplit_core::pipeline::SegmentationMethod;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::Arc;
@@ -58,6 +63,10 @@ impl Script {
                 head,
                 "preview"
                     | "cut"
+                    | "optimize"
+                    | "select"
+                    | "screw"
+                    | "method"
                     | "wait"
                     | "frames"
                     | "shot"
@@ -110,6 +119,32 @@ impl Script {
                 let c = ctx.clone();
                 if !ed.commit_section(move || c.request_repaint()) {
                     ed.error("script: the cut was refused");
+                }
+            }
+            "optimize" => {
+                let c = ctx.clone();
+                if !ed.optimize_section(move || c.request_repaint()) {
+                    ed.error("script: optimize was refused");
+                }
+            }
+            "screw" => match arg.parse::<u32>() {
+                Ok(id) => ed.screw = Some(super::state::ScrewPreview { cut: id, t: 0.0 }),
+                Err(_) => ed.error(format!("script: screw:{arg} is not a cut id")),
+            },
+            "select" => match arg.parse::<u32>() {
+                Ok(id) => ed.select(super::state::Selection::Cut(id)),
+                Err(_) => ed.error(format!("script: select:{arg} is not a cut id")),
+            },
+            "method" => {
+                if let Some(e) = &mut ed.edit {
+                    match arg {
+                        "swept" => e.params.collision = CollisionMethod::Swept,
+                        "revolve" => e.params.collision = CollisionMethod::Revolve,
+                        "paper" => e.params.method = SegmentationMethod::Paper,
+                        _ => ed.error(format!(
+                            "script: method:{arg} is not swept, revolve or paper"
+                        )),
+                    }
                 }
             }
             "wait" if ed.busy() => return,

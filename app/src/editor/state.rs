@@ -17,6 +17,7 @@ use screwsplit_core::document::{
 use screwsplit_core::export::{self, ExportSummary};
 use screwsplit_core::geom::Aabb;
 use screwsplit_core::mesh::bvh::Bvh;
+use screwsplit_core::optimize::{self, OptimizeSettings, Optimized};
 use screwsplit_core::pipeline::{self, CutParams, CutPreview};
 use screwsplit_core::progress::Progress;
 use screwsplit_core::tolerance::Tolerances;
@@ -59,6 +60,8 @@ pub struct SectionEdit {
     pub preview: Result<CutPreview, String>,
     /// The part the section applies to (when found).
     pub part: Option<PartId>,
+    /// The preview's swept-set envelope, ready to draw (key, mesh).
+    pub swept_render: Option<(usize, Arc<RenderMesh>)>,
     previewed: Option<(CutParams, u64)>,
 }
 
@@ -103,6 +106,16 @@ pub enum Work {
     Restore(Project),
     /// Export the parts folder.
     Export(PathBuf),
+    /// Optimize the edited section on part `part` (the paper's rotation steps, then the
+    /// nearest collision-free section).
+    Optimize {
+        /// The edited section's parameters.
+        params: CutParams,
+        /// The part it cuts.
+        part: PartId,
+        /// What the edit is (the answer updates that edit's section).
+        target: EditTarget,
+    },
 }
 
 impl Work {
@@ -115,6 +128,7 @@ impl Work {
             Work::OpenProject(p) => format!("Open {}", p.display()),
             Work::Restore(_) => "Restore the recovered session".into(),
             Work::Export(p) => format!("Export to {}", p.display()),
+            Work::Optimize { .. } => "Optimize section".into(),
         }
     }
 }
@@ -128,6 +142,7 @@ enum Outcome {
         restored: bool,
     },
     Exported(ExportSummary),
+    Optimized(Box<Optimized>, EditTarget),
     Nothing,
 }
 
@@ -144,6 +159,19 @@ struct Job {
     rx: mpsc::Receiver<Done>,
     started: Instant,
     cancel_requested: bool,
+}
+
+/// The screwing check as the view draws it.
+#[derive(Clone, Default)]
+pub struct CollisionDisplay {
+    /// S (key, mesh), translucent.
+    pub swept: Option<(usize, Arc<RenderMesh>)>,
+    /// I as a mesh (swept check), red.
+    pub region: Option<(usize, Arc<RenderMesh>)>,
+    /// Points of I, mm (model coordinates of the cut part).
+    pub points: Vec<DVec3>,
+    /// The verdict.
+    pub collides: bool,
 }
 
 /// The screwing preview: M1 of a cut turns out of its thread.
@@ -191,6 +219,9 @@ pub struct Editor {
     pub pending_restore: Option<Project>,
     /// Exploded view, 0 (assembled) to 1.
     pub explode: f32,
+    /// Bumped when something other than the inspector changes the edited section (the
+    /// optimizer), so the inspector rewrites its text field.
+    pub section_revision: u64,
     /// The screwing preview, when running.
     pub screw: Option<ScrewPreview>,
     /// Facts per leaf part.
@@ -257,17 +288,31 @@ fn render_meshes(
     tree: &PartsTree,
     old: &HashMap<usize, Arc<RenderMesh>>,
 ) -> HashMap<usize, Arc<RenderMesh>> {
+    let collision = tree
+        .cuts
+        .iter()
+        .filter_map(|(_, o)| o.collision_meshes.as_ref())
+        .flat_map(|c| std::iter::once(&c.swept).chain(c.region.iter()));
     tree.leaves()
         .into_iter()
-        .map(|p| {
-            let k = mesh_key(&p.mesh);
+        .map(|p| &p.mesh)
+        .chain(collision)
+        .map(|m| {
+            let k = mesh_key(m);
             let r = old
                 .get(&k)
                 .cloned()
-                .unwrap_or_else(|| Arc::new(RenderMesh::new(&p.mesh)));
+                .unwrap_or_else(|| Arc::new(RenderMesh::new(m)));
             (k, r)
         })
         .collect()
+}
+
+/// Keys for preview meshes: unique per preview (a freed preview's address may be reused
+/// by the next one, so addresses would not do), and apart from the address keys.
+fn preview_key() -> usize {
+    static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(1);
+    (1usize << (usize::BITS - 1)) | NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 impl Editor {
@@ -298,6 +343,7 @@ impl Editor {
             pending_restore: None,
             explode: 0.0,
             screw: None,
+            section_revision: 0,
             infos,
             meshes,
             new_connector: ConnectorSpec::default(),
@@ -390,11 +436,12 @@ impl Editor {
         };
         let progress = Arc::new(Progress::new());
         session.set_progress(progress.clone());
+        let job_progress = progress.clone();
         let (tx, rx) = mpsc::channel();
         let label = work.label();
         let old_meshes = self.meshes.clone();
         std::thread::spawn(move || {
-            let (session, outcome) = run_work(session, work);
+            let (session, outcome) = run_work(session, work, &job_progress);
             let (infos, meshes) = match &session {
                 Some(s) => (
                     part_infos(s.tree(), &s.project().printer),
@@ -482,6 +529,7 @@ impl Editor {
                         s.parts.len(),
                         s.folder.display()
                     )),
+                    Outcome::Optimized(o, target) => self.optimized(&o, target),
                     Outcome::Nothing => {}
                 }
             }
@@ -563,6 +611,7 @@ impl Editor {
             params,
             preview: Err("not previewed yet".into()),
             part: None,
+            swept_render: None,
             previewed: None,
         });
         self.update_preview();
@@ -593,6 +642,7 @@ impl Editor {
                 params,
                 preview: Err("not previewed yet".into()),
                 part: None,
+                swept_render: None,
                 previewed: None,
             });
         }
@@ -647,6 +697,103 @@ impl Editor {
                 .ok_or_else(|| format!("part {p} is gone"))?;
             pipeline::preview_cut(&mesh, &e.params, &self.tol).map_err(|err| err.to_string())
         });
+        e.swept_render = e
+            .preview
+            .as_ref()
+            .ok()
+            .and_then(|p| p.swept.as_ref())
+            .map(|m| (preview_key(), Arc::new(RenderMesh::new(m))));
+    }
+
+    /// What the view shows of the screwing check: S and I of the edited section (its live
+    /// preview) or, while a cut's section is unchanged, of the built cut.
+    pub fn collision_display(&self) -> CollisionDisplay {
+        let mut d = CollisionDisplay::default();
+        let Some(e) = &self.edit else { return d };
+        if let EditTarget::Cut(id) = e.target {
+            let unchanged = self
+                .project
+                .cuts
+                .iter()
+                .any(|c| c.id == id && c.params == e.params);
+            if let Some((_, out)) = self.tree.cuts.iter().find(|(c, _)| *c == id) {
+                if unchanged {
+                    if let Some(k) = &out.info.collision {
+                        d.points = k.points_mm.clone();
+                        d.collides = k.collides;
+                    }
+                    if let Some(m) = &out.collision_meshes {
+                        let meshes = &self.meshes;
+                        let get = move |a: &Arc<Mesh>| {
+                            let k = mesh_key(a);
+                            meshes.get(&k).map(|r| (k, r.clone()))
+                        };
+                        d.region = m.region.as_ref().and_then(get);
+                        d.swept = get(&m.swept);
+                    }
+                    return d;
+                }
+            }
+        }
+        if let Ok(pv) = &e.preview {
+            if let Some(k) = &pv.collision {
+                d.points = k.points_mm.clone();
+                d.collides = k.collides;
+            }
+            d.swept = e.swept_render.clone();
+        }
+        d
+    }
+
+    /// Runs the section optimizer on the edited section (off the UI thread); the answer
+    /// replaces the edit's section, which for a cut becomes one `EditCut`.
+    pub fn optimize_section(&mut self, wake: impl Fn() + Send + 'static) -> bool {
+        let Some(e) = &self.edit else {
+            self.info("place or select a section to optimize");
+            return false;
+        };
+        let Some(part) = e.part.clone() else {
+            self.error("the section is not on a part; move it onto the model first");
+            return false;
+        };
+        let work = Work::Optimize {
+            params: e.params,
+            part,
+            target: e.target,
+        };
+        self.submit(work, wake)
+    }
+
+    fn optimized(&mut self, o: &Optimized, target: EditTarget) {
+        let Some(e) = self.edit.as_mut().filter(|e| e.target == target) else {
+            return;
+        };
+        let msg = if !o.collision_free {
+            format!(
+                "no collision-free section found near this one ({} rotation steps, {} candidates); the collision region is highlighted",
+                o.steps.len(),
+                o.searched
+            )
+        } else if o.found_by == "none" {
+            "this section already screws out without collision".to_string()
+        } else {
+            let tilt = e
+                .params
+                .section
+                .normal
+                .angle_between(o.section.normal)
+                .to_degrees();
+            e.params.section = o.section;
+            format!(
+                "optimized: tilted {tilt:.1}° ({})",
+                if o.found_by == "rotation" {
+                    format!("the paper's rotation, {} steps", o.steps.len())
+                } else {
+                    format!("nearest collision-free of {} candidates", o.searched)
+                }
+            )
+        };
+        self.info(msg);
     }
 
     /// Commits the new section as an [`Command::AddCut`] (off the UI thread).
@@ -759,7 +906,15 @@ impl Editor {
                     if let Some(sp) = self.screw.filter(|s| s.cut == cut_id) {
                         let c = &out.info.connector;
                         let travel = c.length_mm + 2.0;
-                        let s = sp.t * travel;
+                        // The animation stops where M1 first touches M2.
+                        let stop = out
+                            .info
+                            .collision
+                            .as_ref()
+                            .filter(|k| k.collides)
+                            .and_then(|k| k.first_contact_mm)
+                            .map_or(travel, |f| f.min(travel));
+                        let s = (sp.t * travel).min(stop);
                         let turns = if c.pitch_mm > 0.0 {
                             s / c.pitch_mm
                         } else {
@@ -881,7 +1036,11 @@ fn model_arg(s: &Session) -> String {
         .unwrap_or_else(|| open::DEMO_ARG.into())
 }
 
-fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, String>) {
+fn run_work(
+    mut s: Session,
+    work: Work,
+    progress: &Progress,
+) -> (Option<Session>, Result<Outcome, String>) {
     let r: anyhow::Result<Outcome> = (|| match work {
         Work::Apply(cmd, key) => {
             s.apply_merging(cmd, key)?;
@@ -922,6 +1081,26 @@ fn run_work(mut s: Session, work: Work) -> (Option<Session>, Result<Outcome, Str
                 model: Some(model),
                 restored: true,
             })
+        }
+        Work::Optimize {
+            params,
+            part,
+            target,
+        } => {
+            let mesh = s
+                .tree()
+                .parts
+                .get(&part)
+                .map(|p| p.mesh.clone())
+                .ok_or_else(|| anyhow::anyhow!("part {part} is gone"))?;
+            let o = optimize::optimize(
+                &mesh,
+                &params,
+                s.evaluator().tolerances(),
+                &OptimizeSettings::default(),
+                progress,
+            )?;
+            Ok(Outcome::Optimized(Box::new(o), target))
         }
         Work::Export(dir) => {
             let protect = s.project().source.path.clone();

@@ -316,6 +316,34 @@ impl Viewport {
                     model: motion_matrix(r, c, t),
                     color,
                     highlight: selected_leaves.contains(id),
+                    alpha: 255,
+                });
+            }
+            // The collision region I (red), then the swept set S (translucent, last).
+            let m = motion_matrix(edit_motion.0, edit_motion.1, edit_motion.2);
+            let shown = ed.collision_display();
+            if let Some((key, mesh)) = shown.region {
+                items.push(Item {
+                    key,
+                    mesh,
+                    model: m,
+                    color: [240, 40, 40],
+                    highlight: true,
+                    alpha: 255,
+                });
+            }
+            if let Some((key, mesh)) = shown.swept {
+                items.push(Item {
+                    key,
+                    mesh,
+                    model: m,
+                    color: if shown.collides {
+                        [255, 150, 120]
+                    } else {
+                        [150, 200, 255]
+                    },
+                    highlight: false,
+                    alpha: 70,
                 });
             }
             let frame = render::Frame {
@@ -366,6 +394,12 @@ impl Viewport {
                         line(corner(i), corner(i | bit), st);
                     }
                 }
+            }
+        }
+        // Points of the collision region I.
+        for p in ed.collision_display().points {
+            if let Some(q) = proj(to_world(p)) {
+                painter.circle_filled(q, 2.5, Color32::from_rgb(255, 40, 40));
             }
         }
         if let Some(e) = &ed.edit {
