@@ -37,7 +37,7 @@ pub fn paper_table1_s(stage: Stage) -> Option<(f64, f64)> {
         Stage::BooleanSegmentation => Some((2.532, 3.555)),
         Stage::SweptCollision => Some((8.207, 18.376)),
         Stage::BoltPlacement => Some((1.447, 2.368)),
-        Stage::ExactCut | Stage::RevolveCheck => None,
+        Stage::ExactCut | Stage::RevolveCheck | Stage::LivePreview => None,
     }
 }
 
@@ -59,11 +59,14 @@ pub enum Stage {
     RevolveCheck,
     /// Bolt and nut (BP).
     BoltPlacement,
+    /// What the editor recomputes per drag step: contour, centre, exact split, revolve
+    /// verdict (SPEC §7: under 50 ms at 100k triangles).
+    LivePreview,
 }
 
 impl Stage {
     /// Every stage, in pipeline order.
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 8] = [
         Stage::SectionPlacement,
         Stage::BoundingVolume,
         Stage::BooleanSegmentation,
@@ -71,6 +74,7 @@ impl Stage {
         Stage::SweptCollision,
         Stage::RevolveCheck,
         Stage::BoltPlacement,
+        Stage::LivePreview,
     ];
     /// A short label.
     pub fn label(self) -> &'static str {
@@ -82,6 +86,7 @@ impl Stage {
             Stage::SweptCollision => "swept volume + collision (paper)",
             Stage::RevolveCheck => "revolve collision check (ours)",
             Stage::BoltPlacement => "bolt placement",
+            Stage::LivePreview => "live preview (ours)",
         }
     }
 }
@@ -246,6 +251,9 @@ pub fn bench_model(
     })?;
     let rv = push(Stage::RevolveCheck, t_rv);
     let bp = push(Stage::BoltPlacement, t);
+    let params = crate::pipeline::CutParams::new(section);
+    let (t, _) = time(runs, || crate::pipeline::preview_cut(mesh, &params, &tol))?;
+    push(Stage::LivePreview, t);
 
     let paper_ms = bbg + bs + sr + bp;
     let ours_ms = ex + rv + bp;

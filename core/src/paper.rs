@@ -16,7 +16,9 @@
 //!   where two members touch only along an edge or at a corner.
 //! - A neighbouring limb closer than about one voxel is flooded too. That is reported
 //!   (`merged`), never hidden: the cut face then holds more than the chosen region, or M1
-//!   holds more than one piece.
+//!   holds more than one piece. The other way round, a part of the piece that V misses
+//!   stays in M2 as a separate piece; that is reported too (`incomplete`; seen on the
+//!   dino test model, 0.5 mm³ of 38 cm³ at 3 mm voxels).
 
 use std::collections::VecDeque;
 
@@ -528,7 +530,10 @@ pub struct PaperReport {
     /// True when V took in more than the chosen part: another region of the cut face, or
     /// a second piece above the plane.
     pub merged: bool,
-    /// Why `merged` is set, in words.
+    /// True when V missed part of the cut-off piece (it stayed in M2 as its own piece).
+    #[serde(default)]
+    pub incomplete: bool,
+    /// Why `merged` or `incomplete` is set, in words.
     pub warnings: Vec<String>,
     /// Milliseconds: voxel field + flood + V (the paper's "bounding box generation").
     pub bounding_volume_ms: f64,
@@ -602,6 +607,17 @@ pub fn segment(
             pieces
         ));
     }
+    // A piece of M1 outside V stays in M2 as a separate piece.
+    let rest = report::components(&m2);
+    let whole = report::components(mesh);
+    let incomplete = rest > whole;
+    if incomplete {
+        warnings.push(format!(
+            "part of the cut-off piece stayed outside the bounding volume (a feature thinner than the {:.2} mm voxels, or a part that curls back below the section plane, where the flood does not go): the remainder has {} separate pieces; raise the voxel resolution or use the exact method",
+            field.grid.h_mm, rest
+        ));
+    }
+    let merged = !warnings.is_empty() && !(incomplete && warnings.len() == 1);
     let cap_triangles = cap_triangle_count(&m1, contour);
     let report = PaperReport {
         resolution,
@@ -612,7 +628,8 @@ pub fn segment(
         filled: bv.filled,
         v_triangles: bv.mesh.triangle_count(),
         cap_triangles,
-        merged: !warnings.is_empty(),
+        merged,
+        incomplete,
         warnings,
         bounding_volume_ms,
         booleans_ms,

@@ -246,3 +246,152 @@ fn export_refuses_a_folder_holding_the_source_model() {
     assert!(model.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut() {
+    // The arm by the paper's method, checked with the swept volume: free.
+    let dir = tmp("paper");
+    let (code, out, err) = cli(&[
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--method",
+        "paper",
+        "--collision",
+        "swept",
+        "--out",
+        s(&dir),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let c = &v["cuts"][0];
+    assert_eq!(c["method"], "paper");
+    assert_eq!(c["paper"]["merged"], false);
+    assert!(c["paper"]["voxel_mm"].as_f64().unwrap() > 0.0);
+    assert_eq!(c["collision"]["collides"], false);
+    assert_eq!(c["collision"]["method"], "swept");
+    assert_eq!(c["collision"]["volume_mm3"], 0.0);
+    assert!(c["collision"]["points_mm"].as_array().unwrap().is_empty());
+    assert!(c["optimized_section"].is_null());
+    assert!(!err.contains("hits the rest"));
+
+    // The belly front collides: still exported, with a warning on stderr.
+    let dir = tmp("belly");
+    let (code, out, err) = cli(&[
+        "cut",
+        "@demo",
+        "--section",
+        "45,-100,25,0,0,1,30",
+        "--out",
+        s(&dir),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let c = &v["cuts"][0];
+    assert_eq!(c["collision"]["collides"], true);
+    assert_eq!(c["collision"]["method"], "revolve");
+    assert!(c["collision"]["volume_mm3"].as_f64().unwrap() > 1000.0);
+    let pts = c["collision"]["points_mm"].as_array().unwrap();
+    assert!(!pts.is_empty() && pts.len() <= screwsplit_core::collision::MAX_POINTS);
+    assert_eq!(pts[0].as_array().unwrap().len(), 3);
+    assert!(
+        err.contains("hits the rest while it is screwed out"),
+        "{err}"
+    );
+    assert!(dir.join("assembly.json").exists());
+
+    // --optimize hands back a collision-free section and cuts there.
+    let dir = tmp("optimized");
+    let (code, out, err) = cli(&[
+        "cut",
+        "@demo",
+        "--section",
+        "45,-100,25,0,0,1,30",
+        "--optimize",
+        "--out",
+        s(&dir),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let c = &v["cuts"][0];
+    let o = &c["optimized_section"];
+    assert_eq!(o["collision_free"], true);
+    assert!(["rotation", "search"].contains(&o["found_by"].as_str().unwrap()));
+    assert!(!c["optimize_steps"].as_array().unwrap().is_empty());
+    assert_eq!(c["collision"]["collides"], false);
+    assert_eq!(c["normal"], o["normal"]);
+    assert!(!err.contains("hits the rest"), "{err}");
+
+    // Collision off: no entry.
+    let dir = tmp("off");
+    let (code, out, _) = cli(&[
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--collision",
+        "off",
+        "--out",
+        s(&dir),
+        "--json",
+    ]);
+    assert_eq!(code, 0);
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert!(v["cuts"][0]["collision"].is_null());
+    let (code, _, err) = cli(&[
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--method",
+        "voxel",
+        "--out",
+        s(&dir),
+    ]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--method"), "{err}");
+}
+
+#[test]
+fn bench_prints_every_stage_beside_the_papers_table() {
+    let (code, out, err) = cli(&["bench", "@demo", "--runs", "1", "--voxels", "48", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let m = &v["models"][0];
+    assert_eq!(m["triangles"], 27648);
+    let stages: Vec<&str> = m["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["stage"].as_str().unwrap())
+        .collect();
+    for want in [
+        "section_placement",
+        "bounding_volume",
+        "boolean_segmentation",
+        "exact_cut",
+        "swept_collision",
+        "revolve_check",
+        "bolt_placement",
+        "live_preview",
+    ] {
+        assert!(stages.contains(&want), "{want} missing from {stages:?}");
+    }
+    for s in m["stages"].as_array().unwrap() {
+        assert!(s["median_ms"].as_f64().unwrap() > 0.0);
+        assert_eq!(s["runs_ms"].as_array().unwrap().len(), 1);
+    }
+    let bbg = &m["stages"][1];
+    assert_eq!(bbg["paper_s"][0], 2.368);
+    assert!(m["m1_volume_rel_diff"].as_f64().unwrap() < 1e-6);
+    let (code, out, _) = cli(&["bench", "@demo", "--runs", "1", "--voxels", "48"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("Boolean segmentation (paper)") && out.contains("2.53–3.56"));
+    let (code, _, err) = cli(&["bench", "@demo:x"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("@demo:N"), "{err}");
+}
