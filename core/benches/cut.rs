@@ -1,6 +1,7 @@
 //! Criterion benchmark of one threaded cut, stage by stage, on the demo bear (27.6k
-//! triangles) and on the bear subdivided once (110k) and twice (442k triangles). Run: `cargo bench -p
-//! screwsplit-core`.
+//! triangles) and on the bear subdivided once (110k) and twice (442k triangles), and the
+//! paper's stages beside ours (bounding volume, Boolean segmentation vs exact cut, swept
+//! volume vs revolve check, live preview). Run: `cargo bench -p screwsplit-core`.
 
 // criterion_group! generates an undocumented function.
 #![allow(missing_docs)]
@@ -96,5 +97,88 @@ fn stages(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, stages);
+/// The paper's stages beside ours (the same stages as `screwsplit bench`), on the bear
+/// and the bear subdivided once (110k triangles, the "100k model" of the targets).
+fn paper_vs_ours(c: &mut Criterion) {
+    use screwsplit_core::boolean::{BoolOp, BooleanEngine};
+    use screwsplit_core::collision::{self, CollisionMethod, Motion};
+    use screwsplit_core::paper;
+    use screwsplit_core::sdf::SignedDistance;
+    let tol = Tolerances::default();
+    let section = Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 20.0).expect("section");
+    let engine = ManifoldEngine::default();
+    let mut g = c.benchmark_group("paper_vs_ours");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(4))
+        .warm_up_time(Duration::from_millis(500));
+    for (name, m) in models().into_iter().take(2) {
+        let con = contour::compute(&m, &section, &tol).expect("contour");
+        let region = con.pick_region(&section).expect("region");
+        let poly = pipeline::region_polygon(&con, region);
+        let ins = center::inscribed_center(&poly, tol.inscribed_precision_rel).expect("center");
+        let o = con.frame.to_3d(ins.point);
+        g.bench_with_input(
+            BenchmarkId::new("bounding_volume_paper", &name),
+            &m,
+            |b, m| {
+                b.iter(|| {
+                    let sdf = SignedDistance::new(m);
+                    let f = paper::voxel_field(&sdf, o, section.normal, paper::DEFAULT_RESOLUTION)
+                        .expect("field");
+                    paper::flood(&f).expect("flood")
+                })
+            },
+        );
+        let sdf = SignedDistance::new(&m);
+        let f =
+            paper::voxel_field(&sdf, o, section.normal, paper::DEFAULT_RESOLUTION).expect("field");
+        let v = paper::flood(&f).expect("flood").mesh;
+        g.bench_with_input(
+            BenchmarkId::new("boolean_segmentation_paper", &name),
+            &m,
+            |b, m| {
+                b.iter(|| {
+                    (
+                        engine.apply(m, &v, BoolOp::Intersection).expect("∩"),
+                        engine.apply(m, &v, BoolOp::Difference).expect("−"),
+                    )
+                })
+            },
+        );
+        g.bench_with_input(BenchmarkId::new("exact_cut_ours", &name), &m, |b, m| {
+            b.iter(|| {
+                let con = contour::compute(m, &section, &tol).expect("contour");
+                let r = con.pick_region(&section).expect("region");
+                cut::exact_cut(m, &con, r).expect("cut")
+            })
+        });
+        let pieces = cut::exact_cut(&m, &con, region).expect("cut");
+        let conn = connector::build(
+            &pieces.m1,
+            &pieces.m2,
+            o,
+            section.normal,
+            ins.radius_mm,
+            &ConnectorSpec::default(),
+            &engine,
+        )
+        .expect("connector");
+        let motion = Motion::of(&conn.report, section.normal);
+        for (label, method) in [
+            ("swept_collision_paper", CollisionMethod::Swept),
+            ("revolve_check_ours", CollisionMethod::Revolve),
+        ] {
+            g.bench_with_input(BenchmarkId::new(label, &name), &pieces, |b, p| {
+                b.iter(|| collision::check(&p.m1, &p.m2, &motion, method, &engine).expect("check"))
+            });
+        }
+        let params = CutParams::new(section);
+        g.bench_with_input(BenchmarkId::new("live_preview_ours", &name), &m, |b, m| {
+            b.iter(|| pipeline::preview_cut(m, &params, &tol).expect("preview"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, stages, paper_vs_ours);
 criterion_main!(benches);

@@ -6,9 +6,10 @@
 //!
 //! Units are millimetres (`_mm`) and radians (`_rad`) throughout; geometry is `f64`.
 //!
-//! Not supported yet (each has its issue): the paper's voxel/Boolean segmentation
-//! (`SegmentationMethod::Paper` is reserved in the project file), the screwing collision
-//! check, and section optimization.
+//! Both segmentations are here: our exact cut (`cut`, the default) and the paper's voxel
+//! bounding volume and Booleans (`paper`), with the screwing collision check
+//! (`collision`: our revolve check and the paper's swept volume), section optimization
+//! (`optimize`) and the stage benchmark against the paper's Table 1 (`bench`).
 
 pub mod bench;
 pub mod boolean;

@@ -607,6 +607,7 @@ pub fn segment(
             pieces
         ));
     }
+    let merged = !warnings.is_empty();
     // A piece of M1 outside V stays in M2 as a separate piece.
     let rest = report::components(&m2);
     let whole = report::components(mesh);
@@ -617,7 +618,6 @@ pub fn segment(
             field.grid.h_mm, rest
         ));
     }
-    let merged = !warnings.is_empty() && !(incomplete && warnings.len() == 1);
     let cap_triangles = cap_triangle_count(&m1, contour);
     let report = PaperReport {
         resolution,

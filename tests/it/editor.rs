@@ -358,3 +358,56 @@ fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step()
         "a drag is one undo step"
     );
 }
+
+#[test]
+fn a_colliding_section_shows_its_verdict_and_optimize_frees_it_in_one_step() {
+    let mut h = harness();
+    h.run_steps(2);
+    h.get_by_label("New section").click();
+    h.run_steps(2);
+    // The belly front with both legs: turning it out sweeps the arms.
+    type_into(&mut h, "Section", "45,-100,25,0,0,1,30");
+    let shown = h.state().ed.collision_display();
+    assert!(shown.collides);
+    assert!(!shown.points.is_empty());
+    assert!(shown.swept.is_some(), "S is drawn with the preview");
+    h.get_by_label_contains("hits the rest while screwed out");
+    h.get_by_label("Cut").click();
+    settle(&mut h);
+    assert_eq!(leaves(&h).len(), 2);
+    let undo_before = h.state().ed.history.0.len();
+    // The built cut says so too; then optimize it.
+    h.state_mut().ed.select(Selection::Cut(1));
+    h.run_steps(3);
+    h.get_by_label_contains("Built: the piece hits the rest");
+    h.get_by_label("Optimize section").click();
+    settle(&mut h);
+    // The answer becomes one EditCut once applied.
+    settle(&mut h);
+    let ed = &h.state().ed;
+    assert!(errors(&h).is_empty(), "{:?}", errors(&h));
+    let (_, out) = ed.tree.cuts.iter().find(|(c, _)| *c == 1).expect("cut 1");
+    let k = out.info.collision.as_ref().expect("checked");
+    assert!(
+        !k.collides,
+        "the optimized cut still collides: {} mm³",
+        k.volume_mm3
+    );
+    assert_eq!(ed.history.0.len(), undo_before + 1);
+    assert_eq!(ed.history.0.last().map(String::as_str), Some("Edit cut 1"));
+    assert!(ed.messages.iter().any(|m| m.text.starts_with("optimized:")));
+    h.get_by_label_contains("Built: screws out freely");
+    // One undo brings the colliding section back.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    settle(&mut h);
+    let (_, out) = h
+        .state()
+        .ed
+        .tree
+        .cuts
+        .iter()
+        .find(|(c, _)| *c == 1)
+        .cloned()
+        .expect("cut 1");
+    assert!(out.info.collision.as_ref().is_some_and(|k| k.collides));
+}
