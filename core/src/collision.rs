@@ -41,6 +41,7 @@ use crate::mesh::Mesh;
 use crate::paper::section_axes;
 use crate::sdf::{sample_grid, GridFrame, SignedDistance};
 use crate::thread::Handedness;
+use crate::tolerance::{MIN_COLLISION_VOXELS, SAMPLE_REL};
 
 /// Which collision check runs after a cut.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -481,7 +482,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     // All of M2 within reach: a line's intervals need every crossing, even far ones.
     let t2 = axial(m2, &axes, o, None, r_max);
     let (b1, b2) = rayon::join(|| bucket(&t1, &lines), || bucket(&t2, &lines));
-    let eps = 1e-9 * (r_max + (h_hi - h_lo) + travel).max(1.0);
+    let eps = SAMPLE_REL * (r_max + (h_hi - h_lo) + travel).max(1.0);
     let rotates = motion.rotates;
     let sgn: i64 = match motion.handedness {
         Handedness::Right => 1,
@@ -726,7 +727,7 @@ fn swept(
     // cut face (M1's vertices on the plane give its reach). The cap is flat, so the field
     // is linear there and S's bottom is accurate to far less; only the rim is rounded by
     // interpolation.
-    let on_plane = 1e-9 * (s_hi - s_lo).max_element().max(1.0);
+    let on_plane = SAMPLE_REL * (s_hi - s_lo).max_element().max(1.0);
     let face_reach = local
         .iter()
         .filter(|p| p.y.abs() <= on_plane)
@@ -741,7 +742,7 @@ fn swept(
         engine.apply(&i_raw, &slab, BoolOp::Difference)?
     };
     let volume = region.signed_volume().max(0.0);
-    let collides = volume > 1e-3 * h * h * h;
+    let collides = volume > MIN_COLLISION_VOXELS * h * h * h;
     let points = if collides {
         region.positions.clone()
     } else {
@@ -974,7 +975,7 @@ pub fn marching_tetrahedra(grid: &GridFrame, values: &[f64], iso: f64) -> Mesh {
         [0, 4, 6, 7],
     ];
     let [nx, ny, nz] = grid.corners;
-    let tiny = 1e-9 * grid.h_mm;
+    let tiny = SAMPLE_REL * grid.h_mm;
     let val = |n: usize| {
         let v = values[n] - iso;
         if v.abs() < tiny {

@@ -123,6 +123,16 @@ struct Mating {
     r_inscribed_mm: f64,
     r_k3m_mm: f64,
     screw_direction: &'static str,
+    /// The screwing check, when it ran: does the cut-off piece screw in without hitting?
+    #[serde(skip_serializing_if = "Option::is_none")]
+    collision: Option<ManifestCollision>,
+}
+
+#[derive(Serialize)]
+struct ManifestCollision {
+    collides: bool,
+    volume_mm3: f64,
+    method: crate::collision::CollisionMethod,
 }
 
 #[derive(Serialize)]
@@ -293,6 +303,15 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
                 );
             }
         }
+        if let Some(c) = out.info.collision.as_ref().filter(|c| c.collides) {
+            let _ = writeln!(
+                steps,
+                "   Warning: while it turns, **{}** runs into **{}** ({:.0} mm³ overlap); it was exported anyway. Re-cut with `--optimize` if it does not go in.",
+                name(&m1_owner),
+                name(&m2_owner),
+                c.volume_mm3
+            );
+        }
         mates.push(Mating {
             cut_id: *cut_id,
             bolt_part: if rep.kind == ConnectorKind::Stud {
@@ -317,6 +336,11 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             r_inscribed_mm: out.info.r_inscribed_mm,
             r_k3m_mm: out.info.r_k3m_mm,
             screw_direction: hand,
+            collision: out.info.collision.as_ref().map(|c| ManifestCollision {
+                collides: c.collides,
+                volume_mm3: c.volume_mm3,
+                method: c.method,
+            }),
         });
     }
     mates.reverse();

@@ -645,7 +645,7 @@ pub fn segment(
 /// Triangles of `m` lying in the section plane with their normal along −n (a cap of M1).
 pub fn cap_triangle_count(m: &Mesh, contour: &Contour) -> usize {
     let f = &contour.frame;
-    let eps = 1e-9 * m.bbox().diagonal().max(1.0);
+    let eps = crate::tolerance::SAMPLE_REL * m.bbox().diagonal().max(1.0);
     (0..m.triangle_count())
         .filter(|&t| {
             let [a, b, c] = m.corners(t);

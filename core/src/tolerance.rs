@@ -38,3 +38,13 @@ impl Default for Tolerances {
         }
     }
 }
+
+/// For the sampling stages (voxel fields, collision lines, marching tetrahedra): lengths
+/// below this times the geometry's size count as zero (an overlap that short is a
+/// contact, a vertex that close to a plane lies on it, an iso-value that close is
+/// nudged off the corner).
+pub const SAMPLE_REL: f64 = 1e-9;
+
+/// The swept-volume check reports a collision only when I holds more than this many
+/// voxels' volume (less is the rounding of the iso-surface at a contact).
+pub const MIN_COLLISION_VOXELS: f64 = 1e-3;
