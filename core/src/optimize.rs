@@ -15,14 +15,12 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::center::{self, CenterMethod};
-use crate::collision::{self, CollisionMethod, CollisionReport, Motion};
+use crate::collision::{CollisionMethod, CollisionReport, Motion};
 use crate::connector::{self, ConnectorKind};
-use crate::contour::{self, Section};
-use crate::cut;
+use crate::contour::Section;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::pipeline::{region_polygon, CutParams};
+use crate::pipeline::{preview_cut, CutParams};
 use crate::progress::Progress;
 use crate::thread::Handedness;
 use crate::tolerance::Tolerances;
@@ -99,43 +97,30 @@ pub struct Evaluated {
     pub collision: CollisionReport,
 }
 
-/// Evaluates `section` under `params`' centre method and connector: contour, centre O,
-/// exact split, the nominal connector's motion, the revolve check.
+/// Evaluates `section` under `params`' centre method and connector: the live preview
+/// (contour, centre O, exact split, the nominal connector's revolve check).
 pub fn evaluate(
     mesh: &Mesh,
     params: &CutParams,
     section: Section,
     tol: &Tolerances,
 ) -> Result<Evaluated> {
-    let c = contour::compute(mesh, &section, tol)?;
-    let region = c.pick_region(&section)?;
-    let poly = region_polygon(&c, region);
-    let cen = match params.center_method {
-        CenterMethod::Inscribed => center::inscribed_center(&poly, tol.inscribed_precision_rel)?,
-        CenterMethod::K3m => center::k3m_center(&poly, tol.k3m_resolution_px)?,
+    let p = CutParams {
+        section,
+        collision: CollisionMethod::Revolve,
+        ..*params
     };
-    let o = c.frame.to_3d(cen.point);
-    let pieces = cut::exact_cut(mesh, &c, region)?;
-    let min_v = tol.min_part_volume_rel * mesh.signed_volume().abs();
-    if pieces.m1.signed_volume() <= min_v || pieces.m2.signed_volume() <= min_v {
-        return Err(Error::Section("the section only grazes the model".into()));
-    }
-    let nominal = connector::nominal(&params.connector, cen.radius_mm);
-    let motion = nominal_motion(&nominal, params.connector.handedness, o, section.normal);
-    let col = collision::check(
-        &pieces.m1,
-        &pieces.m2,
-        &motion,
-        CollisionMethod::Revolve,
-        &crate::boolean::ManifoldEngine::default(),
-    )?;
+    let pv = preview_cut(mesh, &p, tol)?;
+    let collision = pv
+        .collision
+        .ok_or_else(|| Error::Section("the collision check did not run".into()))?;
     Ok(Evaluated {
         section: Section {
-            center_mm: o,
+            center_mm: pv.center_mm,
             ..section
         },
-        radius_mm: cen.radius_mm,
-        collision: col.report,
+        radius_mm: pv.radius_mm,
+        collision,
     })
 }
 
