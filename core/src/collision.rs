@@ -473,11 +473,12 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             });
     let travel = motion.travel_mm;
     let turns = motion.turns();
+    let (nr, nphi) = (s.radii.max(1), s.angles.max(4));
     let lines = Lines {
-        dr: r_max.max(1e-9) / s.radii as f64,
-        dphi: TAU / s.angles as f64,
-        nr: s.radii,
-        nphi: s.angles,
+        dr: r_max.max(1e-9) / nr as f64,
+        dphi: TAU / nphi as f64,
+        nr,
+        nphi,
     };
     // All of M2 within reach: a line's intervals need every crossing, even far ones.
     let t2 = axial(m2, &axes, o, None, r_max);
