@@ -247,26 +247,27 @@ fn export_refuses_a_folder_holding_the_source_model() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `cut @demo --section SECTION EXTRA… --out DIR --json`: the folder, the first cut's JSON
+/// and stderr (asserting success).
+fn cut_demo_json(name: &str, section: &str, extra: &[&str]) -> (PathBuf, Value, String) {
+    let dir = tmp(name);
+    let mut args = vec!["cut", "@demo", "--section", section];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--out", s(&dir), "--json"]);
+    let (code, out, err) = cli(&args);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    (dir, v["cuts"][0].clone(), err)
+}
+
 #[test]
 fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut() {
     // The arm by the paper's method, checked with the swept volume: free.
-    let dir = tmp("paper");
-    let (code, out, err) = cli(&[
-        "cut",
-        "@demo",
-        "--section",
-        "85,45,5,1,0,0",
-        "--method",
+    let (_, c, err) = cut_demo_json(
         "paper",
-        "--collision",
-        "swept",
-        "--out",
-        s(&dir),
-        "--json",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let v: Value = serde_json::from_str(&out).unwrap();
-    let c = &v["cuts"][0];
+        "85,45,5,1,0,0",
+        &["--method", "paper", "--collision", "swept"],
+    );
     assert_eq!(c["method"], "paper");
     assert_eq!(c["paper"]["merged"], false);
     assert!(c["paper"]["voxel_mm"].as_f64().unwrap() > 0.0);
@@ -277,20 +278,8 @@ fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut()
     assert!(c["optimized_section"].is_null());
     assert!(!err.contains("hits the rest"));
 
-    // The belly front collides: still exported, with a warning on stderr.
-    let dir = tmp("belly");
-    let (code, out, err) = cli(&[
-        "cut",
-        "@demo",
-        "--section",
-        "45,-100,25,0,0,1,30",
-        "--out",
-        s(&dir),
-        "--json",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let v: Value = serde_json::from_str(&out).unwrap();
-    let c = &v["cuts"][0];
+    // The belly front collides: still exported, with a warning on stderr and in the folder.
+    let (dir, c, err) = cut_demo_json("belly", "45,-100,25,0,0,1,30", &[]);
     assert_eq!(c["collision"]["collides"], true);
     assert_eq!(c["collision"]["method"], "revolve");
     assert!(c["collision"]["volume_mm3"].as_f64().unwrap() > 1000.0);
@@ -301,23 +290,14 @@ fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut()
         err.contains("hits the rest while it is screwed out"),
         "{err}"
     );
-    assert!(dir.join("assembly.json").exists());
+    let manifest: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("assembly.json")).unwrap()).unwrap();
+    assert_eq!(manifest["mates"][0]["collision"]["collides"], true);
+    let steps = std::fs::read_to_string(dir.join("ASSEMBLY.md")).unwrap();
+    assert!(steps.contains("runs into"), "{steps}");
 
     // --optimize hands back a collision-free section and cuts there.
-    let dir = tmp("optimized");
-    let (code, out, err) = cli(&[
-        "cut",
-        "@demo",
-        "--section",
-        "45,-100,25,0,0,1,30",
-        "--optimize",
-        "--out",
-        s(&dir),
-        "--json",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let v: Value = serde_json::from_str(&out).unwrap();
-    let c = &v["cuts"][0];
+    let (_, c, err) = cut_demo_json("optimized", "45,-100,25,0,0,1,30", &["--optimize"]);
     let o = &c["optimized_section"];
     assert_eq!(o["collision_free"], true);
     assert!(["rotation", "search"].contains(&o["found_by"].as_str().unwrap()));
@@ -326,22 +306,9 @@ fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut()
     assert_eq!(c["normal"], o["normal"]);
     assert!(!err.contains("hits the rest"), "{err}");
 
-    // Collision off: no entry.
-    let dir = tmp("off");
-    let (code, out, _) = cli(&[
-        "cut",
-        "@demo",
-        "--section",
-        "85,45,5,1,0,0",
-        "--collision",
-        "off",
-        "--out",
-        s(&dir),
-        "--json",
-    ]);
-    assert_eq!(code, 0);
-    let v: Value = serde_json::from_str(&out).unwrap();
-    assert!(v["cuts"][0]["collision"].is_null());
+    // Collision off: no entry. A method that does not exist: one line, exit 2.
+    let (dir, c, _) = cut_demo_json("off", "85,45,5,1,0,0", &["--collision", "off"]);
+    assert!(c["collision"].is_null());
     let (code, _, err) = cli(&[
         "cut",
         "@demo",

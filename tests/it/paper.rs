@@ -40,16 +40,15 @@ fn paper_method_gives_the_exact_cuts_parts_on_the_demo() {
         let (e, p) = both(&m, s);
         let pr = p.info.paper.as_ref().expect("paper report");
         eprintln!(
-            "{pr:?} exact caps {} paper {} t={:?}",
-            e.info.cap_triangles, p.info.cap_triangles, p.info.timings_ms
+            "cap triangles: exact {}, paper {}; voxels {:?}",
+            e.info.cap_triangles, p.info.cap_triangles, pr.voxels
         );
         for i in 0..2 {
             let (a, b) = (e.split[i].signed_volume(), p.split[i].signed_volume());
-            eprintln!("vol {i}: {a} {b} rel {}", rel(a, b));
             assert!(rel(a, b) < 1e-6, "M{}: exact {a} paper {b}", i + 1);
             assert_solid(&p.split[i], "paper piece");
         }
-        assert!(!pr.merged, "{:?}", pr.warnings);
+        assert!(!pr.merged && !pr.incomplete, "{:?}", pr.warnings);
         assert!(e.info.cap_triangles <= p.info.cap_triangles);
         let v = p.bounding_volume.as_ref().expect("V");
         assert_solid(v, "V");
