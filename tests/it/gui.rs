@@ -260,3 +260,55 @@ fn a_killed_editor_restores_the_same_parts() {
         "the recovery file outlived a clean quit"
     );
 }
+
+/// Viewport pixels of a saturated red (the collision region I: its mesh and its points).
+fn count_red(img: &image::RgbaImage) -> usize {
+    let (w, ht) = img.dimensions();
+    let mut n = 0;
+    for y in 40..ht.saturating_sub(40) {
+        for x in (w / 4)..(w * 3 / 4) {
+            let [r, g, b, _] = img.get_pixel(x, y).0;
+            if r >= 170 && g <= 90 && b <= 90 && r as i32 - (g.max(b) as i32) >= 110 {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+#[test]
+fn the_editor_highlights_the_collision_region_in_red() {
+    let x = xvfb(display_number(2));
+    let out = artifacts("gui-collision");
+    let data = out.join("data");
+    // A printer large enough that no part is tinted as too big (the tint is red too).
+    let c = editor(
+        &x,
+        &data,
+        &out,
+        "frames:5;printer:1000,1000,1000;wait;preview:85,45,5,1,0,0,30;frames:5;shot:01-arm;\
+         preview:45,-100,25,0,0,1,30;method:swept;frames:5;shot:02-belly-preview;cut;wait;\
+         select:1;frames:5;shot:03-belly-built;dump:tree;quit",
+    );
+    wait_exit(c, 240);
+    eprintln!("screenshots in {}", out.display());
+    let dump: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tree.json")).unwrap()).unwrap();
+    assert_eq!(dump["errors"], Value::Array(vec![]));
+    let shot = |n: &str| image::open(out.join(n)).unwrap().to_rgba8();
+    let arm = count_red(&shot("01-arm.png"));
+    let preview = count_red(&shot("02-belly-preview.png"));
+    let built = count_red(&shot("03-belly-built.png"));
+    let px = 1400 * 900 / 2;
+    // The arm screws out freely: nothing red. The belly: I's points in the preview, and
+    // I's mesh after the swept check of the built cut.
+    assert!(arm < px / 10000, "{arm} red pixels for a free arm");
+    assert!(
+        preview > 100,
+        "only {preview} red pixels in the colliding preview"
+    );
+    assert!(
+        built > 100,
+        "only {built} red pixels for the built colliding cut"
+    );
+}

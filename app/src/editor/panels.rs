@@ -344,12 +344,24 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
             .strong(),
         );
         // The section as text, the CLI's --section syntax.
+        let text_id = ui.make_persistent_id("section-text");
         let text = eu
             .section_text
             .get_or_insert_with(|| format_section(&e.params.section));
+        // Changed elsewhere (a handle, the optimizer, a script) while the field is idle:
+        // show the section as it is.
+        if !ui.memory(|m| m.has_focus(text_id))
+            && parse_section(text, e.params.section.radius_mm).ok() != Some(e.params.section)
+        {
+            *text = format_section(&e.params.section);
+        }
         let lab = ui.label("Section");
         let r = ui
-            .add(egui::TextEdit::singleline(text).hint_text("cx,cy,cz,nx,ny,nz,r"))
+            .add(
+                egui::TextEdit::singleline(text)
+                    .id(text_id)
+                    .hint_text("cx,cy,cz,nx,ny,nz,r"),
+            )
             .labelled_by(lab.id);
         if r.changed() {
             match parse_section(text, e.params.section.radius_mm) {

@@ -3,7 +3,8 @@
 //! the UI; files go to `SCREWSPLIT_SCRIPT_OUT` (default: the working folder).
 //!
 //! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it),
-//! `optimize` (optimize the edited section), `select:ID` (open cut ID), `screw:ID` (start
+//! `optimize` (optimize the edited section), `printer:W,D,H` (the build volume, mm),
+//! `select:ID` (open cut ID), `screw:ID` (start
 //! cut ID's screwing preview), `method:M` (the
 //! edited section's collision check `swept`/`revolve`, or `paper` segmentation), `wait`
 //! (until no job runs), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
@@ -64,6 +65,7 @@ impl Script {
                 "preview"
                     | "cut"
                     | "optimize"
+                    | "printer"
                     | "select"
                     | "screw"
                     | "method"
@@ -125,6 +127,26 @@ impl Script {
                 let c = ctx.clone();
                 if !ed.optimize_section(move || c.request_repaint()) {
                     ed.error("script: optimize was refused");
+                }
+            }
+            "printer" => {
+                let v: Vec<f64> = arg
+                    .split(',')
+                    .filter_map(|x| x.trim().parse().ok())
+                    .collect();
+                if let [w, d, h] = v[..] {
+                    let mut p = ed.project.printer;
+                    p.build_volume_mm = [w, d, h];
+                    let c = ctx.clone();
+                    ed.submit(
+                        super::state::Work::Apply(
+                            screwsplit_core::document::Command::SetPrinter(p),
+                            None,
+                        ),
+                        move || c.request_repaint(),
+                    );
+                } else {
+                    ed.error(format!("script: printer:{arg} is not W,D,H in mm"));
                 }
             }
             "screw" => match arg.parse::<u32>() {
