@@ -82,14 +82,7 @@ fn stages(c: &mut Criterion) {
                 .expect("connector")
             })
         });
-        let params = CutParams {
-            section,
-            center_method: Default::default(),
-            voxel_resolution: None,
-            collision: Default::default(),
-            method: Default::default(),
-            connector: Default::default(),
-        };
+        let params = CutParams::new(section);
         g.bench_with_input(BenchmarkId::new("full_threaded_cut", &name), &m, |b, m| {
             b.iter(|| pipeline::run_cut(m, &params, &tol, &ManifoldEngine::default()).expect("cut"))
         });

@@ -139,19 +139,21 @@ fn median(v: &mut [f64]) -> f64 {
     }
 }
 
+/// Runs `f` `runs` times (at least once): the times in ms and the last result.
 fn time<T>(runs: usize, mut f: impl FnMut() -> Result<T>) -> Result<(Vec<f64>, T)> {
-    let mut out = Vec::with_capacity(runs);
-    let mut last = None;
-    for _ in 0..runs.max(1) {
+    let mut once = || -> Result<(f64, T)> {
         let t = Instant::now();
         let v = f()?;
-        out.push(t.elapsed().as_secs_f64() * 1e3);
-        last = Some(v);
+        Ok((t.elapsed().as_secs_f64() * 1e3, v))
+    };
+    let (ms, mut last) = once()?;
+    let mut out = vec![ms];
+    for _ in 1..runs {
+        let (ms, v) = once()?;
+        out.push(ms);
+        last = v;
     }
-    match last {
-        Some(v) => Ok((out, v)),
-        None => unreachable!("runs.max(1) ran at least once"),
-    }
+    Ok((out, last))
 }
 
 /// Benchmarks every stage on `mesh` (closed, oriented) cut at `section`, `runs` times
@@ -166,13 +168,12 @@ pub fn bench_model(
     let tol = Tolerances::default();
     let engine = ManifoldEngine::default();
     let mut stages = Vec::new();
-    let mut push = |stage: Stage, mut runs_ms: Vec<f64>| {
+    let mut push = |stage: Stage, runs_ms: Vec<f64>| {
         let median_ms = median(&mut runs_ms.clone());
-        runs_ms.shrink_to_fit();
         stages.push(StageResult {
             stage,
             median_ms,
-            runs_ms: std::mem::take(&mut runs_ms),
+            runs_ms,
             paper_s: paper_table1_s(stage),
         });
         median_ms

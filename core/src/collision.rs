@@ -13,7 +13,7 @@
 //!   φ after turning Δ = φ' − φ and again every turn, each time raised by the travel so
 //!   far, which also times the first contact. The volume of I sums overlap length ×
 //!   r·Δr·Δφ. Each triangle is tested only on the lines its (r, φ) range covers, so the
-//!   cost is linear in the triangles (12 ms at 110k on this machine).
+//!   cost is linear in the triangles (14 ms at 110k on this machine).
 //! - [`CollisionMethod::Swept`] (the paper's): the signed distance of M1 sampled over the
 //!   motion, S its zero iso-surface (marching tetrahedra), and I = S ∩ M2 by a Boolean.
 //!
@@ -77,14 +77,52 @@ impl Motion {
     /// The motion of a built connector at a section with unit normal `normal` (toward
     /// M1).
     pub fn of(report: &ConnectorReport, normal: DVec3) -> Motion {
-        let rotates = report.kind != ConnectorKind::Dowel && report.pitch_mm > 0.0;
+        Motion::new(
+            report.kind,
+            report.pitch_mm,
+            report.length_mm,
+            report.handedness,
+            report.origin_mm,
+            normal,
+        )
+    }
+
+    /// The motion of the connector the sizing rule gives (before the wall check), for the
+    /// live preview and the optimizer's candidates.
+    pub fn nominal(
+        n: &crate::connector::NominalConnector,
+        handedness: Handedness,
+        origin_mm: DVec3,
+        normal: DVec3,
+    ) -> Motion {
+        Motion::new(
+            n.kind,
+            n.pitch_mm,
+            n.length_mm,
+            handedness,
+            origin_mm,
+            normal,
+        )
+    }
+
+    /// The motion of a connector of `kind` (pitch and engagement length in mm) at O =
+    /// `origin_mm`, section normal `normal`: a dowel (or a zero pitch) is pulled straight.
+    pub fn new(
+        kind: ConnectorKind,
+        pitch_mm: f64,
+        length_mm: f64,
+        handedness: Handedness,
+        origin_mm: DVec3,
+        normal: DVec3,
+    ) -> Motion {
+        let rotates = kind != ConnectorKind::Dowel && pitch_mm > 0.0;
         Motion {
-            origin_mm: report.origin_mm,
+            origin_mm,
             axis: normal.normalize(),
-            pitch_mm: if rotates { report.pitch_mm } else { 0.0 },
-            travel_mm: report.length_mm.max(0.0),
+            pitch_mm: if rotates { pitch_mm } else { 0.0 },
+            travel_mm: length_mm.max(0.0),
             rotates,
-            handedness: report.handedness,
+            handedness,
         }
     }
     /// Turns until M1 is free.
@@ -241,8 +279,7 @@ pub fn check_with(
         .iter()
         .copied()
         .max_by(|a, b| dist(a).total_cmp(&dist(b)));
-    let n = pts.len();
-    c.report.points_mm = thin(std::mem::take(&mut c.report.points_mm), n);
+    c.report.points_mm = thin(std::mem::take(&mut c.report.points_mm));
     c.report.ms = t.elapsed().as_secs_f64() * 1e3;
     Ok(c)
 }
@@ -254,25 +291,15 @@ struct AxialTriangles {
     h: Vec<[f64; 3]>,
 }
 
-fn axial(
-    mesh: &Mesh,
-    frame: &DMat3,
-    origin: DVec3,
-    h_range: Option<(f64, f64)>,
-    r_max: f64,
-) -> AxialTriangles {
+/// `mesh` in the axis frame, without the triangles farther than `r_max` from the axis
+/// (they meet no sample line).
+fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangles {
     let inv = frame.transpose();
     let mut xz = Vec::new();
     let mut hs = Vec::new();
     for t in 0..mesh.triangle_count() {
         let c = mesh.corners(t).map(|p| inv * (p - origin));
         let h = [c[0].y, c[1].y, c[2].y];
-        if let Some((lo, hi)) = h_range {
-            let (a, b) = (h[0].min(h[1]).min(h[2]), h[0].max(h[1]).max(h[2]));
-            if b < lo || a > hi {
-                continue;
-            }
-        }
         let q = c.map(|p| DVec2::new(p.x, p.z));
         if tri_min_radius(&q) > r_max {
             continue;
@@ -459,7 +486,7 @@ type RadiusResult = (Vec<(f64, f64)>, Vec<(usize, f64, f64, f64)>);
 fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Collision {
     let axes = section_axes(motion.axis);
     let o = motion.origin_mm;
-    let t1 = axial(m1, &axes, o, None, f64::INFINITY);
+    let t1 = axial(m1, &axes, o, f64::INFINITY);
     let r_max = t1
         .xz
         .iter()
@@ -481,7 +508,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
         nphi,
     };
     // All of M2 within reach: a line's intervals need every crossing, even far ones.
-    let t2 = axial(m2, &axes, o, None, r_max);
+    let t2 = axial(m2, &axes, o, r_max);
     let (b1, b2) = rayon::join(|| bucket(&t1, &lines), || bucket(&t2, &lines));
     let eps = SAMPLE_REL * (r_max + (h_hi - h_lo) + travel).max(1.0);
     let rotates = motion.rotates;
@@ -570,25 +597,17 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let mut volume = 0.0;
     let mut points = Vec::new();
     let mut first: Option<f64> = None;
-    let mut all_hits = 0usize;
     for (j, (_, hits)) in per_radius.iter().enumerate() {
         let area = lines.r(j) * lines.dr * lines.dphi;
         for &(k, lo, hi, sc) in hits {
             volume += (hi - lo) * area;
-            all_hits += 1;
             first = Some(first.map_or(sc, |f: f64| f.min(sc)));
             let p2 = lines.point(j, k);
             points.push(o + axes * DVec3::new(p2.x, 0.5 * (lo + hi), p2.y));
         }
     }
-    debug_assert_eq!(points.len(), all_hits);
     // S for display: the outer radius of the swept set per height, revolved.
-    let swept = envelope_mesh(
-        &per_radius.iter().map(|p| p.0.clone()).collect::<Vec<_>>(),
-        &lines,
-        &axes,
-        o,
-    );
+    let swept = envelope_mesh(&per_radius, &lines, &axes, o);
     Collision {
         report: CollisionReport {
             collides: volume > 0.0,
@@ -608,19 +627,26 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     }
 }
 
-fn thin(points: Vec<DVec3>, n: usize) -> Vec<DVec3> {
-    if n <= MAX_POINTS {
+/// At most [`MAX_POINTS`] of `points`, evenly spread through the list.
+fn thin(points: Vec<DVec3>) -> Vec<DVec3> {
+    if points.len() <= MAX_POINTS {
         return points;
     }
-    let step = n.div_ceil(MAX_POINTS);
+    let step = points.len().div_ceil(MAX_POINTS);
     points.into_iter().step_by(step).collect()
 }
 
 /// A surface of revolution through the outermost swept radius at each sampled height.
-fn envelope_mesh(swept: &[Vec<(f64, f64)>], lines: &Lines, axes: &DMat3, o: DVec3) -> Option<Mesh> {
-    let (lo, hi) = swept
+fn envelope_mesh(
+    per_radius: &[RadiusResult],
+    lines: &Lines,
+    axes: &DMat3,
+    o: DVec3,
+) -> Option<Mesh> {
+    let swept = |j: usize| &per_radius[j].0;
+    let (lo, hi) = per_radius
         .iter()
-        .flatten()
+        .flat_map(|p| &p.0)
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), iv| {
             (a.min(iv.0), b.max(iv.1))
         });
@@ -633,7 +659,7 @@ fn envelope_mesh(swept: &[Vec<(f64, f64)>], lines: &Lines, axes: &DMat3, o: DVec
     let radius_at = |h: f64| -> f64 {
         (0..lines.nr)
             .rev()
-            .find(|&j| swept[j].iter().any(|iv| iv.0 <= h && h <= iv.1))
+            .find(|&j| swept(j).iter().any(|iv| iv.0 <= h && h <= iv.1))
             .map_or(0.0, |j| lines.r(j) + 0.5 * lines.dr)
     };
     let mut positions = Vec::new();

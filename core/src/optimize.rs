@@ -15,14 +15,12 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::{Deserialize, Serialize};
 
-use crate::collision::{CollisionMethod, CollisionReport, Motion};
-use crate::connector::{self, ConnectorKind};
+use crate::collision::{CollisionMethod, CollisionReport};
 use crate::contour::Section;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::pipeline::{preview_cut, CutParams};
 use crate::progress::Progress;
-use crate::thread::Handedness;
 use crate::tolerance::Tolerances;
 
 /// One of the paper's rotation steps.
@@ -122,24 +120,6 @@ pub fn evaluate(
         radius_mm: pv.radius_mm,
         collision,
     })
-}
-
-/// The unscrewing motion of a nominal connector at O with normal n.
-pub fn nominal_motion(
-    n: &connector::NominalConnector,
-    handedness: Handedness,
-    o: DVec3,
-    normal: DVec3,
-) -> Motion {
-    let rotates = n.kind != ConnectorKind::Dowel && n.pitch_mm > 0.0;
-    Motion {
-        origin_mm: o,
-        axis: normal.normalize(),
-        pitch_mm: if rotates { n.pitch_mm } else { 0.0 },
-        travel_mm: n.length_mm,
-        rotates,
-        handedness,
-    }
 }
 
 /// The paper's step from a colliding section: p_c, p_f, γ, v and the rotated section.

@@ -394,12 +394,8 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
     let (collision, swept) = if params.collision == CollisionMethod::Off {
         (None, None)
     } else {
-        let motion = crate::optimize::nominal_motion(
-            &nominal,
-            params.connector.handedness,
-            o,
-            section.normal,
-        );
+        let motion =
+            collision::Motion::nominal(&nominal, params.connector.handedness, o, section.normal);
         let col = collision::check(
             &pieces.m1,
             &pieces.m2,

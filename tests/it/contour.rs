@@ -85,14 +85,7 @@ fn sections_that_miss_or_graze_are_refused_in_words() {
     assert!(e.contains("misses the model") && e.contains("brush"), "{e}");
     // On the top face: the section only touches.
     let tol = Tolerances::default();
-    let p = CutParams {
-        section: Section::new(DVec3::new(50.0, 50.0, 100.0), DVec3::Z, 5.0).unwrap(),
-        center_method: Default::default(),
-        voxel_resolution: None,
-        collision: Default::default(),
-        method: Default::default(),
-        connector: Default::default(),
-    };
+    let p = CutParams::new(Section::new(DVec3::new(50.0, 50.0, 100.0), DVec3::Z, 5.0).unwrap());
     let e = pipeline::run_cut(
         &b,
         &p,

@@ -67,15 +67,11 @@ fn cut_a_limb(m: &Mesh, what: &str) -> CutOutput {
 
 fn params(m: &Mesh, kind: ConnectorKind) -> CutParams {
     CutParams {
-        section: find_limb_section(m),
-        center_method: Default::default(),
-        voxel_resolution: None,
-        collision: Default::default(),
-        method: Default::default(),
         connector: ConnectorSpec {
             kind,
             ..Default::default()
         },
+        ..CutParams::new(find_limb_section(m))
     }
 }
 

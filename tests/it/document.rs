@@ -13,14 +13,7 @@ const ARM: (DVec3, DVec3) = (DVec3::new(85.0, 45.0, 5.0), DVec3::X);
 const HEAD: (DVec3, DVec3) = (DVec3::new(0.0, 75.0, 0.0), DVec3::Y);
 
 fn params(s: (DVec3, DVec3), r: f64) -> CutParams {
-    CutParams {
-        section: Section::new(s.0, s.1, r).unwrap(),
-        center_method: Default::default(),
-        voxel_resolution: None,
-        collision: Default::default(),
-        method: Default::default(),
-        connector: Default::default(),
-    }
+    CutParams::new(Section::new(s.0, s.1, r).unwrap())
 }
 
 fn demo_session() -> Session {

@@ -57,7 +57,7 @@ proptest! {
     fn random_threaded_cuts_never_panic_and_close(s in section()) {
         let m = demo();
         let tol = Tolerances::default();
-        let p = CutParams { section: s, center_method: Default::default(), voxel_resolution: None, collision: Default::default(), method: Default::default(), connector: Default::default() };
+        let p = CutParams::new(s);
         if let Ok(o) = run_cut(m, &p, &tol, &ManifoldEngine::default()) {
             prop_assert!(rel(o.split[0].signed_volume() + o.split[1].signed_volume(), m.signed_volume()) < 1e-9);
             for part in [&o.m1, &o.m2] {

@@ -65,6 +65,20 @@ pub struct SectionEdit {
     previewed: Option<(CutParams, u64)>,
 }
 
+impl SectionEdit {
+    /// An edit of `target` at `params`, not previewed yet.
+    fn new(target: EditTarget, params: CutParams) -> SectionEdit {
+        SectionEdit {
+            target,
+            params,
+            preview: Err("not previewed yet".into()),
+            part: None,
+            swept_render: None,
+            previewed: None,
+        }
+    }
+}
+
 /// Per-part facts shown in the tree.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PartInfo {
@@ -219,6 +233,9 @@ pub struct Editor {
     pub pending_restore: Option<Project>,
     /// Exploded view, 0 (assembled) to 1.
     pub explode: f32,
+    /// The source model's largest extent, mm (the exploded view's scale), kept with the
+    /// tree so a frame does not walk the mesh.
+    model_size_mm: f64,
     /// Bumped when something other than the inspector changes the edited section (the
     /// optimizer), so the inspector rewrites its text field.
     pub section_revision: u64,
@@ -308,6 +325,14 @@ fn render_meshes(
         .collect()
 }
 
+/// The largest extent of the source model (the tree's root), mm.
+fn model_size(tree: &PartsTree) -> f64 {
+    tree.parts
+        .get("root")
+        .map(|p| p.mesh.bbox().size().max_element())
+        .unwrap_or(100.0)
+}
+
 /// Keys for preview meshes: unique per preview (a freed preview's address may be reused
 /// by the next one, so addresses would not do), and apart from the address keys.
 fn preview_key() -> usize {
@@ -323,7 +348,9 @@ impl Editor {
         let project = session.project().clone();
         let infos = part_infos(&tree, &project.printer);
         let meshes = render_meshes(&tree, &HashMap::new());
+        let model_size_mm = model_size(&tree);
         let mut e = Editor {
+            model_size_mm,
             saved_json: project.to_json(),
             history: (Vec::new(), Vec::new()),
             session: Some(session),
@@ -579,6 +606,7 @@ impl Editor {
         );
         self.infos = infos;
         self.meshes = meshes;
+        self.model_size_mm = model_size(&self.tree);
         self.generation += 1;
         let live: BTreeSet<usize> = self
             .tree
@@ -599,21 +627,10 @@ impl Editor {
     /// Starts a new section with `section` and the default connector.
     pub fn new_section(&mut self, section: Section) {
         let params = CutParams {
-            section,
-            center_method: Default::default(),
-            voxel_resolution: None,
-            collision: Default::default(),
-            method: Default::default(),
             connector: self.new_connector,
+            ..CutParams::new(section)
         };
-        self.edit = Some(SectionEdit {
-            target: EditTarget::New,
-            params,
-            preview: Err("not previewed yet".into()),
-            part: None,
-            swept_render: None,
-            previewed: None,
-        });
+        self.edit = Some(SectionEdit::new(EditTarget::New, params));
         self.update_preview();
     }
 
@@ -637,14 +654,7 @@ impl Editor {
                 }
             }
         } else {
-            self.edit = Some(SectionEdit {
-                target: EditTarget::Cut(id),
-                params,
-                preview: Err("not previewed yet".into()),
-                part: None,
-                swept_render: None,
-                previewed: None,
-            });
+            self.edit = Some(SectionEdit::new(EditTarget::Cut(id), params));
         }
         self.update_preview();
     }
@@ -883,9 +893,20 @@ impl Editor {
         }
     }
 
+    /// [`Editor::part_motion`] of the part the edited section is on (identity without one):
+    /// the section's model coordinates map to the view through it.
+    pub fn edit_motion(&self) -> (DMat3, DVec3, DVec3) {
+        self.edit
+            .as_ref()
+            .and_then(|e| e.part.as_deref())
+            .map(|p| self.part_motion(p))
+            .unwrap_or((DMat3::IDENTITY, DVec3::ZERO, DVec3::ZERO))
+    }
+
     /// Where part `id` is drawn: the exploded-view offset and the screwing motion, as a
     /// rotation about a point and a translation (mm): x' = R (x − c) + c + t.
-    pub fn part_motion(&self, id: &str, model_size_mm: f64) -> (DMat3, DVec3, DVec3) {
+    pub fn part_motion(&self, id: &str) -> (DMat3, DVec3, DVec3) {
+        let model_size_mm = self.model_size_mm;
         let mut offset = DVec3::ZERO;
         let mut rot = DMat3::IDENTITY;
         let mut pivot = DVec3::ZERO;

@@ -107,17 +107,7 @@ impl Viewport {
     /// Where handle `h` of the edited section is on screen (egui points), if shown.
     pub fn handle_pos(&self, ed: &Editor, h: Handle) -> Option<Pos2> {
         let e = ed.edit.as_ref()?;
-        let model_size = ed
-            .tree
-            .parts
-            .get("root")
-            .map(|p| p.mesh.bbox().size().max_element())
-            .unwrap_or(100.0);
-        let (r, c, t) = e
-            .part
-            .as_ref()
-            .map(|p| ed.part_motion(p, model_size))
-            .unwrap_or((DMat3::IDENTITY, DVec3::ZERO, DVec3::ZERO));
+        let (r, c, t) = ed.edit_motion();
         let (_, p) = handle_points(&self.camera, &e.params.section, self.size_px.y)
             .into_iter()
             .find(|(k, _)| *k == h)?;
@@ -149,12 +139,6 @@ impl Viewport {
         let painter = ui.painter_at(rect);
         painter.rect_filled(rect, 0.0, BACKGROUND);
 
-        let model_size = ed
-            .tree
-            .parts
-            .get("root")
-            .map(|p| p.mesh.bbox().size().max_element())
-            .unwrap_or(100.0);
         let leaves: Vec<_> = ed.tree.leaves().into_iter().map(|p| p.id.clone()).collect();
         let selected_leaves: Vec<String> = match &ed.selection {
             Selection::Part(id) => leaves
@@ -169,12 +153,7 @@ impl Viewport {
         let pointer = resp.interact_pointer_pos().or(resp.hover_pos());
         let local =
             pointer.map(|p| DVec2::new((p.x - rect.min.x) as f64, (p.y - rect.min.y) as f64));
-        let edit_motion = ed
-            .edit
-            .as_ref()
-            .and_then(|e| e.part.clone())
-            .map(|p| ed.part_motion(&p, model_size))
-            .unwrap_or((DMat3::IDENTITY, DVec3::ZERO, DVec3::ZERO));
+        let edit_motion = ed.edit_motion();
         let to_world =
             |p: DVec3| edit_motion.0 * (p - edit_motion.1) + edit_motion.1 + edit_motion.2;
         let from_world = |p: DVec3| {
@@ -263,7 +242,7 @@ impl Viewport {
                         continue;
                     };
                     let mesh = p.mesh.clone();
-                    let (r, c, t) = ed.part_motion(id, model_size);
+                    let (r, c, t) = ed.part_motion(id);
                     let lo = r.transpose() * (o - c - t) + c;
                     let ld = r.transpose() * d;
                     let bvh = ed.bvh(&mesh);
@@ -287,6 +266,8 @@ impl Viewport {
         }
         ed.update_preview();
 
+        let shown = ed.collision_display();
+
         // ---- 3D ----
         if gpu {
             let mut items = Vec::new();
@@ -301,7 +282,7 @@ impl Viewport {
                 let Some(mesh) = ed.meshes.get(&key) else {
                     continue;
                 };
-                let (r, c, t) = ed.part_motion(id, model_size);
+                let (r, c, t) = ed.part_motion(id);
                 let mut color = PALETTE[i % PALETTE.len()];
                 if ed.infos.get(id).is_some_and(|x| !x.fits) {
                     color = [
@@ -321,7 +302,6 @@ impl Viewport {
             }
             // The collision region I (red), then the swept set S (translucent, last).
             let m = motion_matrix(edit_motion.0, edit_motion.1, edit_motion.2);
-            let shown = ed.collision_display();
             if let Some((key, mesh)) = shown.region {
                 items.push(Item {
                     key,
@@ -397,8 +377,8 @@ impl Viewport {
             }
         }
         // Points of the collision region I.
-        for p in ed.collision_display().points {
-            if let Some(q) = proj(to_world(p)) {
+        for p in &shown.points {
+            if let Some(q) = proj(to_world(*p)) {
                 painter.circle_filled(q, 2.5, Color32::from_rgb(255, 40, 40));
             }
         }
