@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use glam::DVec3;
 use serde_json::json;
 
 use std::collections::BTreeMap;
@@ -17,13 +16,14 @@ use screwsplit_core::connector::{ConnectorKind, ConnectorSpec};
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
 use screwsplit_core::export;
+use screwsplit_core::ids::CutId;
 use screwsplit_core::mesh::report::MeshReport;
-use screwsplit_core::optimize::{self, OptimizeSettings, Optimized};
+use screwsplit_core::optimize::{self, FoundBy, OptimizeSettings, Optimized};
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 use screwsplit_core::progress::Progress;
 use screwsplit_core::tolerance::Tolerances;
 
-use crate::{demo, open};
+use screwsplit_core::{demo, open};
 
 /// screwsplit: split a 3D model too large for your printer into parts that screw together.
 #[derive(Parser, Debug)]
@@ -124,7 +124,8 @@ enum Cmd {
     /// Table 1 (median of N runs).
     Bench {
         /// Models: @demo, @demo:N (the demo subdivided N times, 4^N × 27.6k triangles), or
-        /// a file (give --section). Default: @demo and @demo:2 (442k triangles).
+        /// a file (give --section). Default: @demo and @demo:2 (442k triangles) for the
+        /// stage table, and @demo:1 (110k) and @demo:2 for click placement.
         models: Vec<String>,
         /// The section for file models (CX,CY,CZ,NX,NY,NZ[,R]); the demo uses its arm.
         #[arg(long, value_name = "C,N[,R]", allow_hyphen_values = true)]
@@ -321,7 +322,7 @@ fn load_model(
     s: &ScaleArgs,
 ) -> Result<(screwsplit_core::Mesh, document::SourceModel)> {
     let sc = scaling(s, model == open::DEMO_ARG)?;
-    open::load_model(model, Some(sc), s.repair)
+    Ok(open::load_model(model, Some(sc), s.repair)?)
 }
 
 fn info(
@@ -378,19 +379,7 @@ fn info(
 }
 
 fn parse_section(s: &str) -> Result<Section> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<std::result::Result<_, _>>()
-        .map_err(|_| anyhow!("--section {s:?} must be numbers: CX,CY,CZ,NX,NY,NZ[,RADIUS]"))?;
-    if v.len() != 6 && v.len() != 7 {
-        bail!("--section {s:?} needs 6 or 7 numbers: CX,CY,CZ,NX,NY,NZ[,RADIUS]");
-    }
-    Ok(Section::new(
-        DVec3::new(v[0], v[1], v[2]),
-        DVec3::new(v[3], v[4], v[5]),
-        v.get(6).copied().unwrap_or(20.0),
-    )?)
+    Section::parse(s).map_err(|e| anyhow!("--section: {e}"))
 }
 
 /// What `cut` applies to every section.
@@ -457,10 +446,10 @@ fn cut(
                     o.steps.len(),
                     o.searched
                 )?;
-            } else if o.found_by != "none" {
+            } else if o.found_by != FoundBy::None {
                 params.section = o.section;
             }
-            optimized.insert(session.project().next_cut_id, o);
+            optimized.insert(CutId(session.project().next_cut_id), o);
         }
         session
             .apply(Command::AddCut {
@@ -483,6 +472,44 @@ fn cut(
     )
 }
 
+/// A benchmark model: `@demo`, `@demo:N` or a file (with `section`).
+fn bench_mesh(name: &str, section: Option<&str>) -> Result<(screwsplit_core::Mesh, Section)> {
+    use screwsplit_core::bench;
+    let tol = Tolerances::default();
+    if let Some(rest) = name.strip_prefix(open::DEMO_ARG) {
+        let n: u32 = match rest.strip_prefix(':') {
+            Some(k) => k
+                .parse()
+                .map_err(|_| anyhow!("{name}: write @demo:N with N a small whole number"))?,
+            None if rest.is_empty() => 0,
+            None => bail!("{name}: write @demo or @demo:N"),
+        };
+        if n > 3 {
+            bail!("{name}: at most @demo:3 (1.8M triangles)");
+        }
+        let (m, src) = open::load_model(
+            open::DEMO_ARG,
+            Some(Scaling::MaxExtent(demo::HEIGHT_MM)),
+            false,
+        )?;
+        let (mut m, _) = document::prepare_source(m, &src, &tol)?;
+        for _ in 0..n {
+            m = m.subdivided();
+        }
+        let sec = match section {
+            Some(s) => parse_section(s)?,
+            None => bench::demo_section(),
+        };
+        Ok((m, sec))
+    } else {
+        let (m, src) = open::load_model(name, None, false)?;
+        let (m, _) = document::prepare_source(m, &src, &tol)?;
+        let s = section
+            .ok_or_else(|| anyhow!("{name}: give --section CX,CY,CZ,NX,NY,NZ for a model file"))?;
+        Ok((m, parse_section(s)?))
+    }
+}
+
 fn bench(
     models: &[String],
     section: Option<&str>,
@@ -492,55 +519,33 @@ fn bench(
     out: &mut dyn Write,
 ) -> Result<()> {
     use screwsplit_core::bench::{self, Stage};
-    let models: Vec<String> = if models.is_empty() {
-        vec!["@demo".into(), "@demo:2".into()]
+    let (models, click_models): (Vec<String>, Vec<String>) = if models.is_empty() {
+        (
+            vec!["@demo".into(), "@demo:2".into()],
+            vec!["@demo:1".into(), "@demo:2".into()],
+        )
     } else {
-        models.to_vec()
+        (models.to_vec(), models.to_vec())
     };
-    let tol = Tolerances::default();
     let mut results = Vec::new();
     for name in &models {
-        let (mesh, sec) = if let Some(rest) = name.strip_prefix(open::DEMO_ARG) {
-            let n: u32 = match rest.strip_prefix(':') {
-                Some(k) => k
-                    .parse()
-                    .map_err(|_| anyhow!("{name}: write @demo:N with N a small whole number"))?,
-                None if rest.is_empty() => 0,
-                None => bail!("{name}: write @demo or @demo:N"),
-            };
-            if n > 3 {
-                bail!("{name}: at most @demo:3 (1.8M triangles)");
-            }
-            let (m, src) = open::load_model(
-                open::DEMO_ARG,
-                Some(Scaling::MaxExtent(demo::HEIGHT_MM)),
-                false,
-            )?;
-            let (mut m, _) = document::prepare_source(m, &src, &tol)?;
-            for _ in 0..n {
-                m = m.subdivided();
-            }
-            let sec = match section {
-                Some(s) => parse_section(s)?,
-                None => bench::demo_section(),
-            };
-            (m, sec)
-        } else {
-            let (m, src) = open::load_model(name, None, false)?;
-            let (m, _) = document::prepare_source(m, &src, &tol)?;
-            let s = section.ok_or_else(|| {
-                anyhow!("{name}: give --section CX,CY,CZ,NX,NY,NZ for a model file")
-            })?;
-            (m, parse_section(s)?)
-        };
+        let (mesh, sec) = bench_mesh(name, section)?;
         let label = format!("{name} ({}k triangles)", mesh.triangle_count() / 1000);
         results.push(bench::bench_model(&label, &mesh, sec, runs, voxels)?);
+    }
+    let mut clicks = Vec::new();
+    for name in &click_models {
+        let (mesh, sec) = bench_mesh(name, section)?;
+        let label = format!("{name} ({}k triangles)", mesh.triangle_count() / 1000);
+        clicks.push(bench::bench_click(&label, &mesh, sec, runs)?);
     }
     if json {
         writeln!(
             out,
             "{}",
-            serde_json::to_string(&json!({ "runs": runs, "voxels": voxels, "models": results }))?
+            serde_json::to_string(
+                &json!({ "runs": runs, "voxels": voxels, "models": results, "click": clicks })
+            )?
         )?;
         return Ok(());
     }
@@ -607,6 +612,31 @@ fn bench(
             r.m1_volume_rel_diff
         )?;
     }
+    writeln!(
+        out,
+        "\nclick placement (what a click or a VR aim ray costs; median of {runs} runs, BVH built ahead)"
+    )?;
+    writeln!(
+        out,
+        "  {:<26} {:>12} {:>16} {:>18} {:>10}",
+        "model", "placement ms", "click→preview ms", "full-contour ms", "speed-up"
+    )?;
+    for c in &clicks {
+        writeln!(
+            out,
+            "  {:<26} {:>12.1} {:>16.1} {:>18.1} {:>9.1}×{}",
+            c.model,
+            c.placement_ms,
+            c.click_to_preview_ms,
+            c.baseline_placement_ms,
+            c.baseline_placement_ms / c.placement_ms.max(1e-9),
+            if c.same_section {
+                ""
+            } else {
+                "  (placed differently)"
+            }
+        )?;
+    }
     Ok(())
 }
 
@@ -643,7 +673,7 @@ fn finish(
     dir: &Path,
     protect: Option<&Path>,
     json: bool,
-    optimized: &BTreeMap<u32, Optimized>,
+    optimized: &BTreeMap<CutId, Optimized>,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
@@ -659,12 +689,7 @@ fn finish(
         if let Some(c) = o.info.collision.as_ref().filter(|c| c.collides) {
             writeln!(
                 err,
-                "screwsplit: cut {id}: warning: the cut-off piece hits the rest while it is screwed out ({:.1} mm³ overlap, {} check); exported anyway: try --optimize or move the section",
-                c.volume_mm3,
-                match c.method {
-                    CollisionMethod::Swept => "swept-volume",
-                    _ => "revolve",
-                }
+                "screwsplit: cut {id}: warning: {c}; exported anyway: try --optimize or move the section"
             )?;
         }
     }

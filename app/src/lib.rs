@@ -2,6 +2,4 @@
 //! binary runs: the desktop editor ([`editor`]) and the command line ([`cli`]).
 
 pub mod cli;
-pub mod demo;
 pub mod editor;
-pub mod open;

@@ -282,6 +282,72 @@ pub fn bench_model(
     })
 }
 
+/// Click placement on one model: what a click (or a VR aim ray) costs before the section
+/// and its preview are on screen, beside the pre-#9 placement measured in the same run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ClickBench {
+    /// The model's name.
+    pub model: String,
+    /// Its triangles.
+    pub triangles: usize,
+    /// Median ms of the placement (`place::thinnest_section`, BVH built).
+    pub placement_ms: f64,
+    /// Median ms of a click to its preview (pick + placement + live preview: what the
+    /// preview worker answers a click with).
+    pub click_to_preview_ms: f64,
+    /// Median ms of the full-contour placement (`place::thinnest_section_full`, the
+    /// baseline).
+    pub baseline_placement_ms: f64,
+    /// Median ms to build the BVH (done once per mesh, ahead of the first click).
+    pub bvh_ms: f64,
+    /// Both placements gave the same section (within 1e-9 mm and 1e-9 in the normal).
+    pub same_section: bool,
+}
+
+/// Times a click on `mesh` through the side of `section` (as [`bench_model`] clicks).
+pub fn bench_click(name: &str, mesh: &Mesh, section: Section, runs: usize) -> Result<ClickBench> {
+    let tol = Tolerances::default();
+    let (t_bvh, bvh) = time(runs.min(3), || Ok(Bvh::build(mesh)))?;
+    let f = section.frame();
+    let origin = section.center_mm + f.u * mesh.bbox().diagonal();
+    let key = mesh.key();
+    let arc = std::sync::Arc::new(mesh.clone());
+    let parts = vec![crate::preview::PickPart {
+        id: crate::ids::PartId::Root,
+        mesh: arc,
+        key,
+        motion: crate::geom::RigidMotion::IDENTITY,
+    }];
+    let hit = crate::preview::nearest_hit(origin, -f.u, &parts, |_, _| {
+        std::sync::Arc::new(bvh.clone())
+    })
+    .ok_or_else(|| crate::Error::Section("the benchmark click misses the model".into()))?;
+    let (t_new, p_new) = time(runs, || {
+        place::thinnest_section(mesh, &bvh, hit.point_mm, hit.dir, &tol)
+    })?;
+    let (t_old, p_old) = time(runs, || {
+        place::thinnest_section_full(mesh, &bvh, hit.point_mm, hit.dir, &tol)
+    })?;
+    let shared_bvh = std::sync::Arc::new(bvh.clone());
+    let (t_click, _) = time(runs, || {
+        let h = crate::preview::nearest_hit(origin, -f.u, &parts, |_, _| shared_bvh.clone())
+            .ok_or_else(|| crate::Error::Section("missed".into()))?;
+        let pl = place::thinnest_section(mesh, &shared_bvh, h.point_mm, h.dir, &tol)?;
+        crate::pipeline::preview_cut(mesh, &crate::pipeline::CutParams::new(pl.section), &tol)
+    })?;
+    let same = (p_new.section.center_mm - p_old.section.center_mm).length() < 1e-9
+        && (p_new.section.normal - p_old.section.normal).length() < 1e-9;
+    Ok(ClickBench {
+        model: name.to_string(),
+        triangles: mesh.triangle_count(),
+        placement_ms: median(&mut t_new.clone()),
+        click_to_preview_ms: median(&mut t_click.clone()),
+        baseline_placement_ms: median(&mut t_old.clone()),
+        bvh_ms: median(&mut t_bvh.clone()),
+        same_section: same,
+    })
+}
+
 /// The default section of the demo bear (its right arm), mm, for the bear at 300 mm.
 pub fn demo_section() -> Section {
     Section {

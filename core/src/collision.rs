@@ -28,7 +28,6 @@
 //! revolution alone over-counts I by half: 18 008 against 11 969 mm³).
 
 use std::f64::consts::TAU;
-use std::sync::Arc;
 
 use glam::{DMat3, DQuat, DVec2, DVec3};
 use rayon::prelude::*;
@@ -37,7 +36,7 @@ use serde::{Deserialize, Serialize};
 use crate::boolean::{BoolOp, BooleanEngine};
 use crate::connector::{ConnectorKind, ConnectorReport};
 use crate::error::{Error, Result};
-use crate::mesh::Mesh;
+use crate::mesh::{KeyedMesh, Mesh};
 use crate::paper::section_axes;
 use crate::sdf::{sample_grid, GridFrame, SignedDistance};
 use crate::thread::Handedness;
@@ -181,9 +180,9 @@ pub struct CollisionReport {
 #[derive(Clone, Debug)]
 pub struct CollisionMeshes {
     /// S: the swept volume (revolve: the outer envelope of revolution).
-    pub swept: Arc<Mesh>,
+    pub swept: KeyedMesh,
     /// I, when the check builds it as a mesh (swept check).
-    pub region: Option<Arc<Mesh>>,
+    pub region: Option<KeyedMesh>,
 }
 
 /// A check's result.
@@ -621,7 +620,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             ms: 0.0,
         },
         meshes: swept.map(|swept| CollisionMeshes {
-            swept: Arc::new(swept),
+            swept: KeyedMesh::new(swept),
             region: None,
         }),
     }
@@ -788,8 +787,8 @@ fn swept(
             ms: 0.0,
         },
         meshes: Some(CollisionMeshes {
-            swept: Arc::new(s_mesh),
-            region: collides.then(|| Arc::new(region)),
+            swept: KeyedMesh::new(s_mesh),
+            region: collides.then(|| KeyedMesh::new(region)),
         }),
     })
 }
@@ -1076,4 +1075,41 @@ pub fn marching_tetrahedra(grid: &GridFrame, values: &[f64], iso: f64) -> Mesh {
         }
     }
     Mesh::new(positions, triangles)
+}
+
+impl CollisionMethod {
+    /// The check in words (`revolve`, `swept-volume`, `no`), as in "revolve check".
+    pub fn adjective(self) -> &'static str {
+        match self {
+            CollisionMethod::Revolve => "revolve",
+            CollisionMethod::Swept => "swept-volume",
+            CollisionMethod::Off => "no",
+        }
+    }
+}
+
+/// The screwing verdict in words — the one wording the CLI, the editor and the VR panel
+/// show: `screws out freely (12.0 turns, revolve check)` or `the piece hits the rest while
+/// screwed out (123.4 mm³, first contact after 3.2 mm, revolve check)`.
+impl std::fmt::Display for CollisionReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.collides {
+            write!(
+                f,
+                "the piece hits the rest while screwed out ({:.1} mm³",
+                self.volume_mm3
+            )?;
+            if let Some(d) = self.first_contact_mm {
+                write!(f, ", first contact after {d:.1} mm")?;
+            }
+            write!(f, ", {} check)", self.method.adjective())
+        } else {
+            write!(
+                f,
+                "screws out freely ({:.1} turns, {} check)",
+                self.turns,
+                self.method.adjective()
+            )
+        }
+    }
 }

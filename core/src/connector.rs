@@ -491,3 +491,63 @@ pub fn nominal(spec: &ConnectorSpec, r_mm: f64) -> NominalConnector {
         fallback: sz.fallback,
     }
 }
+
+/// The ISO designation of a thread, `M20×2.5` (diameter and pitch in mm): the one place
+/// the wording of a thread is made.
+pub fn thread_label(diameter_mm: f64, pitch_mm: f64) -> String {
+    let p = format!("{pitch_mm:.2}");
+    let p = p.trim_end_matches('0').trim_end_matches('.');
+    format!("M{diameter_mm:.0}×{p}")
+}
+
+impl ConnectorKind {
+    /// The kind in words, lower case (`bolt`, `stud`, `dowel`).
+    pub fn noun(self) -> &'static str {
+        match self {
+            ConnectorKind::Bolt => "bolt",
+            ConnectorKind::Stud => "stud",
+            ConnectorKind::Dowel => "dowel",
+        }
+    }
+}
+
+/// What the sizing rule gives: `bolt M20×2.5, 30 mm long` or `dowel Ø8.0 mm, 12 mm deep`.
+impl std::fmt::Display for NominalConnector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.kind {
+            ConnectorKind::Dowel => write!(
+                f,
+                "dowel Ø{:.1} mm, {:.0} mm deep",
+                self.diameter_mm, self.length_mm
+            ),
+            k => write!(
+                f,
+                "{} {}, {:.0} mm long",
+                k.noun(),
+                thread_label(self.diameter_mm, self.pitch_mm),
+                self.length_mm
+            ),
+        }
+    }
+}
+
+/// What was built: `bolt M20×2.5, 30 mm long, 12.0 turns` or `dowel Ø8.0 mm, 12 mm deep`.
+impl std::fmt::Display for ConnectorReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.kind {
+            ConnectorKind::Dowel => write!(
+                f,
+                "dowel Ø{:.1} mm, {:.0} mm deep",
+                self.nominal_diameter_mm, self.length_mm
+            ),
+            k => write!(
+                f,
+                "{} {}, {:.0} mm long, {:.1} turns",
+                k.noun(),
+                thread_label(self.nominal_diameter_mm, self.pitch_mm),
+                self.length_mm,
+                self.turns
+            ),
+        }
+    }
+}

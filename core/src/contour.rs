@@ -6,7 +6,7 @@
 //! the same well-formed loops as one a hair above them. A loop node is either such a vertex
 //! or the crossing point of an edge with one endpoint on each side.
 
-use std::collections::{BTreeMap, HashMap};
+use rustc_hash::{FxHashMap, FxHashSet};
 
 use glam::{DVec2, DVec3};
 use serde::{Deserialize, Serialize};
@@ -51,6 +51,71 @@ impl Section {
     /// The plane frame at the section centre.
     pub fn frame(&self) -> PlaneFrame {
         PlaneFrame::new(self.center_mm, self.normal)
+    }
+
+    /// Brush radius of a section whose text gives none, mm.
+    pub const DEFAULT_RADIUS_MM: f64 = 20.0;
+
+    /// Parses the section text `cx,cy,cz,nx,ny,nz[,r]` (mm; the CLI's `--section`, the
+    /// inspector's field, the GUI scripts): the one parser of that syntax. A missing `r` is
+    /// [`Section::DEFAULT_RADIUS_MM`]. The normal need not be unit length.
+    pub fn parse(text: &str) -> Result<Section> {
+        const SYNTAX: &str = "cx,cy,cz,nx,ny,nz[,r] in mm, such as 85,45,5,1,0,0,20";
+        let shown: String = text.chars().take(60).collect();
+        let shown = if shown.len() < text.len() {
+            format!("{shown}…")
+        } else {
+            shown
+        };
+        let v: Vec<f64> = text
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|_| Error::Section(format!("section {shown:?} must be numbers: {SYNTAX}")))?;
+        if v.len() != 6 && v.len() != 7 {
+            return Err(Error::Section(format!(
+                "section {shown:?} has {} numbers; write six or seven: {SYNTAX}",
+                v.len()
+            )));
+        }
+        let r = v.get(6).copied().unwrap_or(Section::DEFAULT_RADIUS_MM);
+        if !(r.is_finite() && r > 0.0) {
+            return Err(Error::Section(format!(
+                "section {shown:?}: the brush radius must be a positive number of mm"
+            )));
+        }
+        Section::new(
+            DVec3::new(v[0], v[1], v[2]),
+            DVec3::new(v[3], v[4], v[5]),
+            r,
+        )
+    }
+}
+
+/// The section text [`Section::parse`] reads: seven numbers, three decimals at most.
+impl std::fmt::Display for Section {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let num = |x: f64| {
+            let t = format!("{x:.3}");
+            let t = t.trim_end_matches('0').trim_end_matches('.').to_string();
+            if t == "-0" {
+                "0".to_string()
+            } else {
+                t
+            }
+        };
+        let (c, n) = (self.center_mm, self.normal);
+        write!(
+            f,
+            "{},{},{},{},{},{},{}",
+            num(c.x),
+            num(c.y),
+            num(c.z),
+            num(n.x),
+            num(n.y),
+            num(n.z),
+            num(self.radius_mm)
+        )
     }
 }
 
@@ -168,11 +233,15 @@ impl Contour {
     }
 }
 
+/// The snapping distance of vertices onto the plane for `mesh`, mm.
+pub(crate) fn snap_mm(mesh: &Mesh, tol: &Tolerances) -> f64 {
+    tol.on_plane_rel * mesh.bbox().diagonal().max(1.0)
+}
+
 /// Intersects `mesh` (closed, oriented) with the section's plane.
 pub fn compute(mesh: &Mesh, section: &Section, tol: &Tolerances) -> Result<Contour> {
     let frame = section.frame();
-    let diag = mesh.bbox().diagonal();
-    let snap = tol.on_plane_rel * diag.max(1.0);
+    let snap = snap_mm(mesh, tol);
     let heights: Vec<f64> = mesh
         .positions
         .iter()
@@ -185,19 +254,52 @@ pub fn compute(mesh: &Mesh, section: &Section, tol: &Tolerances) -> Result<Conto
             }
         })
         .collect();
-    let pos = |v: u32| heights[v as usize] >= 0.0;
+    let loops = loops_of(
+        mesh,
+        &frame,
+        |v| heights[v as usize],
+        0..mesh.triangles.len() as u32,
+        false,
+    )?;
+    let regions = build_regions(&loops);
+    Ok(Contour {
+        frame,
+        heights,
+        loops,
+        regions,
+    })
+}
+
+/// The loops the plane of `frame` cuts from triangles `tris` of `mesh`, with vertex heights
+/// given by `height` (snapped: exactly 0 within the snapping distance). `tris` must hold
+/// every triangle with vertices on both sides (any others are skipped); the loops do not
+/// depend on the order of `tris`.
+///
+/// With `open_ok` (`tris` is a part of the mesh, such as the triangles in a ball), chains
+/// that do not close are dropped instead of being an error; the closed loops returned are
+/// then exactly the loops of the whole mesh that lie among `tris`.
+pub(crate) fn loops_of(
+    mesh: &Mesh,
+    frame: &PlaneFrame,
+    height: impl Fn(u32) -> f64,
+    tris: impl IntoIterator<Item = u32>,
+    open_ok: bool,
+) -> Result<Vec<Loop>> {
+    let pos = |v: u32| height(v) >= 0.0;
     let node_of = |p: u32, q: u32| {
         // p positive, q negative.
-        if heights[p as usize] == 0.0 {
+        if height(p) == 0.0 {
             Node::Vertex(p)
         } else {
             Node::Edge(p, q)
         }
     };
     // One directed segment per crossed triangle; opposite pairs (folds along the plane)
-    // cancel.
-    let mut segs: BTreeMap<(Node, Node), u32> = BTreeMap::new();
-    for (t, tri) in mesh.triangles.iter().enumerate() {
+    // cancel. Hashed for speed; the loops start in sorted order, so nothing depends on
+    // the hash order or on the order of `tris`.
+    let mut segs: FxHashMap<(Node, Node), u32> = FxHashMap::default();
+    for t in tris {
+        let tri = mesh.triangles[t as usize];
         let s = [pos(tri[0]), pos(tri[1]), pos(tri[2])];
         if s[0] == s[1] && s[1] == s[2] {
             continue;
@@ -220,50 +322,70 @@ pub fn compute(mesh: &Mesh, section: &Section, tol: &Tolerances) -> Result<Conto
             continue;
         }
         if segs.remove(&(b, a)).is_none() {
-            segs.insert((a, b), t as u32);
+            segs.insert((a, b), t);
         }
     }
     // Chain segments into loops.
-    let mut next: HashMap<Node, (Node, u32)> = HashMap::with_capacity(segs.len());
-    for (&(a, b), &t) in &segs {
-        if next.insert(a, (b, t)).is_some() {
+    let mut keys: Vec<(Node, Node)> = segs.keys().copied().collect();
+    keys.sort_unstable();
+    let mut next: FxHashMap<Node, (Node, u32)> = FxHashMap::default();
+    next.reserve(segs.len());
+    for (a, b) in &keys {
+        let t = segs[&(*a, *b)];
+        if next.insert(*a, (*b, t)).is_some() {
             return Err(Error::Section(
                 "the section passes exactly through a point where the surface pinches; move it by a fraction of a millimetre".into(),
             ));
         }
     }
+    let point = |n: Node| match n {
+        Node::Vertex(v) => mesh.positions[v as usize],
+        Node::Edge(p, q) => {
+            let (hp, hq) = (height(p), height(q));
+            let a = mesh.positions[p as usize];
+            let b = mesh.positions[q as usize];
+            a + (b - a) * (hp / (hp - hq))
+        }
+    };
     let mut loops = Vec::new();
-    let mut visited: HashMap<Node, bool> = HashMap::with_capacity(segs.len());
-    for &(first, _) in segs.keys() {
-        if visited.contains_key(&first) {
+    let mut visited: FxHashSet<Node> = FxHashSet::default();
+    visited.reserve(segs.len());
+    for &(first, _) in &keys {
+        if visited.contains(&first) {
             continue;
         }
         let mut nodes = Vec::new();
         let mut tris = Vec::new();
         let mut cur = first;
-        loop {
-            visited.insert(cur, true);
+        let closed = loop {
+            visited.insert(cur);
             nodes.push(cur);
             let Some(&(nx, t)) = next.get(&cur) else {
+                if open_ok {
+                    break false;
+                }
                 return Err(Error::BadMesh(
                     "a cross-section loop does not close, so the mesh has a hole there; repair the mesh".into(),
                 ));
             };
             tris.push(t);
             if nx == first {
-                break;
+                break true;
             }
-            if visited.contains_key(&nx) {
+            if visited.contains(&nx) {
+                if open_ok {
+                    break false;
+                }
                 return Err(Error::Section(
                     "the cross-section touches itself at a vertex; move the section by a fraction of a millimetre".into(),
                 ));
             }
             cur = nx;
+        };
+        if !closed {
+            continue;
         }
-        let points: Vec<DVec3> = nodes
-            .iter()
-            .map(|&n| Contour::node_point(mesh, &heights, n))
-            .collect();
+        let points: Vec<DVec3> = nodes.iter().map(|&n| point(n)).collect();
         let points_2d: Vec<DVec2> = points.iter().map(|&p| frame.to_2d(p)).collect();
         let area_mm2 = geom::signed_area(&points_2d);
         loops.push(Loop {
@@ -274,17 +396,11 @@ pub fn compute(mesh: &Mesh, section: &Section, tol: &Tolerances) -> Result<Conto
             area_mm2,
         });
     }
-    let regions = build_regions(&loops);
-    Ok(Contour {
-        frame,
-        heights,
-        loops,
-        regions,
-    })
+    Ok(loops)
 }
 
 /// Groups loops into regions: every hole goes to the smallest outer loop containing it.
-fn build_regions(loops: &[Loop]) -> Vec<Region> {
+pub(crate) fn build_regions(loops: &[Loop]) -> Vec<Region> {
     let outers: Vec<usize> = (0..loops.len())
         .filter(|&i| loops[i].area_mm2 > 0.0)
         .collect();

@@ -1,35 +1,35 @@
 //! The document (SPEC §1): a project with an ordered cut list, the commands that change it,
-//! the undo history, and the evaluator that derives the parts tree (with a per-cut cache).
+//! and the undo history. The parts tree derived from it lives in [`crate::tree`].
 //!
 //! The project is the only state; the parts tree is derived from it deterministically, so
 //! the same project always yields byte-identical parts. Every front end (CLI, desktop, VR)
-//! changes the project only through [`Session::apply`]. A command that would make any cut
-//! fail is refused and leaves the project as it was.
+//! changes the project only through [`Session::apply`] (the desktop and VR through
+//! [`crate::host`]). A command that would make any cut fail is refused and leaves the
+//! project as it was.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
-use glam::DVec3;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::boolean::{BooleanEngine, ManifoldEngine};
-use crate::connector::{BoltSide, ConnectorKind};
-use crate::contour;
 use crate::error::{Error, Result};
+pub use crate::ids::{CutId, PartId, PartRole};
 use crate::mesh::report::MeshReport;
-use crate::mesh::Mesh;
-use crate::pipeline::{self, CutOutput, CutParams};
+use crate::mesh::{Mesh, MeshKey};
+use crate::pipeline::CutParams;
 use crate::progress::Progress;
 use crate::tolerance::Tolerances;
+pub use crate::tree::{
+    resolve_target, CutFace, Evaluator, FaceFeature, Part, PartKind, PartsTree, DEFAULT_CACHE_BYTES,
+};
 
 /// Version of the project file format written by this build.
 pub const PROJECT_VERSION: u32 = 1;
-
-/// A stable part id: `"root"`, `"<cut>a"` (the cut-off piece M1 of cut `<cut>`),
-/// `"<cut>b"` (the remainder M2) or `"<cut>s"` (a separate stud).
-pub type PartId = String;
 
 /// Where the source model comes from and how it is placed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -109,7 +109,7 @@ impl Default for PrinterSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Cut {
     /// Stable id (never reused in a project).
-    pub id: u32,
+    pub id: CutId,
     /// The part it splits (a leaf when it was added).
     pub target: PartId,
     /// Section, centre method, segmentation method, connector.
@@ -149,9 +149,14 @@ impl Project {
             next_cut_id: 1,
         }
     }
-    /// The project as pretty JSON (the `.screwsplit` file).
-    pub fn to_json(&self) -> String {
-        serde_json::to_string_pretty(self).unwrap_or_default()
+    /// The project as pretty JSON (the `.screwsplit` file). Fails only as an `Err`, never
+    /// with an empty or partial text.
+    pub fn to_json(&self) -> Result<String> {
+        serde_json::to_string_pretty(self).map_err(|e| {
+            Error::Project(format!(
+                "the project could not be written as JSON ({e}); nothing was saved"
+            ))
+        })
     }
     /// Parses a `.screwsplit` file. Refuses files from a newer format version.
     pub fn from_json(text: &str) -> Result<Project> {
@@ -165,15 +170,28 @@ impl Project {
         }
         Ok(p)
     }
-    /// Writes the project atomically (temp file, then rename).
+    /// Writes the project to `path`: serialized in memory first, then written atomically
+    /// ([`write_atomic`]), so a failure of either leaves an existing file byte-identical.
     pub fn save(&self, path: &Path) -> Result<()> {
-        write_atomic(path, self.to_json().as_bytes())
+        save_json(path, self)
     }
     /// Reads a project file.
     pub fn load(path: &Path) -> Result<Project> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         Project::from_json(&text)
     }
+}
+
+/// Serializes `value` as pretty JSON in memory and only then writes it to `path` with
+/// [`write_atomic`]: a value that fails to serialize leaves the file untouched.
+pub fn save_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| {
+        Error::Project(format!(
+            "{} was not written: the data could not be turned into JSON ({e})",
+            path.display()
+        ))
+    })?;
+    write_atomic(path, text.as_bytes())
 }
 
 /// How the source model is scaled on load (uniformly about the origin, no translation).
@@ -236,188 +254,50 @@ pub fn load_source(path: &Path, scaling: Scaling) -> Result<(Mesh, SourceModel)>
     source_from_bytes(&bytes, path, None, scaling)
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+/// Writes `bytes` to `path` atomically: see [`write_atomic_with`].
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// Writes a file atomically: `write` fills a new temporary file beside `path` (a name no
+/// other file has: `.<name>.<pid>-<n>.tmp`), which is flushed to disk and then renamed over
+/// `path`. If anything fails, the temporary file is removed and `path` is left exactly as
+/// it was (or absent, if it was absent).
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&mut File) -> std::io::Result<()>,
+) -> Result<()> {
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| Error::io(path, std::io::Error::other("the path names no file")))?;
+    let tmp = dir.join(format!(
+        ".{name}.{}-{}.tmp",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
     ));
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-}
-
-/// A change to the project. The only way to change it.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Command {
-    /// Appends a cut. With `target: None` the cut applies to the leaf part whose
-    /// cross-section contains (or is nearest to, within the brush) the section centre.
-    AddCut {
-        /// The cut's parameters.
-        params: CutParams,
-        /// The part to split, or `None` to find it.
-        target: Option<PartId>,
-    },
-    /// Changes an existing cut's parameters; everything downstream recomputes.
-    EditCut {
-        /// Which cut.
-        id: u32,
-        /// Its new parameters.
-        params: CutParams,
-    },
-    /// Removes a cut and every later cut that splits one of its parts.
-    RemoveCut {
-        /// Which cut.
-        id: u32,
-    },
-    /// Names a part.
-    RenamePart {
-        /// Which part.
-        part: PartId,
-        /// Its new name.
-        name: String,
-    },
-    /// Changes the printer.
-    SetPrinter(PrinterSettings),
-}
-
-impl Command {
-    /// A short label for the history list.
-    pub fn label(&self) -> String {
-        match self {
-            Command::AddCut { .. } => "Add cut".into(),
-            Command::EditCut { id, .. } => format!("Edit cut {id}"),
-            Command::RemoveCut { id } => format!("Remove cut {id}"),
-            Command::RenamePart { name, .. } => format!("Rename part to {name}"),
-            Command::SetPrinter(_) => "Printer settings".into(),
-        }
+    let written = File::options()
+        .write(true)
+        .create_new(true)
+        .open(&tmp)
+        .and_then(|mut f| {
+            write(&mut f)?;
+            f.sync_all()
+        });
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&tmp, e));
     }
-}
-
-/// What a part's cut face carries.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum FaceFeature {
-    /// A fused threaded bolt.
-    Bolt,
-    /// A fused plain pin.
-    Pin,
-    /// A threaded hole.
-    ThreadedHole,
-    /// A plain hole.
-    PinHole,
-}
-
-/// A cut face on a part.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CutFace {
-    /// The cut that made it.
-    pub cut_id: u32,
-    /// The face's outward normal (out of this part).
-    pub outward: DVec3,
-    /// The connector axis origin on the face, mm.
-    pub center_mm: DVec3,
-    /// A point of the face's outline, mm (to follow the face through later cuts).
-    pub probe_mm: DVec3,
-    /// Face area, mm².
-    pub area_mm2: f64,
-    /// What it carries.
-    pub feature: FaceFeature,
-}
-
-/// What a part is.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum PartKind {
-    /// A piece of the model.
-    Piece,
-    /// A separate threaded stud.
-    Stud,
-}
-
-/// A node of the parts tree.
-#[derive(Clone, Debug)]
-pub struct Part {
-    /// Stable id.
-    pub id: PartId,
-    /// Display name (the user's, else a default).
-    pub name: String,
-    /// The mesh, mm, in model coordinates.
-    pub mesh: Arc<Mesh>,
-    /// Parent part, if any.
-    pub parent: Option<PartId>,
-    /// Children (empty for a leaf).
-    pub children: Vec<PartId>,
-    /// Piece or stud.
-    pub kind: PartKind,
-    /// Cut faces on this part (for print orientation and assembly).
-    pub faces: Vec<CutFace>,
-    /// For a stud: its axis origin and direction.
-    pub axis: Option<(DVec3, DVec3)>,
-}
-
-/// The derived parts tree.
-#[derive(Clone, Debug, Default)]
-pub struct PartsTree {
-    /// Every part by id.
-    pub parts: BTreeMap<PartId, Part>,
-    /// Results of each cut, in cut-list order.
-    pub cuts: Vec<(u32, Arc<CutOutput>)>,
-}
-
-impl PartsTree {
-    /// Leaves in tree order (depth first, children in order): the printable parts.
-    pub fn leaves(&self) -> Vec<&Part> {
-        let mut out = Vec::new();
-        let mut stack = vec!["root".to_string()];
-        while let Some(id) = stack.pop() {
-            let Some(p) = self.parts.get(&id) else {
-                continue;
-            };
-            if p.children.is_empty() {
-                out.push(p);
-            } else {
-                for c in p.children.iter().rev() {
-                    stack.push(c.clone());
-                }
-            }
-        }
-        out
+    if let Err(e) = std::fs::rename(&tmp, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, e));
     }
-    /// The leaf that holds the face of `cut_id` whose outward normal points along the cut
-    /// normal (`true`: M2's face) or against it (`false`: M1's face).
-    pub fn face_owner(&self, cut_id: u32, side_outward_positive: bool) -> Option<&Part> {
-        self.leaves().into_iter().find(|p| {
-            p.faces.iter().any(|f| {
-                f.cut_id == cut_id
-                    && (f.outward.dot(self.cut_normal(cut_id)) > 0.0) == side_outward_positive
-            })
-        })
-    }
-    fn cut_normal(&self, cut_id: u32) -> DVec3 {
-        self.cuts
-            .iter()
-            .find(|(id, _)| *id == cut_id)
-            .map_or(DVec3::Z, |(_, o)| o.info.normal)
-    }
-}
-
-/// Derives parts trees from projects, caching each cut's result by a hash of its inputs.
-pub struct Evaluator {
-    cache: HashMap<[u8; 32], Arc<CutOutput>>,
-    tol: Tolerances,
-    engine: Box<dyn BooleanEngine>,
-    progress: Arc<Progress>,
-}
-
-impl Default for Evaluator {
-    fn default() -> Self {
-        Evaluator {
-            cache: HashMap::new(),
-            tol: Tolerances::default(),
-            engine: Box::new(ManifoldEngine::default()),
-            progress: Arc::new(Progress::new()),
-        }
-    }
+    Ok(())
 }
 
 /// A file-name-safe form of a name: lowercase ASCII letters and digits, runs of anything
@@ -452,247 +332,85 @@ pub fn root_name(source: &SourceModel) -> String {
         .unwrap_or_else(|| "model".into())
 }
 
-fn nearest_vertex_distance(m: &Mesh, p: DVec3) -> f64 {
-    m.positions
-        .iter()
-        .map(|q| (*q - p).length_squared())
-        .fold(f64::INFINITY, f64::min)
-        .sqrt()
+/// A change to the project. The only way to change it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Command {
+    /// Appends a cut. With `target: None` the cut applies to the leaf part whose
+    /// cross-section contains (or is nearest to, within the brush) the section centre.
+    AddCut {
+        /// The cut's parameters.
+        params: CutParams,
+        /// The part to split, or `None` to find it.
+        target: Option<PartId>,
+    },
+    /// Changes an existing cut's parameters; everything downstream recomputes.
+    EditCut {
+        /// Which cut.
+        id: CutId,
+        /// Its new parameters.
+        params: CutParams,
+    },
+    /// Removes a cut and every later cut that splits one of its parts.
+    RemoveCut {
+        /// Which cut.
+        id: CutId,
+    },
+    /// Names a part.
+    RenamePart {
+        /// Which part.
+        part: PartId,
+        /// Its new name.
+        name: String,
+    },
+    /// Changes the printer.
+    SetPrinter(PrinterSettings),
 }
 
-impl Evaluator {
-    /// An evaluator with the given tolerances and Boolean engine.
-    pub fn new(tol: Tolerances, engine: Box<dyn BooleanEngine>) -> Evaluator {
-        Evaluator {
-            cache: HashMap::new(),
-            tol,
-            engine,
-            progress: Arc::new(Progress::new()),
+impl Command {
+    /// A short label for the history list.
+    pub fn label(&self) -> String {
+        match self {
+            Command::AddCut { .. } => "Add cut".into(),
+            Command::EditCut { id, .. } => format!("Edit cut {id}"),
+            Command::RemoveCut { id } => format!("Remove cut {id}"),
+            Command::RenamePart { name, .. } => format!("Rename part to {name}"),
+            Command::SetPrinter(_) => "Printer settings".into(),
         }
-    }
-    /// Reports the next evaluations to `progress` (and stops them when it is cancelled).
-    pub fn set_progress(&mut self, progress: Arc<Progress>) {
-        self.progress = progress;
-    }
-    /// The tolerances in use.
-    pub fn tolerances(&self) -> &Tolerances {
-        &self.tol
-    }
-    /// Number of cached cut results.
-    pub fn cached(&self) -> usize {
-        self.cache.len()
-    }
-
-    /// Computes the parts tree of `project` on `source` (already scaled, checked solid).
-    pub fn evaluate(&mut self, project: &Project, source: &Arc<Mesh>) -> Result<PartsTree> {
-        let mut tree = PartsTree::default();
-        let progress = self.progress.clone();
-        // Cached cuts count as done at once, so the bar jumps over them.
-        progress.begin(project.cuts.len() as u32 * crate::progress::STAGES_PER_CUT);
-        progress.check()?;
-        tree.parts.insert(
-            "root".into(),
-            Part {
-                id: "root".into(),
-                name: project
-                    .names
-                    .get("root")
-                    .cloned()
-                    .unwrap_or_else(|| root_name(&project.source)),
-                mesh: source.clone(),
-                parent: None,
-                children: Vec::new(),
-                kind: PartKind::Piece,
-                faces: Vec::new(),
-                axis: None,
-            },
-        );
-        for cut in &project.cuts {
-            let Some(target) = tree.parts.get(&cut.target) else {
-                return Err(Error::Project(format!(
-                    "cut {} splits part {} which does not exist; remove the cut",
-                    cut.id, cut.target
-                )));
-            };
-            if !target.children.is_empty() || target.kind != PartKind::Piece {
-                return Err(Error::Project(format!(
-                    "cut {} splits part {} which is already split or is a stud",
-                    cut.id, cut.target
-                )));
-            }
-            let input = target.mesh.clone();
-            let key = cut_key(&input, &cut.params);
-            let out = match self.cache.get(&key) {
-                Some(o) => {
-                    progress.advance(crate::progress::STAGES_PER_CUT);
-                    o.clone()
-                }
-                None => {
-                    let o = Arc::new(
-                        pipeline::run_cut_with(
-                            &input,
-                            &cut.params,
-                            &self.tol,
-                            self.engine.as_ref(),
-                            &progress,
-                        )
-                        .map_err(|e| match e {
-                            Error::Cancelled => Error::Cancelled,
-                            e => Error::Section(format!("cut {}: {e}", cut.id)),
-                        })?,
-                    );
-                    self.cache.insert(key, o.clone());
-                    o
-                }
-            };
-            let parent_name = target.name.clone();
-            let parent_faces = target.faces.clone();
-            let a_id = format!("{}a", cut.id);
-            let b_id = format!("{}b", cut.id);
-            let s_id = format!("{}s", cut.id);
-            // Faces of the parent go to the child that holds their outline.
-            let mut fa = Vec::new();
-            let mut fb = Vec::new();
-            for f in parent_faces {
-                if nearest_vertex_distance(&out.m1, f.probe_mm)
-                    <= nearest_vertex_distance(&out.m2, f.probe_mm)
-                {
-                    fa.push(f);
-                } else {
-                    fb.push(f);
-                }
-            }
-            let rep = &out.info.connector;
-            let (feat1, feat2) = match (rep.kind, rep.bolt_side) {
-                (ConnectorKind::Bolt, BoltSide::M1) => {
-                    (FaceFeature::Bolt, FaceFeature::ThreadedHole)
-                }
-                (ConnectorKind::Bolt, BoltSide::M2) => {
-                    (FaceFeature::ThreadedHole, FaceFeature::Bolt)
-                }
-                (ConnectorKind::Dowel, BoltSide::M1) => (FaceFeature::Pin, FaceFeature::PinHole),
-                (ConnectorKind::Dowel, BoltSide::M2) => (FaceFeature::PinHole, FaceFeature::Pin),
-                (ConnectorKind::Stud, _) => (FaceFeature::ThreadedHole, FaceFeature::ThreadedHole),
-            };
-            let n = out.info.normal;
-            let face = |outward: DVec3, feature| CutFace {
-                cut_id: cut.id,
-                outward,
-                center_mm: out.info.center_mm,
-                probe_mm: out.info.face_probe_mm,
-                area_mm2: out.info.face_area_mm2,
-                feature,
-            };
-            fa.push(face(-n, feat1));
-            fb.push(face(n, feat2));
-            let name_of =
-                |id: &str, default: String| project.names.get(id).cloned().unwrap_or(default);
-            let mut children = vec![a_id.clone(), b_id.clone()];
-            tree.parts.insert(
-                a_id.clone(),
-                Part {
-                    id: a_id.clone(),
-                    name: name_of(&a_id, format!("piece-{}", cut.id)),
-                    mesh: Arc::new(out.m1.clone()),
-                    parent: Some(cut.target.clone()),
-                    children: Vec::new(),
-                    kind: PartKind::Piece,
-                    faces: fa,
-                    axis: None,
-                },
-            );
-            tree.parts.insert(
-                b_id.clone(),
-                Part {
-                    id: b_id.clone(),
-                    name: name_of(&b_id, parent_name),
-                    mesh: Arc::new(out.m2.clone()),
-                    parent: Some(cut.target.clone()),
-                    children: Vec::new(),
-                    kind: PartKind::Piece,
-                    faces: fb,
-                    axis: None,
-                },
-            );
-            if let Some(stud) = &out.stud {
-                children.push(s_id.clone());
-                tree.parts.insert(
-                    s_id.clone(),
-                    Part {
-                        id: s_id.clone(),
-                        name: name_of(&s_id, format!("stud-{}", cut.id)),
-                        mesh: Arc::new(stud.clone()),
-                        parent: Some(cut.target.clone()),
-                        children: Vec::new(),
-                        kind: PartKind::Stud,
-                        faces: Vec::new(),
-                        axis: Some((rep.origin_mm, rep.direction)),
-                    },
-                );
-            }
-            if let Some(t) = tree.parts.get_mut(&cut.target) {
-                t.children = children;
-            }
-            tree.cuts.push((cut.id, out));
-        }
-        Ok(tree)
     }
 }
 
-fn cut_key(input: &Mesh, params: &CutParams) -> [u8; 32] {
-    let mut h = Sha256::new();
-    h.update(input.content_hash());
-    h.update(serde_json::to_vec(params).unwrap_or_default());
-    h.finalize().into()
+/// Marks the commands of one gesture (a drag, a two-handed grab): consecutive commands
+/// with the same key become one undo step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct MergeKey(pub u64);
+
+impl MergeKey {
+    /// A key no other call returns (in this process).
+    pub fn fresh() -> MergeKey {
+        static NEXT: AtomicU64 = AtomicU64::new(1);
+        MergeKey(NEXT.fetch_add(1, Ordering::Relaxed))
+    }
 }
 
-/// The leaf piece a new section applies to: the one whose cross-section region contains the
-/// centre's projection, else the nearest within the brush radius.
-pub fn resolve_target(
-    tree: &PartsTree,
-    section: &contour::Section,
-    tol: &Tolerances,
-) -> Result<PartId> {
-    let mut best: Option<(f64, PartId)> = None;
-    let mut last_err = None;
-    for p in tree.leaves() {
-        if p.kind != PartKind::Piece {
-            continue;
-        }
-        match contour::compute(&p.mesh, section, tol) {
-            Ok(c) => {
-                let q = c.frame.to_2d(section.center_mm);
-                for r in 0..c.regions.len() {
-                    let d = c.region_distance(r, q);
-                    if d <= section.radius_mm && best.as_ref().is_none_or(|(bd, _)| d < *bd) {
-                        best = Some((d, p.id.clone()));
-                    }
-                }
-            }
-            Err(e) => last_err = Some(e),
-        }
-    }
-    match (best, last_err) {
-        (Some((_, id)), _) => Ok(id),
-        (None, Some(e)) => Err(e),
-        (None, None) => Err(Error::Section(format!(
-            "the section misses the model: no part has a cross-section within {:.1} mm of its centre; move the section onto the model or enlarge the brush",
-            section.radius_mm
-        ))),
-    }
+/// One undoable step: its label, the project before it and the gesture it belongs to.
+#[derive(Clone, Debug)]
+struct Step {
+    label: String,
+    before: Project,
+    merge: Option<MergeKey>,
 }
 
 /// An undo history of project snapshots (projects are small).
 #[derive(Clone, Debug, Default)]
 pub struct History {
-    undo: Vec<(String, Project, Option<u64>)>,
+    undo: Vec<Step>,
     redo: Vec<(String, Project)>,
 }
 
 impl History {
     /// Labels of the undoable steps, oldest first.
     pub fn undo_labels(&self) -> Vec<&str> {
-        self.undo.iter().map(|(l, _, _)| l.as_str()).collect()
+        self.undo.iter().map(|s| s.label.as_str()).collect()
     }
     /// Labels of the redoable steps, next first.
     pub fn redo_labels(&self) -> Vec<&str> {
@@ -701,9 +419,14 @@ impl History {
 }
 
 /// A project, its source mesh, its history and its evaluated parts tree.
+///
+/// Invariant (what makes a panicking or failing command harmless): every method computes
+/// the new project and tree first and changes the session only after every fallible step
+/// has succeeded, so an error — or a panic caught by the caller — leaves it as it was.
 pub struct Session {
     project: Project,
     source: Arc<Mesh>,
+    source_key: MeshKey,
     history: History,
     evaluator: Evaluator,
     tree: PartsTree,
@@ -714,12 +437,14 @@ impl Session {
     /// solid; the project's cuts are evaluated at once.
     pub fn new(project: Project, source: Mesh, evaluator: Evaluator) -> Result<Session> {
         MeshReport::of(&source, false, evaluator.tolerances()).require_solid()?;
+        let source_key = source.key();
         let source = Arc::new(source);
         let mut evaluator = evaluator;
-        let tree = evaluator.evaluate(&project, &source)?;
+        let tree = evaluator.evaluate(&project, &source, source_key)?;
         Ok(Session {
             project,
             source,
+            source_key,
             history: History::default(),
             evaluator,
             tree,
@@ -751,25 +476,29 @@ impl Session {
         self.evaluator.set_progress(progress);
     }
 
+    fn evaluate(&mut self, project: &Project) -> Result<PartsTree> {
+        self.evaluator
+            .evaluate(project, &self.source, self.source_key)
+    }
+
     /// Applies `cmd` as a new undo step.
     pub fn apply(&mut self, cmd: Command) -> Result<()> {
         self.apply_merging(cmd, None)
     }
 
-    /// Applies `cmd`; when `merge_key` equals the key of the last undo step, the two become
-    /// one step (a drag: every intermediate command shares the drag's key).
-    pub fn apply_merging(&mut self, cmd: Command, merge_key: Option<u64>) -> Result<()> {
+    /// The project `cmd` makes of the current one (not evaluated yet).
+    fn next_project(&self, cmd: &Command) -> Result<Project> {
         let mut next = self.project.clone();
-        match &cmd {
+        match cmd {
             Command::AddCut { params, target } => {
                 let target = match target {
-                    Some(t) => t.clone(),
+                    Some(t) => *t,
                     None => {
                         resolve_target(&self.tree, &params.section, self.evaluator.tolerances())?
                     }
                 };
-                let id = next.next_cut_id.max(1);
-                next.next_cut_id = id + 1;
+                let id = CutId(next.next_cut_id.max(1));
+                next.next_cut_id = id.0 + 1;
                 next.cuts.push(Cut {
                     id,
                     target,
@@ -793,10 +522,8 @@ impl Session {
                 let mut i = 0;
                 while i < dead.len() {
                     let d = dead[i];
-                    let prefix = d.to_string();
                     for c in &next.cuts {
-                        let t = c.target.trim_end_matches(['a', 'b', 's']);
-                        if t == prefix && !dead.contains(&c.id) {
+                        if c.target.cut() == Some(d) && !dead.contains(&c.id) {
                             dead.push(c.id);
                         }
                     }
@@ -812,47 +539,71 @@ impl Session {
                 if !self.tree.parts.contains_key(part) {
                     return Err(Error::Project(format!("there is no part {part}")));
                 }
-                next.names.insert(part.clone(), name.to_string());
+                next.names.insert(*part, name.to_string());
             }
             Command::SetPrinter(p) => next.printer = *p,
         }
-        let tree = self.evaluator.evaluate(&next, &self.source)?;
-        let prev = std::mem::replace(&mut self.project, next);
+        Ok(next)
+    }
+
+    /// Applies `cmd`; when `merge_key` equals the key of the last undo step, the two become
+    /// one step (a drag: every intermediate command shares the drag's key).
+    pub fn apply_merging(&mut self, cmd: Command, merge_key: Option<MergeKey>) -> Result<()> {
+        let next = self.next_project(&cmd)?;
+        let tree = self.evaluate(&next)?;
+        let before = std::mem::replace(&mut self.project, next);
         self.tree = tree;
         let merge = merge_key.is_some()
             && self
                 .history
                 .undo
                 .last()
-                .is_some_and(|(_, _, k)| *k == merge_key);
+                .is_some_and(|s| s.merge == merge_key);
         if !merge {
-            self.history.undo.push((cmd.label(), prev, merge_key));
+            self.history.undo.push(Step {
+                label: cmd.label(),
+                before,
+                merge: merge_key,
+            });
         }
         self.history.redo.clear();
         Ok(())
     }
 
-    /// Undoes the last step; false when there is none.
+    /// Undoes the last step; false when there is none. On an error the history is kept.
     pub fn undo(&mut self) -> Result<bool> {
-        let Some((label, prev, _)) = self.history.undo.pop() else {
+        let Some(step) = self.history.undo.last() else {
             return Ok(false);
         };
-        let tree = self.evaluator.evaluate(&prev, &self.source)?;
-        let cur = std::mem::replace(&mut self.project, prev);
+        let before = step.before.clone();
+        let tree = self.evaluate(&before)?;
+        let Some(step) = self.history.undo.pop() else {
+            return Ok(false);
+        };
+        let cur = std::mem::replace(&mut self.project, step.before);
         self.tree = tree;
-        self.history.redo.push((label, cur));
+        self.history.redo.push((step.label, cur));
         Ok(true)
     }
 
-    /// Redoes the last undone step; false when there is none.
+    /// Redoes the last undone step; false when there is none. On an error the history is
+    /// kept.
     pub fn redo(&mut self) -> Result<bool> {
+        let Some((_, next)) = self.history.redo.last() else {
+            return Ok(false);
+        };
+        let next = next.clone();
+        let tree = self.evaluate(&next)?;
         let Some((label, next)) = self.history.redo.pop() else {
             return Ok(false);
         };
-        let tree = self.evaluator.evaluate(&next, &self.source)?;
         let cur = std::mem::replace(&mut self.project, next);
         self.tree = tree;
-        self.history.undo.push((label, cur, None));
+        self.history.undo.push(Step {
+            label,
+            before: cur,
+            merge: None,
+        });
         Ok(true)
     }
 }

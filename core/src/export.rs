@@ -12,6 +12,7 @@ use crate::connector::ConnectorKind;
 use crate::document::{FaceFeature, Part, PartKind, PartsTree, PrinterSettings, Project};
 use crate::error::{Error, Result};
 use crate::geom::{rotation_between, Aabb};
+use crate::ids::{CutId, PartId, PartRole};
 use crate::mesh::io::{write_3mf, write_stl};
 use crate::mesh::report::MeshReport;
 use crate::mesh::Mesh;
@@ -112,7 +113,7 @@ struct TreeNode {
 
 #[derive(Serialize)]
 struct Mating {
-    cut_id: u32,
+    cut_id: CutId,
     bolt_part: Option<String>,
     hole_part: Option<String>,
     stud_part: Option<String>,
@@ -164,17 +165,20 @@ fn slug(s: &str) -> String {
     }
 }
 
-fn tree_node(tree: &PartsTree, id: &str) -> TreeNode {
-    let p = &tree.parts[id];
-    TreeNode {
-        id: p.id.clone(),
+/// The manifest's tree below part `id` (`None` when the tree has no such part: a tree
+/// made by the evaluator always has every child it names).
+fn tree_node(tree: &PartsTree, id: PartId) -> Option<TreeNode> {
+    let p = tree.parts.get(&id)?;
+    Some(TreeNode {
+        id: p.id.to_string(),
         name: p.name.clone(),
-        made_by_cut: p
-            .parent
-            .as_ref()
-            .map(|_| p.id.trim_end_matches(['a', 'b', 's']).to_string()),
-        children: p.children.iter().map(|c| tree_node(tree, c)).collect(),
-    }
+        made_by_cut: p.id.cut().map(|c| c.to_string()),
+        children: p
+            .children
+            .iter()
+            .filter_map(|c| tree_node(tree, *c))
+            .collect(),
+    })
 }
 
 /// One file of an export: (name inside the folder, bytes).
@@ -197,7 +201,7 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
         let bbox = m.bbox();
         parts.push(ExportedPart {
             file,
-            id: p.id.clone(),
+            id: p.id.to_string(),
             name: p.name.clone(),
             kind: p.kind,
             volume_mm3: rep.signed_volume_mm3,
@@ -224,7 +228,10 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     write_3mf(&objs, &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
     files.push(("assembly.3mf".into(), c.into_inner()));
     // Manifest and steps.
-    let file_of = |id: &str| parts.iter().find(|p| p.id == id).map(|p| p.file.clone());
+    let file_of = |id: PartId| {
+        let id = id.to_string();
+        parts.iter().find(|p| p.id == id).map(|p| p.file.clone())
+    };
     let mut mates = Vec::new();
     let mut steps = String::new();
     let _ = writeln!(
@@ -251,19 +258,18 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     for (k, (cut_id, out)) in tree.cuts.iter().enumerate().rev() {
         let rep = &out.info.connector;
         let n = out.info.normal;
-        let owner = |positive: bool| tree.face_owner(*cut_id, positive).map(|p| p.id.clone());
+        let owner = |positive: bool| tree.face_owner(*cut_id, positive).map(|p| p.id);
         let m1_owner = owner(false); // M1's face points along −n
         let m2_owner = owner(true);
         let (bolt, hole) = match rep.bolt_side {
-            crate::connector::BoltSide::M1 => (m1_owner.clone(), m2_owner.clone()),
-            crate::connector::BoltSide::M2 => (m2_owner.clone(), m1_owner.clone()),
+            crate::connector::BoltSide::M1 => (m1_owner, m2_owner),
+            crate::connector::BoltSide::M2 => (m2_owner, m1_owner),
         };
-        let stud = tree.parts.get(&format!("{cut_id}s")).map(|p| p.id.clone());
-        let name = |id: &Option<String>| {
-            id.as_deref()
-                .and_then(file_of)
-                .unwrap_or_else(|| "?".into())
-        };
+        let stud = tree
+            .parts
+            .get(&PartId::child(*cut_id, PartRole::Stud))
+            .map(|p| p.id);
+        let name = |id: &Option<PartId>| id.and_then(file_of).unwrap_or_else(|| "?".into());
         let hand = match rep.handedness {
             crate::thread::Handedness::Right => "clockwise",
             crate::thread::Handedness::Left => "counter-clockwise",
@@ -273,9 +279,8 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             ConnectorKind::Bolt => {
                 let _ = writeln!(
                     steps,
-                    "{step_no}. Screw the M{:.0}×{} bolt of **{}** into the threaded hole of **{}**: {:.1} turns {hand}.",
-                    rep.nominal_diameter_mm,
-                    rep.pitch_mm,
+                    "{step_no}. Screw the {} bolt of **{}** into the threaded hole of **{}**: {:.1} turns {hand}.",
+                    crate::connector::thread_label(rep.nominal_diameter_mm, rep.pitch_mm),
                     name(&bolt),
                     name(&hole),
                     rep.turns
@@ -284,10 +289,9 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             ConnectorKind::Stud => {
                 let _ = writeln!(
                     steps,
-                    "{step_no}. Screw the stud **{}** (M{:.0}×{}) halfway into **{}**, then screw **{}** onto it: {:.1} turns {hand} each.",
+                    "{step_no}. Screw the stud **{}** ({}) halfway into **{}**, then screw **{}** onto it: {:.1} turns {hand} each.",
                     name(&stud),
-                    rep.nominal_diameter_mm,
-                    rep.pitch_mm,
+                    crate::connector::thread_label(rep.nominal_diameter_mm, rep.pitch_mm),
                     name(&m2_owner),
                     name(&m1_owner),
                     rep.turns
@@ -317,14 +321,14 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             bolt_part: if rep.kind == ConnectorKind::Stud {
                 None
             } else {
-                bolt.as_deref().and_then(file_of)
+                bolt.and_then(file_of)
             },
             hole_part: if rep.kind == ConnectorKind::Stud {
                 None
             } else {
-                hole.as_deref().and_then(file_of)
+                hole.and_then(file_of)
             },
-            stud_part: stud.as_deref().and_then(file_of),
+            stud_part: stud.and_then(file_of),
             connector: rep.clone(),
             section_center_mm: project
                 .cuts
@@ -350,7 +354,9 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
         source: &project.source,
         printer: &project.printer,
         parts: &parts,
-        tree: tree_node(tree, "root"),
+        tree: tree_node(tree, PartId::Root).ok_or_else(|| {
+            Error::Project("the parts tree has no root; open the model again".into())
+        })?,
         mates,
     };
     let json = serde_json::to_string_pretty(&manifest)

@@ -169,3 +169,60 @@ pub fn rotation_between(from: DVec3, to: DVec3) -> glam::DMat3 {
         to.normalize(),
     ))
 }
+
+/// A rigid motion `x ↦ rot · x + shift` (mm): where a front end draws a part (the exploded
+/// view, the screwing animation). `rot` is a rotation (orthonormal, determinant 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RigidMotion {
+    /// The rotation.
+    pub rot: glam::DMat3,
+    /// The translation applied after it, mm.
+    pub shift: DVec3,
+}
+
+impl RigidMotion {
+    /// No motion.
+    pub const IDENTITY: RigidMotion = RigidMotion {
+        rot: glam::DMat3::IDENTITY,
+        shift: DVec3::ZERO,
+    };
+    /// A translation by `shift` mm.
+    pub fn translation(shift: DVec3) -> RigidMotion {
+        RigidMotion {
+            rot: glam::DMat3::IDENTITY,
+            shift,
+        }
+    }
+    /// Where point `p` goes.
+    pub fn apply(&self, p: DVec3) -> DVec3 {
+        self.rot * p + self.shift
+    }
+    /// Where direction `d` goes.
+    pub fn apply_dir(&self, d: DVec3) -> DVec3 {
+        self.rot * d
+    }
+    /// The point that goes to `q`.
+    pub fn invert(&self, q: DVec3) -> DVec3 {
+        self.rot.transpose() * (q - self.shift)
+    }
+    /// The direction that goes to `d`.
+    pub fn invert_dir(&self, d: DVec3) -> DVec3 {
+        self.rot.transpose() * d
+    }
+    /// `self` after `first`: `x ↦ self(first(x))`.
+    pub fn after(&self, first: &RigidMotion) -> RigidMotion {
+        RigidMotion {
+            rot: self.rot * first.rot,
+            shift: self.rot * first.shift + self.shift,
+        }
+    }
+    /// The 4×4 matrix (column vectors).
+    pub fn matrix(&self) -> glam::DMat4 {
+        glam::DMat4::from_cols(
+            self.rot.x_axis.extend(0.0),
+            self.rot.y_axis.extend(0.0),
+            self.rot.z_axis.extend(0.0),
+            self.shift.extend(1.0),
+        )
+    }
+}

@@ -10,6 +10,9 @@
 //! bounding volume and Booleans (`paper`), with the screwing collision check
 //! (`collision`: our revolve check and the paper's swept volume), section optimization
 //! (`optimize`) and the stage benchmark against the paper's Table 1 (`bench`).
+//!
+//! Front ends reach the document through [`host`]: one `Session` on a worker thread,
+//! commands in, immutable snapshots out.
 
 pub mod bench;
 pub mod boolean;
@@ -18,19 +21,25 @@ pub mod collision;
 pub mod connector;
 pub mod contour;
 pub mod cut;
+pub mod demo;
 pub mod document;
 pub mod error;
 pub mod export;
 pub mod geom;
+pub mod host;
+pub mod ids;
 pub mod mesh;
+pub mod open;
 pub mod optimize;
 pub mod paper;
 pub mod pipeline;
 pub mod place;
+pub mod preview;
 pub mod progress;
 pub mod sdf;
 pub mod thread;
 pub mod tolerance;
+pub mod tree;
 
 pub use error::{Error, Result};
 pub use mesh::Mesh;

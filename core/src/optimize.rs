@@ -46,6 +46,21 @@ pub struct RotationStep {
     pub volume_mm3: f64,
 }
 
+/// Which step of the optimizer gave its answer (JSON: `none`, `rotation`, `search`,
+/// `failed`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FoundBy {
+    /// The section did not collide: nothing to do.
+    None,
+    /// The paper's rotation steps gave the nearest collision-free section.
+    Rotation,
+    /// The search found one nearer than the rotation's (or the rotation found none).
+    Search,
+    /// Neither found a collision-free section.
+    Failed,
+}
+
 /// What the optimizer found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Optimized {
@@ -57,10 +72,8 @@ pub struct Optimized {
     pub steps: Vec<RotationStep>,
     /// The collision-free section the paper's rotation steps reached, if they did.
     pub rotation_section: Option<Section>,
-    /// "none" (it did not collide), "rotation" (the paper's steps gave the nearest),
-    /// "search" (the search found one nearer than the rotation's, or the rotation found
-    /// none), or "failed".
-    pub found_by: String,
+    /// Which step gave `section`.
+    pub found_by: FoundBy,
     /// Candidates the search checked.
     pub searched: usize,
     /// The check of the section handed back.
@@ -184,7 +197,7 @@ pub fn optimize(
             collision_free: true,
             steps: Vec::new(),
             rotation_section: None,
-            found_by: "none".into(),
+            found_by: FoundBy::None,
             searched: 0,
             collision: first.collision,
         });
@@ -261,7 +274,7 @@ pub fn optimize(
                         collision_free: true,
                         steps,
                         rotation_section: rotation.map(|r| r.section),
-                        found_by: "search".into(),
+                        found_by: FoundBy::Search,
                         searched,
                         collision: ev.collision,
                     });
@@ -275,7 +288,7 @@ pub fn optimize(
             collision_free: true,
             steps,
             rotation_section: Some(ev.section),
-            found_by: "rotation".into(),
+            found_by: FoundBy::Rotation,
             searched,
             collision: ev.collision,
         });
@@ -285,7 +298,7 @@ pub fn optimize(
         collision_free: false,
         steps,
         rotation_section: None,
-        found_by: "failed".into(),
+        found_by: FoundBy::Failed,
         searched,
         collision: cur.collision,
     })

@@ -1,6 +1,7 @@
 //! One cut, end to end, as a plain function of data: contour → centre → exact cut →
 //! connector. Each stage is timed for the report.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use glam::DVec3;
@@ -13,7 +14,7 @@ use crate::connector::{self, ConnectorReport, ConnectorSolids, ConnectorSpec};
 use crate::contour::{self, Section};
 use crate::cut;
 use crate::error::{Error, Result};
-use crate::mesh::Mesh;
+use crate::mesh::{KeyedMesh, Mesh};
 use crate::paper::{self, PaperReport};
 use crate::progress::Progress;
 use crate::tolerance::Tolerances;
@@ -124,14 +125,18 @@ pub struct CutInfo {
 }
 
 /// The result of one cut.
+///
+/// The parts are shared (`Arc`): the parts tree hands out these very meshes, so a cut
+/// taken from the evaluator's cache gives parts identical to the last time, allocation and
+/// all.
 #[derive(Clone, Debug)]
 pub struct CutOutput {
     /// M1' (the cut-off piece with its connector).
-    pub m1: Mesh,
+    pub m1: Arc<Mesh>,
     /// M2' (the remainder with its connector).
-    pub m2: Mesh,
+    pub m2: Arc<Mesh>,
     /// The separate stud, for the stud connector.
-    pub stud: Option<Mesh>,
+    pub stud: Option<Arc<Mesh>>,
     /// M1 and M2 straight after the exact cut, before the connector.
     pub split: [Mesh; 2],
     /// The connector's solids in world coordinates.
@@ -143,6 +148,26 @@ pub struct CutOutput {
     pub collision_meshes: Option<collision::CollisionMeshes>,
     /// The report.
     pub info: CutInfo,
+}
+
+impl CutOutput {
+    /// Bytes held by the output's meshes (the evaluator's cache budget counts these).
+    pub fn heap_bytes(&self) -> usize {
+        let opt = |m: &Option<Mesh>| m.as_ref().map_or(0, Mesh::heap_bytes);
+        let s = &self.solids;
+        self.m1.heap_bytes()
+            + self.m2.heap_bytes()
+            + self.stud.as_deref().map_or(0, Mesh::heap_bytes)
+            + self.split.iter().map(Mesh::heap_bytes).sum::<usize>()
+            + opt(&s.bolt)
+            + opt(&s.hole)
+            + opt(&s.stud)
+            + opt(&s.hole_m1)
+            + opt(&self.bounding_volume)
+            + self.collision_meshes.as_ref().map_or(0, |c| {
+                c.swept.mesh.heap_bytes() + c.region.as_ref().map_or(0, |r| r.mesh.heap_bytes())
+            })
+    }
 }
 
 /// Plane coordinates of a region as a polygon with holes.
@@ -309,9 +334,9 @@ pub fn run_cut_with(
         None => (None, None),
     };
     Ok(CutOutput {
-        m1: conn.m1,
-        m2: conn.m2,
-        stud: conn.stud,
+        m1: Arc::new(conn.m1),
+        m2: Arc::new(conn.m2),
+        stud: conn.stud.map(Arc::new),
         split: [pieces.m1, pieces.m2],
         solids: conn.solids,
         bounding_volume: v_mesh,
@@ -362,7 +387,7 @@ pub struct CutPreview {
     /// uses the revolve check).
     pub collision: Option<CollisionReport>,
     /// The swept set's envelope for display, with the verdict.
-    pub swept: Option<std::sync::Arc<Mesh>>,
+    pub swept: Option<KeyedMesh>,
 }
 
 /// Previews cutting `mesh` (closed, oriented) with `params`; errors say why the section is

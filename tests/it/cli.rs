@@ -181,7 +181,7 @@ fn bad_arguments_and_bad_sections_get_one_line() {
     for (args, needle) in [
         (
             vec!["cut", "@demo", "--section", "1,2,3", "--out", s(&out)],
-            "6 or 7 numbers",
+            "six or seven",
         ),
         (
             vec!["cut", "@demo", "--section", "a,b,c,d,e,f", "--out", s(&out)],
@@ -286,10 +286,7 @@ fn cut_reports_collision_and_paper_method_in_json_and_warns_on_a_colliding_cut()
     let pts = c["collision"]["points_mm"].as_array().unwrap();
     assert!(!pts.is_empty() && pts.len() <= screwsplit_core::collision::MAX_POINTS);
     assert_eq!(pts[0].as_array().unwrap().len(), 3);
-    assert!(
-        err.contains("hits the rest while it is screwed out"),
-        "{err}"
-    );
+    assert!(err.contains("hits the rest while screwed out"), "{err}");
     let manifest: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("assembly.json")).unwrap()).unwrap();
     assert_eq!(manifest["mates"][0]["collision"]["collides"], true);

@@ -164,7 +164,7 @@ fn optimizer_frees_the_l_leg_within_the_step_limit_by_the_papers_formula() {
     assert!(first.collision.collides);
     let o = optimize::optimize(&m, &p, &tol, &settings, &Progress::new()).unwrap();
     eprintln!(
-        "found by {} after {} steps, {} searched: {:?}",
+        "found by {:?} after {} steps, {} searched: {:?}",
         o.found_by,
         o.steps.len(),
         o.searched,

@@ -3,7 +3,9 @@
 
 use glam::DVec3;
 use screwsplit_core::contour::Section;
-use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
+use screwsplit_core::document::{
+    self, Command, CutId, Evaluator, MergeKey, PartId, Project, Scaling, Session,
+};
 use screwsplit_core::export;
 use screwsplit_core::pipeline::CutParams;
 
@@ -43,7 +45,7 @@ fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
     .unwrap();
     assert_eq!(s.tree().leaves().len(), 3);
     // The head cut went to the remainder of the arm cut.
-    assert_eq!(s.project().cuts[1].target, "1b");
+    assert_eq!(s.project().cuts[1].target.to_string(), "1b");
     let two_cuts = files(&s);
 
     assert!(s.undo().unwrap());
@@ -55,12 +57,16 @@ fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
     let mut p = s.project().cuts[0].params;
     let orig = p;
     p.connector.bolt_ratio = 0.45;
-    s.apply(Command::EditCut { id: 1, params: p }).unwrap();
+    s.apply(Command::EditCut {
+        id: CutId(1),
+        params: p,
+    })
+    .unwrap();
     let edited = files(&s);
     assert_ne!(edited, two_cuts);
     assert_eq!(s.tree().leaves().len(), 3);
     s.apply(Command::EditCut {
-        id: 1,
+        id: CutId(1),
         params: orig,
     })
     .unwrap();
@@ -81,7 +87,7 @@ fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
     })
     .unwrap();
     s.apply(Command::RenamePart {
-        part: "1a".into(),
+        part: "1a".parse::<PartId>().unwrap(),
         name: "Right Arm".into(),
     })
     .unwrap();
@@ -100,6 +106,7 @@ fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
     let newer = s
         .project()
         .to_json()
+        .unwrap()
         .replace("\"version\": 1", "\"version\": 99");
     let e = Project::from_json(&newer).unwrap_err().to_string();
     assert!(e.contains("update screwsplit"), "{e}");
@@ -118,8 +125,14 @@ fn a_drag_is_one_undo_step_and_a_failing_command_changes_nothing() {
     for i in 0..5 {
         let mut p = params(ARM, 20.0);
         p.section.center_mm.x = 85.0 + i as f64;
-        s.apply_merging(Command::EditCut { id: 1, params: p }, Some(7))
-            .unwrap();
+        s.apply_merging(
+            Command::EditCut {
+                id: CutId(1),
+                params: p,
+            },
+            Some(MergeKey(7)),
+        )
+        .unwrap();
     }
     assert_eq!(
         s.history().undo_labels().len(),
@@ -143,7 +156,7 @@ fn a_drag_is_one_undo_step_and_a_failing_command_changes_nothing() {
     assert_eq!(s.project(), &before);
     let e = s
         .apply(Command::EditCut {
-            id: 1,
+            id: CutId(1),
             params: miss,
         })
         .unwrap_err()
@@ -167,7 +180,7 @@ fn removing_a_cut_removes_the_cuts_on_its_parts_and_the_cache_is_used() {
     .unwrap();
     let cached = s.evaluator().cached();
     assert_eq!(cached, 2);
-    s.apply(Command::RemoveCut { id: 1 }).unwrap();
+    s.apply(Command::RemoveCut { id: CutId(1) }).unwrap();
     assert!(s.project().cuts.is_empty());
     s.undo().unwrap();
     assert_eq!(s.project().cuts.len(), 2);
@@ -186,7 +199,7 @@ fn a_cancelled_evaluation_leaves_the_session_as_it_was() {
     let p = Arc::new(Progress::new());
     s.set_progress(p.clone());
     p.cancel();
-    let before = s.project().to_json();
+    let before = s.project().to_json().unwrap();
     let e = s
         .apply(Command::AddCut {
             params: params(ARM, 20.0),
@@ -194,7 +207,7 @@ fn a_cancelled_evaluation_leaves_the_session_as_it_was() {
         })
         .unwrap_err();
     assert!(matches!(e, screwsplit_core::Error::Cancelled), "{e}");
-    assert_eq!(s.project().to_json(), before);
+    assert_eq!(s.project().to_json().unwrap(), before);
     assert_eq!(s.tree().leaves().len(), 1);
     assert!(s.history().undo_labels().is_empty());
     // With a fresh progress the same command goes through and reports every stage.

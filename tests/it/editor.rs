@@ -7,6 +7,11 @@ use egui_kittest::Harness;
 
 use screwsplit_app::editor::state::{Editor, Selection};
 use screwsplit_app::editor::EditorApp;
+use screwsplit_core::document::{CutId, PartId};
+
+fn pid(s: &str) -> PartId {
+    s.parse().expect("a part id")
+}
 
 fn harness() -> Harness<'static, EditorApp> {
     let ed = Editor::demo(None).expect("the demo opens");
@@ -18,16 +23,21 @@ fn harness() -> Harness<'static, EditorApp> {
         )
 }
 
-/// Steps until no background job runs (at most ~60 s), then a few frames more.
+/// Steps until neither the host nor the preview worker has work (at most ~60 s), then a
+/// few frames more.
 fn settle(h: &mut Harness<'static, EditorApp>) {
+    let idle = |h: &Harness<'static, EditorApp>| !h.state().ed.busy() && !h.state().ed.previewing();
     for _ in 0..6000 {
         h.step();
-        if !h.state().ed.busy() {
-            break;
+        if idle(h) {
+            h.step();
+            if idle(h) {
+                break;
+            }
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    assert!(!h.state().ed.busy(), "a job did not finish in time");
+    assert!(idle(h), "a job did not finish in time");
     h.run_steps(4);
 }
 
@@ -38,15 +48,17 @@ fn type_into(h: &mut Harness<'static, EditorApp>, label: &str, text: &str) {
     h.run_steps(1);
     h.get_by_label(label).type_text(text);
     h.run_steps(2);
+    settle(h);
 }
 
 fn leaves(h: &Harness<'static, EditorApp>) -> Vec<String> {
     h.state()
         .ed
+        .snap()
         .tree
         .leaves()
         .into_iter()
-        .map(|p| p.id.clone())
+        .map(|p| p.id.to_string())
         .collect()
 }
 
@@ -83,7 +95,7 @@ fn cut_undo_redo_rename_and_edit_through_the_ui() {
         assert!(pv.connector.diameter_mm >= 5.0);
     }
     // The live preview says what bolt it would make.
-    h.get_by_label_contains("Thread M");
+    h.get_by_label_contains("Makes: bolt M");
 
     h.get_by_label("Cut").click();
     h.run_steps(1);
@@ -119,24 +131,26 @@ fn cut_undo_redo_rename_and_edit_through_the_ui() {
     // Rename the cut-off piece.
     h.get_by_label("piece-1").click();
     h.run_steps(2);
-    assert_eq!(h.state().ed.selection, Selection::Part("1a".into()));
+    assert_eq!(h.state().ed.selection, Selection::Part(pid("1a")));
     type_into(&mut h, "Name", "right-arm");
     h.get_by_label("Rename").click();
     h.run_steps(1);
     settle(&mut h);
-    assert_eq!(h.state().ed.tree.parts["1a"].name, "right-arm");
+    assert_eq!(h.state().ed.snap().tree.parts[&pid("1a")].name, "right-arm");
     h.get_by_label("right-arm");
 
     // Edit the cut's bolt ratio: the parts are recomputed with a smaller bolt.
-    let d0 = h.state().ed.tree.cuts[0]
+    let d0 = h.state().ed.snap().tree.cuts[0]
         .1
         .info
         .connector
         .nominal_diameter_mm;
-    let hash0 = h.state().ed.tree.parts["1a"].mesh.content_hash();
+    let hash0 = h.state().ed.snap().tree.parts[&pid("1a")]
+        .mesh
+        .content_hash();
     h.get_by_label("Cut 1 (splits root)").click();
     h.run_steps(2);
-    assert_eq!(h.state().ed.selection, Selection::Cut(1));
+    assert_eq!(h.state().ed.selection, Selection::Cut(CutId(1)));
     h.get_by_label("Bolt ratio").click();
     h.run_steps(2);
     h.key_press_modifiers(Modifiers::COMMAND, Key::A);
@@ -146,19 +160,24 @@ fn cut_undo_redo_rename_and_edit_through_the_ui() {
     h.run_steps(3);
     settle(&mut h);
     assert_eq!(errors(&h), Vec::<String>::new());
-    let cut = &h.state().ed.project.cuts[0];
+    let cut = &h.state().ed.project().cuts[0];
     assert!((cut.params.connector.bolt_ratio - 0.4).abs() < 1e-9);
-    let d1 = h.state().ed.tree.cuts[0]
+    let d1 = h.state().ed.snap().tree.cuts[0]
         .1
         .info
         .connector
         .nominal_diameter_mm;
     assert!(d1 < d0, "bolt M{d1} is not smaller than M{d0}");
-    assert_ne!(h.state().ed.tree.parts["1a"].mesh.content_hash(), hash0);
+    assert_ne!(
+        h.state().ed.snap().tree.parts[&pid("1a")]
+            .mesh
+            .content_hash(),
+        hash0
+    );
     // The rename survives the recompute; one undo step took the edit.
-    assert_eq!(h.state().ed.tree.parts["1a"].name, "right-arm");
+    assert_eq!(h.state().ed.snap().tree.parts[&pid("1a")].name, "right-arm");
     assert_eq!(
-        h.state().ed.history.0.last().map(String::as_str),
+        h.state().ed.snap().undo.last().map(String::as_str),
         Some("Edit cut 1")
     );
     // Volume is conserved by the split whatever the bolt (bolt and hole cancel up to the
@@ -187,29 +206,38 @@ fn an_invalid_section_says_why_and_cannot_be_cut() {
     assert!(why.contains("miss"), "{why}");
     h.get_by_label_contains("Invalid section");
     // Enter does nothing harmful: no cut, an error message instead.
-    h.state_mut().ed.commit_section(|| {});
-    assert_eq!(h.state().ed.project.cuts.len(), 0);
+    h.state_mut().ed.commit_section();
+    settle(&mut h);
+    assert_eq!(h.state().ed.project().cuts.len(), 0);
     assert!(errors(&h).iter().any(|e| e.contains("cannot cut here")));
 }
 
 #[test]
 fn a_click_on_the_model_places_the_thinnest_section() {
     use glam::DVec3;
+    use screwsplit_core::preview::PickIntent;
     let mut ed = Editor::demo(None).unwrap();
     // The right arm runs along +x near (85, 45, 5): a click from the front (looking -z).
-    let root = ed.tree.parts["root"].mesh.clone();
-    let bvh = ed.bvh(&root);
-    let origin = DVec3::new(95.0, 45.0, 500.0);
-    let hit = bvh
-        .ray_cast(&root, origin, -DVec3::Z, 0.0)
-        .expect("the ray hits the arm");
-    ed.place_at("root", hit.point, -DVec3::Z);
+    ed.click(DVec3::new(95.0, 45.0, 500.0), -DVec3::Z, PickIntent::Place);
+    assert!(ed.settle(std::time::Duration::from_secs(60)));
     let e = ed.edit.as_ref().expect("a section was placed");
     let n = e.params.section.normal;
     // The thinnest section across an arm is roughly across its axis (±x), not along it.
     assert!(n.x.abs() > 0.8, "normal {n:?}");
     assert!(n.x > 0.0, "the normal points away from the body: {n:?}");
+    assert!(e.current(), "the click's answer carries its preview");
     assert!(e.preview.is_ok(), "{:?}", e.preview.as_ref().err());
+    assert_eq!(e.part, Some(PartId::Root));
+    // A click beside the model selects nothing and places nothing new.
+    let placed = e.params;
+    ed.click(
+        DVec3::new(900.0, 900.0, 500.0),
+        -DVec3::Z,
+        PickIntent::Select,
+    );
+    assert!(ed.settle(std::time::Duration::from_secs(60)));
+    assert_eq!(ed.selection, Selection::None);
+    assert_eq!(ed.edit.as_ref().map(|e| e.params), Some(placed));
 }
 
 #[test]
@@ -266,7 +294,10 @@ fn save_open_and_export_from_the_editor() {
     settle(&mut h2);
     assert_eq!(errors(&h2), Vec::<String>::new());
     assert_eq!(h2.state().ed.leaf_summary(), h.state().ed.leaf_summary());
-    assert_eq!(h2.state().ed.project_path.as_deref(), Some(proj.as_path()));
+    assert_eq!(
+        h2.state().ed.files.project_path.as_deref(),
+        Some(proj.as_path())
+    );
     // A broken model is an error message, not a crash, and the bear stays open.
     let bad = dir.join("broken.stl");
     std::fs::write(&bad, b"solid x\nfacet normal 0 0 1\n").unwrap();
@@ -337,7 +368,7 @@ fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step()
     assert!((s2.normal.length() - 1.0).abs() < 1e-12);
     assert_eq!(s2.center_mm, s1.center_mm);
     // Nothing was committed by dragging a new section.
-    assert_eq!(h.state().ed.project.cuts.len(), 0);
+    assert_eq!(h.state().ed.project().cuts.len(), 0);
 
     // Cut with the first placement, then drag the cut's handle: one EditCut step.
     type_into(&mut h, "Section", "85,45,5,1,0,0,30");
@@ -346,14 +377,14 @@ fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step()
     settle(&mut h);
     h.get_by_label("Cut 1 (splits root)").click();
     h.run_steps(2);
-    let steps = h.state().ed.history.0.len();
+    let steps = h.state().ed.snap().undo.len();
     drag(&mut h, Handle::Resize, egui::vec2(12.0, 0.0));
     settle(&mut h);
     assert_eq!(errors(&h), Vec::<String>::new());
-    let r = h.state().ed.project.cuts[0].params.section.radius_mm;
+    let r = h.state().ed.project().cuts[0].params.section.radius_mm;
     assert!((r - 30.0).abs() > 0.5, "radius still {r}");
     assert_eq!(
-        h.state().ed.history.0.len(),
+        h.state().ed.snap().undo.len(),
         steps + 1,
         "a drag is one undo step"
     );
@@ -375,10 +406,10 @@ fn a_colliding_section_shows_its_verdict_and_optimize_frees_it_in_one_step() {
     h.get_by_label("Cut").click();
     settle(&mut h);
     assert_eq!(leaves(&h).len(), 2);
-    let undo_before = h.state().ed.history.0.len();
+    let undo_before = h.state().ed.snap().undo.len();
     // The built cut says so too; then optimize it.
-    h.state_mut().ed.select(Selection::Cut(1));
-    h.run_steps(3);
+    h.state_mut().ed.select(Selection::Cut(CutId(1)));
+    settle(&mut h);
     h.get_by_label_contains("Built: the piece hits the rest");
     h.get_by_label("Optimize section").click();
     settle(&mut h);
@@ -386,27 +417,27 @@ fn a_colliding_section_shows_its_verdict_and_optimize_frees_it_in_one_step() {
     settle(&mut h);
     let ed = &h.state().ed;
     assert!(errors(&h).is_empty(), "{:?}", errors(&h));
-    let (_, out) = ed.tree.cuts.iter().find(|(c, _)| *c == 1).expect("cut 1");
+    let snap = ed.snap().clone();
+    let out = snap.tree.cut(CutId(1)).expect("cut 1");
     let k = out.info.collision.as_ref().expect("checked");
     assert!(
         !k.collides,
         "the optimized cut still collides: {} mm³",
         k.volume_mm3
     );
-    assert_eq!(ed.history.0.len(), undo_before + 1);
-    assert_eq!(ed.history.0.last().map(String::as_str), Some("Edit cut 1"));
+    assert_eq!(snap.undo.len(), undo_before + 1);
+    assert_eq!(snap.undo.last().map(String::as_str), Some("Edit cut 1"));
     assert!(ed.messages.iter().any(|m| m.text.starts_with("optimized:")));
     h.get_by_label_contains("Built: screws out freely");
     // One undo brings the colliding section back.
     h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
     settle(&mut h);
-    let (_, out) = h
+    let out = h
         .state()
         .ed
+        .snap()
         .tree
-        .cuts
-        .iter()
-        .find(|(c, _)| *c == 1)
+        .cut(CutId(1))
         .cloned()
         .expect("cut 1");
     assert!(out.info.collision.as_ref().is_some_and(|k| k.collides));

@@ -181,3 +181,14 @@ impl OrbitCamera {
         2.0 * self.distance_mm * (self.fov_y_rad * 0.5).tan() / height_px.max(1.0)
     }
 }
+
+impl OrbitCamera {
+    /// The renderer's view of a viewport of `size` pixels.
+    pub fn render_view(&self, size: DVec2) -> screwsplit_render::View {
+        screwsplit_render::View {
+            view: self.view(),
+            projection: self.proj(size.x / size.y.max(1.0)),
+            near_far_mm: self.near_far(),
+        }
+    }
+}

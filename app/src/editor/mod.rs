@@ -1,16 +1,21 @@
-//! The desktop editor (SPEC §4): an eframe window with egui panels around a three-d viewport.
+//! The desktop editor (SPEC §4): an eframe window with egui panels around the shared
+//! renderer's 3D view.
 //!
 //! [`state::Editor`] holds everything but the window; [`EditorApp`] shows it. The same
 //! [`EditorApp::ui`] runs under eframe and under egui_kittest (no GPU: the viewport then
-//! skips its GL callback). Every change to the project goes through a
-//! [`screwsplit_core::document::Command`].
+//! skips its GL callback). Every change to the project is a
+//! [`screwsplit_core::document::Command`] sent to the document host.
 
 pub mod camera;
+pub mod doc;
+pub mod edit;
+pub mod files;
 pub mod panels;
 pub mod render;
-pub mod render_mesh;
+pub mod scene;
 pub mod script;
 pub mod state;
+pub mod view_state;
 pub mod viewport;
 
 use std::path::PathBuf;
@@ -19,7 +24,8 @@ use std::time::Instant;
 
 use egui::{Color32, Key, Modifiers};
 
-use state::{EditTarget, Editor, Work};
+use edit::EditTarget;
+use state::Editor;
 use viewport::Viewport;
 
 /// Which file dialog is open.
@@ -39,12 +45,10 @@ pub enum DialogKind {
 #[derive(Default)]
 pub struct Ui {
     ctx: Option<egui::Context>,
-    /// The section text field while it is edited.
+    /// The section text field's text (what is typed while it has the focus).
     pub section_text: Option<String>,
     /// Why the section text does not parse.
     pub section_error: Option<String>,
-    /// The editor's section revision the text was made from.
-    pub section_revision: u64,
     dialog: Option<(DialogKind, mpsc::Receiver<Option<PathBuf>>)>,
     /// A typed path, for machines without a file-dialog portal.
     pub path_prompt: Option<(DialogKind, String)>,
@@ -57,8 +61,8 @@ pub struct Ui {
 }
 
 impl Ui {
-    /// A callback that wakes the UI (repaints) when a background job ends.
-    pub fn waker(&self) -> impl Fn() + Send + 'static {
+    /// A callback that wakes the UI (repaints), from any thread.
+    pub fn waker(&self) -> impl Fn() + Clone + Send + Sync + 'static {
         let ctx = self.ctx.clone();
         move || {
             if let Some(c) = &ctx {
@@ -95,16 +99,15 @@ impl EditorApp {
     pub fn ui(&mut self, ui: &mut egui::Ui, gpu: bool) {
         let t0 = Instant::now();
         let ctx = ui.ctx().clone();
-        self.ui.ctx = Some(ctx.clone());
+        if self.ui.ctx.is_none() {
+            self.ui.ctx = Some(ctx.clone());
+            self.ed.set_waker(self.ui.waker());
+        }
         self.ed.poll();
         if self.ed.busy() {
             ctx.request_repaint_after(std::time::Duration::from_millis(50));
         }
-        if let Some(sp) = &mut self.ed.screw {
-            sp.t += ui.input(|i| i.stable_dt as f64) / 3.0;
-            if sp.t >= 1.0 {
-                self.ed.screw = None;
-            }
+        if self.ed.view.step_screw(ui.input(|i| i.stable_dt as f64)) {
             ctx.request_repaint();
         }
         self.poll_dialog();
@@ -130,25 +133,26 @@ impl EditorApp {
             .frame(egui::Frame::NONE)
             .show(ui, |ui| self.view.show(ui, &mut self.ed, gpu));
         let dragging = ui.input(|i| i.pointer.any_down());
-        let w = self.ui.waker();
-        self.ed.flush_cut_edit(dragging, w);
+        self.ed.flush_cut_edit(dragging);
         self.modals(ui);
         self.handle_close(ui);
         self.handle_drops(ui);
+        self.frame_timing(ui, t0);
+    }
 
+    /// Records (and with `SCREWSPLIT_TRACE_FRAMES` prints) the frame's UI time and interval.
+    fn frame_timing(&mut self, ui: &egui::Ui, t0: Instant) {
         let ms = t0.elapsed().as_secs_f64() * 1e3;
         self.ui.last_frame_ms = ms;
-        if std::env::var_os("SCREWSPLIT_TRACE_FRAMES").is_some() && !self.ed.busy() {
-            let dt = ui.input(|i| i.unstable_dt as f64) * 1e3;
-            eprintln!("idle frame: ui {ms:.2} ms, interval {dt:.1} ms");
-        }
+        let dt = ui.input(|i| i.unstable_dt as f64) * 1e3;
+        let trace = std::env::var_os("SCREWSPLIT_TRACE_FRAMES").is_some();
         if self.ed.busy() {
             self.ui.max_busy_frame_ms = self.ui.max_busy_frame_ms.max(ms);
-            let dt = ui.input(|i| i.unstable_dt as f64) * 1e3;
             self.ui.max_busy_interval_ms = self.ui.max_busy_interval_ms.max(dt);
-            if std::env::var_os("SCREWSPLIT_TRACE_FRAMES").is_some() {
-                eprintln!("busy frame: ui {ms:.2} ms, interval {dt:.1} ms");
-            }
+        }
+        if trace {
+            let what = if self.ed.busy() { "busy" } else { "idle" };
+            eprintln!("{what} frame: ui {ms:.2} ms, interval {dt:.1} ms");
         }
         if let Some(s) = &mut self.script {
             s.max_busy_frame_ms = self.ui.max_busy_frame_ms;
@@ -183,34 +187,27 @@ impl EditorApp {
             self.open_dialog(DialogKind::Export);
         }
         if enter && matches!(&self.ed.edit, Some(e) if e.target == EditTarget::New) {
-            let w = self.ui.waker();
-            self.ed.commit_section(w);
-            self.ui.section_text = None;
+            self.ed.commit_section();
         }
         if esc && !typing {
             self.ed.edit = None;
-            self.ui.section_text = None;
         }
         if f {
             self.view.frame_all(&self.ed);
         }
     }
 
-    /// Undo one step (off the UI thread).
+    /// Undo one step (in the host).
     pub fn undo(&mut self) {
-        let w = self.ui.waker();
-        self.ed.submit(Work::Undo, w);
-        self.ui.section_text = None;
+        self.ed.undo();
     }
-    /// Redo one step (off the UI thread).
+    /// Redo one step (in the host).
     pub fn redo(&mut self) {
-        let w = self.ui.waker();
-        self.ed.submit(Work::Redo, w);
-        self.ui.section_text = None;
+        self.ed.redo();
     }
 
     fn save(&mut self, as_new: bool) {
-        if as_new || self.ed.project_path.is_none() {
+        if as_new || self.ed.files.project_path.is_none() {
             self.open_dialog(DialogKind::SaveAs);
         } else {
             self.ed.save(None);
@@ -264,16 +261,9 @@ impl EditorApp {
 
     /// Acts on a chosen path.
     pub fn file_chosen(&mut self, kind: DialogKind, p: PathBuf) {
-        let w = self.ui.waker();
         match kind {
-            DialogKind::OpenModel => {
-                let repair = self.ed.repair_on_open;
-                self.ed
-                    .submit(Work::OpenModel(p.display().to_string(), repair), w);
-            }
-            DialogKind::OpenProject => {
-                self.ed.submit(Work::OpenProject(p), w);
-            }
+            DialogKind::OpenModel => self.ed.open_model(p.display().to_string()),
+            DialogKind::OpenProject => self.ed.open_project(p),
             DialogKind::SaveAs => {
                 let p = if p.extension().is_none() {
                     p.with_extension("screwsplit")
@@ -282,9 +272,7 @@ impl EditorApp {
                 };
                 self.ed.save(Some(p));
             }
-            DialogKind::Export => {
-                self.ed.submit(Work::Export(p), w);
-            }
+            DialogKind::Export => self.ed.export(p),
         }
     }
 
@@ -298,15 +286,13 @@ impl EditorApp {
                     self.open_dialog(DialogKind::OpenProject);
                 }
                 if ui.button("Open the demo bear").clicked() {
-                    let w = self.ui.waker();
-                    self.ed
-                        .submit(Work::OpenModel(crate::open::DEMO_ARG.into(), false), w);
+                    self.ed.open_model(screwsplit_core::open::DEMO_ARG.into());
                 }
                 ui.menu_button("Open recent", |ui| {
-                    if self.ed.recent.is_empty() {
+                    if self.ed.files.recent.is_empty() {
                         ui.label("nothing yet");
                     }
-                    for p in self.ed.recent.clone() {
+                    for p in self.ed.files.recent.clone() {
                         if ui.button(p.display().to_string()).clicked() {
                             let is_project = p
                                 .extension()
@@ -333,7 +319,7 @@ impl EditorApp {
                     }
                 });
                 ui.checkbox(
-                    &mut self.ed.repair_on_open,
+                    &mut self.ed.settings.repair_on_open,
                     "Repair self-intersections on open",
                 );
                 ui.separator();
@@ -383,27 +369,22 @@ impl EditorApp {
             });
             ui.separator();
             let busy = self.ed.busy();
+            let snap = self.ed.snap().clone();
             if ui
-                .add_enabled(
-                    !busy && !self.ed.history.0.is_empty(),
-                    egui::Button::new("Undo"),
-                )
+                .add_enabled(!busy && !snap.undo.is_empty(), egui::Button::new("Undo"))
                 .clicked()
             {
                 self.undo();
             }
             if ui
-                .add_enabled(
-                    !busy && !self.ed.history.1.is_empty(),
-                    egui::Button::new("Redo"),
-                )
+                .add_enabled(!busy && !snap.redo.is_empty(), egui::Button::new("Redo"))
                 .clicked()
             {
                 self.redo();
             }
             ui.separator();
             let l = ui.label("Explode");
-            ui.add(egui::Slider::new(&mut self.ed.explode, 0.0..=1.0).show_value(false))
+            ui.add(egui::Slider::new(&mut self.ed.view.explode, 0.0..=1.0).show_value(false))
                 .labelled_by(l.id);
         });
     }
@@ -430,9 +411,13 @@ impl EditorApp {
                 };
                 ui.colored_label(col, &m.text);
             }
+            if let Some(e) = &self.ed.snap().recovery_error {
+                ui.colored_label(Color32::from_rgb(255, 120, 120), e);
+            }
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
-                let leaves = self.ed.tree.leaves().len();
-                let too_big = self.ed.infos.values().filter(|i| !i.fits).count();
+                let snap = self.ed.snap().clone();
+                let leaves = snap.tree.leaves().len();
+                let too_big = snap.facts.values().filter(|i| !i.fits).count();
                 ui.label(format!(
                     "{leaves} parts{} · {}{}",
                     if too_big > 0 {
@@ -441,6 +426,7 @@ impl EditorApp {
                         String::new()
                     },
                     self.ed
+                        .files
                         .project_path
                         .as_ref()
                         .map(|p| p.display().to_string())
@@ -453,7 +439,7 @@ impl EditorApp {
 
     fn modals(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
-        if let Some(p) = self.ed.pending_restore.clone() {
+        if let Some(p) = self.ed.files.pending_restore.clone() {
             egui::Window::new("Restore the last session?")
                 .collapsible(false)
                 .resizable(false)
@@ -470,18 +456,15 @@ impl EditorApp {
                     ));
                     ui.horizontal(|ui| {
                         if ui.button("Restore").clicked() {
-                            self.ed.pending_restore = None;
-                            let w = self.ui.waker();
-                            self.ed.submit(Work::Restore(p.clone()), w);
+                            self.ed.restore();
                         }
                         if ui.button("Discard").clicked() {
-                            self.ed.pending_restore = None;
-                            self.ed.clear_recovery();
+                            self.ed.discard_restore();
                         }
                     });
                 });
         }
-        if self.ed.quit_prompt {
+        if self.ed.prompts.quit_prompt {
             egui::Window::new("Unsaved changes")
                 .collapsible(false)
                 .resizable(false)
@@ -490,21 +473,21 @@ impl EditorApp {
                     ui.label("The project has changes that are not saved.");
                     ui.horizontal(|ui| {
                         if ui.button("Save").clicked() {
-                            self.ed.quit_prompt = false;
+                            self.ed.prompts.quit_prompt = false;
                             if self.ed.save(None) {
-                                self.ed.quit_confirmed = true;
+                                self.ed.prompts.quit_confirmed = true;
                                 ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                             } else {
                                 self.open_dialog(DialogKind::SaveAs);
                             }
                         }
                         if ui.button("Quit without saving").clicked() {
-                            self.ed.quit_prompt = false;
-                            self.ed.quit_confirmed = true;
+                            self.ed.prompts.quit_prompt = false;
+                            self.ed.prompts.quit_confirmed = true;
                             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
                         }
                         if ui.button("Cancel").clicked() {
-                            self.ed.quit_prompt = false;
+                            self.ed.prompts.quit_prompt = false;
                         }
                     });
                 });
@@ -539,13 +522,12 @@ impl EditorApp {
         if !close {
             return;
         }
-        if self.ed.dirty() && !self.ed.quit_confirmed && self.script.is_none() {
+        if self.ed.dirty() && !self.ed.prompts.quit_confirmed && self.script.is_none() {
             ui.ctx()
                 .send_viewport_cmd(egui::ViewportCommand::CancelClose);
-            self.ed.quit_prompt = true;
+            self.ed.prompts.quit_prompt = true;
         } else {
-            self.ed.cancel();
-            self.ed.clear_recovery();
+            self.ed.quit(std::time::Duration::from_secs(10));
         }
     }
 
@@ -622,18 +604,9 @@ pub fn run(model: Option<String>) -> anyhow::Result<()> {
 /// [`run`]; `any_thread` lets the window's event loop run off the main thread (the GUI
 /// tests start the editor from a test thread).
 pub fn run_with(model: Option<String>, any_thread: bool) -> anyhow::Result<()> {
-    let data_dir = state::default_data_dir();
+    let data_dir = files::default_data_dir();
     let ed = match &model {
-        Some(m) if m.ends_with(".screwsplit") => {
-            let s = crate::open::open_project_file(std::path::Path::new(m))?;
-            let mut e = Editor::new(s, m, data_dir);
-            e.project_path = Some(PathBuf::from(m));
-            e
-        }
-        Some(m) => {
-            let s = crate::open::open_model(m, None, false)?;
-            Editor::new(s, m, data_dir)
-        }
+        Some(m) => Editor::open_arg(m, data_dir)?,
         None => Editor::demo(data_dir)?,
     };
     let mut app = EditorApp::new(ed);

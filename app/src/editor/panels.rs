@@ -1,18 +1,20 @@
-//! The editor's panels: menu bar, toolbar, parts tree, inspector, history, status bar and
-//! the modal prompts. Each is a function of (`&mut Ui`, the editor); none touches GL.
+//! The editor's side panels: the parts tree, cuts and history (left), and the inspector
+//! (right): the edited section, its connector, its preview and screwing verdict, the
+//! selected part, the printer. Each is a function of (`&mut Ui`, the editor); none touches
+//! GL. Buttons record an [`Action`], applied after the panel is drawn.
 
 use egui::{Color32, RichText};
-use glam::DVec3;
 
 use screwsplit_core::center::CenterMethod;
 use screwsplit_core::collision::{CollisionMethod, CollisionReport};
 use screwsplit_core::connector::{BoltSide, ConnectorKind};
 use screwsplit_core::contour::Section;
-use screwsplit_core::document::{Command, PartKind, PrinterSettings};
+use screwsplit_core::document::{CutId, PartId, PartKind, PrinterSettings};
 use screwsplit_core::paper;
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 
-use super::state::{EditTarget, Editor, Selection, Work};
+use super::edit::{EditTarget, SectionEdit, Selection};
+use super::state::{Editor, ScrewPreview};
 use super::Ui as EditorUi;
 
 /// Printer build-volume presets, mm.
@@ -23,63 +25,37 @@ pub const PRINTER_PRESETS: [(&str, [f64; 3]); 4] = [
     ("256 × 256 × 256 (Bambu X1/P1)", [256.0, 256.0, 256.0]),
 ];
 
-/// Parses "cx,cy,cz,nx,ny,nz[,r]" (the CLI's `--section`) into a section; `radius_mm` is
-/// kept when the text gives none.
-pub fn parse_section(text: &str, radius_mm: f64) -> Result<Section, String> {
-    let v: Result<Vec<f64>, _> = text.split(',').map(|s| s.trim().parse::<f64>()).collect();
-    let v = v.map_err(|_| "write six or seven numbers: cx,cy,cz,nx,ny,nz[,r]".to_string())?;
-    if v.len() != 6 && v.len() != 7 {
-        return Err("write six or seven numbers: cx,cy,cz,nx,ny,nz[,r]".into());
-    }
-    let r = v.get(6).copied().unwrap_or(radius_mm);
-    Section::new(
-        DVec3::new(v[0], v[1], v[2]),
-        DVec3::new(v[3], v[4], v[5]),
-        r,
-    )
-    .map_err(|e| e.to_string())
+const RED: Color32 = Color32::from_rgb(255, 120, 120);
+const AMBER: Color32 = Color32::from_rgb(255, 200, 80);
+const GREEN: Color32 = Color32::from_rgb(90, 200, 120);
+
+/// What a button in a panel asked for.
+enum Action {
+    Commit,
+    Discard,
+    Optimize,
+    Remove(CutId),
+    Screw(CutId),
 }
 
-/// The text form of a section (see [`parse_section`]).
-pub fn format_section(s: &Section) -> String {
-    let f = |x: f64| {
-        let t = format!("{x:.3}");
-        let t = t.trim_end_matches('0').trim_end_matches('.').to_string();
-        if t == "-0" {
-            "0".into()
-        } else {
-            t
-        }
-    };
-    format!(
-        "{},{},{},{},{},{},{}",
-        f(s.center_mm.x),
-        f(s.center_mm.y),
-        f(s.center_mm.z),
-        f(s.normal.x),
-        f(s.normal.y),
-        f(s.normal.z),
-        f(s.radius_mm)
-    )
-}
+// ---- Left panel ----
 
-/// The parts tree and the history list (left panel).
+/// The parts tree, the cuts and the history list (left panel).
 pub fn parts_tree(ui: &mut egui::Ui, ed: &mut Editor) {
     ui.heading("Parts");
     egui::ScrollArea::vertical()
         .id_salt("tree")
         .max_height(ui.available_height() * 0.6)
-        .show(ui, |ui| {
-            part_node(ui, ed, "root", 0);
-        });
+        .show(ui, |ui| part_node(ui, ed, PartId::Root, 0));
     ui.separator();
+    cuts_list(ui, ed);
+    ui.separator();
+    history_list(ui, ed);
+}
+
+fn cuts_list(ui: &mut egui::Ui, ed: &mut Editor) {
     ui.heading("Cuts");
-    let cuts: Vec<(u32, String)> = ed
-        .project
-        .cuts
-        .iter()
-        .map(|c| (c.id, c.target.clone()))
-        .collect();
+    let cuts: Vec<(CutId, PartId)> = ed.project().cuts.iter().map(|c| (c.id, c.target)).collect();
     if cuts.is_empty() {
         ui.label(RichText::new("no cuts yet").weak());
     }
@@ -92,75 +68,397 @@ pub fn parts_tree(ui: &mut egui::Ui, ed: &mut Editor) {
             ed.select(Selection::Cut(id));
         }
     }
-    ui.separator();
+}
+
+fn history_list(ui: &mut egui::Ui, ed: &Editor) {
     ui.heading("History");
+    let snap = ed.snap().clone();
     egui::ScrollArea::vertical()
         .id_salt("history")
         .show(ui, |ui| {
             ui.label(RichText::new("Opened").weak());
-            let (undo, redo) = ed.history.clone();
-            for l in &undo {
+            for l in snap.undo.iter() {
                 ui.label(l);
             }
-            for l in &redo {
+            for l in snap.redo.iter() {
                 ui.label(RichText::new(format!("(undone) {l}")).weak());
             }
         });
 }
 
-fn part_node(ui: &mut egui::Ui, ed: &mut Editor, id: &str, depth: usize) {
-    let Some(p) = ed.tree.parts.get(id) else {
+fn part_node(ui: &mut egui::Ui, ed: &mut Editor, id: PartId, depth: usize) {
+    let snap = ed.snap().clone();
+    let Some(p) = snap.tree.parts.get(&id) else {
         return;
     };
-    let name = p.name.clone();
-    let children = p.children.clone();
-    let kind = p.kind;
-    let leaf = children.is_empty();
+    let leaf = p.children.is_empty();
     ui.horizontal(|ui| {
         ui.add_space(depth as f32 * 12.0);
         if leaf {
-            let mut shown = !ed.hidden.contains(id);
+            let mut shown = !ed.view.hidden.contains(&id);
             if ui
                 .checkbox(&mut shown, "")
                 .on_hover_text("show / hide")
                 .changed()
             {
                 if shown {
-                    ed.hidden.remove(id);
+                    ed.view.hidden.remove(&id);
                 } else {
-                    ed.hidden.insert(id.to_string());
+                    ed.view.hidden.insert(id);
                 }
             }
         }
-        let icon = match (kind, leaf) {
+        let icon = match (p.kind, leaf) {
             (PartKind::Stud, _) => "stud ·",
             (_, true) => "",
             (_, false) => "+",
         };
-        let sel = ed.selection == Selection::Part(id.to_string());
-        let label = format!("{icon} {name}").trim().to_string();
-        if ui.selectable_label(sel, label).clicked() {
-            ed.select(Selection::Part(id.to_string()));
+        let label = format!("{icon} {}", p.name).trim().to_string();
+        if ui
+            .selectable_label(ed.selection == Selection::Part(id), label)
+            .clicked()
+        {
+            ed.select(Selection::Part(id));
         }
-        if let Some(info) = ed.infos.get(id) {
-            if info.fits {
-                ui.label(RichText::new("fits").color(Color32::from_rgb(90, 200, 120)))
+        if let Some(f) = snap.facts.get(&id) {
+            if f.fits {
+                ui.label(RichText::new("fits").color(GREEN))
                     .on_hover_text("fits the printer in print orientation");
             } else {
+                let s = f.print_size_mm;
                 ui.label(RichText::new("too big").color(Color32::from_rgb(255, 120, 80)))
                     .on_hover_text(format!(
                         "{:.0} × {:.0} × {:.0} mm in print orientation; cut it again",
-                        info.print_size_mm.x, info.print_size_mm.y, info.print_size_mm.z
+                        s.x, s.y, s.z
                     ));
             }
         }
     });
-    for c in children {
-        part_node(ui, ed, &c, depth + 1);
+    for c in &p.children {
+        part_node(ui, ed, *c, depth + 1);
+    }
+}
+
+// ---- Inspector ----
+
+/// The inspector (right panel): the edited section, the selected part, printer settings.
+pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
+    ui.heading("Inspector");
+    let busy = ed.busy();
+    if ed.edit.is_none()
+        && ui
+            .add_enabled(!busy, egui::Button::new("New section"))
+            .on_hover_text("or click on the model")
+            .clicked()
+    {
+        ed.new_section_default();
+    }
+    let mut actions = Vec::new();
+    if ed.edit.is_some() {
+        ui.separator();
+        section_ui(ui, ed, eu, busy, &mut actions);
+    }
+    for a in actions {
+        match a {
+            Action::Commit => {
+                ed.commit_section();
+            }
+            Action::Discard => ed.edit = None,
+            Action::Optimize => {
+                ed.optimize_section();
+            }
+            Action::Remove(id) => ed.remove_cut(id),
+            Action::Screw(id) => ed.view.screw = Some(ScrewPreview { cut: id, t: 0.0 }),
+        }
+    }
+    screw_status_ui(ui, ed);
+    if let Selection::Part(id) = ed.selection {
+        ui.separator();
+        part_ui(ui, ed, id);
+    }
+    ui.separator();
+    printer_ui(ui, ed, busy);
+}
+
+/// The edited section: its text, numbers, connector, preview and buttons.
+fn section_ui(
+    ui: &mut egui::Ui,
+    ed: &mut Editor,
+    eu: &mut EditorUi,
+    busy: bool,
+    actions: &mut Vec<Action>,
+) {
+    let snap = ed.snap().clone();
+    let Some(e) = &mut ed.edit else { return };
+    ui.label(
+        RichText::new(match e.target {
+            EditTarget::New => "New section".to_string(),
+            EditTarget::Cut(id) => format!("Cut {id}"),
+        })
+        .strong(),
+    );
+    section_text_ui(ui, e, eu);
+    section_numbers_ui(ui, &mut e.params.section);
+    if ui
+        .button("Flip side")
+        .on_hover_text("cut off the other side")
+        .clicked()
+    {
+        e.params.section.normal = -e.params.section.normal;
+    }
+    connector_fields(ui, &mut e.params);
+    ui.separator();
+    preview_ui(ui, e, busy, actions);
+    match e.target {
+        EditTarget::New => {
+            ui.horizontal(|ui| {
+                let ready = !busy && e.preview.is_ok() && e.current();
+                if ui
+                    .add_enabled(ready, egui::Button::new("Cut"))
+                    .on_hover_text("Enter")
+                    .clicked()
+                {
+                    actions.push(Action::Commit);
+                }
+                if ui.button("Discard").on_hover_text("Esc").clicked() {
+                    actions.push(Action::Discard);
+                }
+            });
+        }
+        EditTarget::Cut(id) => {
+            if let Some(out) = snap.tree.cut(id) {
+                built_cut_ui(ui, out);
+            }
+            ui.horizontal(|ui| {
+                if ui
+                    .add_enabled(!busy, egui::Button::new("Remove cut"))
+                    .clicked()
+                {
+                    actions.push(Action::Remove(id));
+                }
+                if ui.button("Preview screwing").clicked() {
+                    actions.push(Action::Screw(id));
+                }
+            });
+            ui.label(
+                RichText::new("Edits apply when you let go; downstream parts recompute.").weak(),
+            );
+        }
+    }
+}
+
+/// The section as text (the CLI's `--section` syntax). While the field has the focus it
+/// keeps what is typed; otherwise it shows the section as it is, however it changed.
+fn section_text_ui(ui: &mut egui::Ui, e: &mut SectionEdit, eu: &mut EditorUi) {
+    let id = ui.make_persistent_id("section-text");
+    let focused = ui.memory(|m| m.has_focus(id));
+    if !focused || eu.section_text.is_none() {
+        eu.section_text = Some(e.params.section.to_string());
+        if !focused {
+            eu.section_error = None;
+        }
+    }
+    let Some(text) = eu.section_text.as_mut() else {
+        return;
+    };
+    let lab = ui.label("Section");
+    let r = ui
+        .add(
+            egui::TextEdit::singleline(text)
+                .id(id)
+                .hint_text("cx,cy,cz,nx,ny,nz,r"),
+        )
+        .labelled_by(lab.id);
+    if r.changed() {
+        match Section::parse(text) {
+            Ok(s) => {
+                e.params.section = s;
+                eu.section_error = None;
+            }
+            Err(m) => eu.section_error = Some(m.to_string()),
+        }
+    }
+    if let Some(m) = &eu.section_error {
+        ui.colored_label(RED, m);
+    }
+}
+
+fn section_numbers_ui(ui: &mut egui::Ui, s: &mut Section) {
+    ui.horizontal(|ui| {
+        ui.label("Center");
+        for (v, p) in [
+            (&mut s.center_mm.x, "x "),
+            (&mut s.center_mm.y, "y "),
+            (&mut s.center_mm.z, "z "),
+        ] {
+            ui.add(egui::DragValue::new(v).speed(0.5).prefix(p));
+        }
+    });
+    let mut n = s.normal;
+    ui.horizontal(|ui| {
+        ui.label("Normal");
+        for (v, p) in [(&mut n.x, "x "), (&mut n.y, "y "), (&mut n.z, "z ")] {
+            ui.add(
+                egui::DragValue::new(v)
+                    .speed(0.01)
+                    .range(-1.0..=1.0)
+                    .prefix(p),
+            );
+        }
+    });
+    if n != s.normal && n.length() > 1e-6 {
+        s.normal = n.normalize();
+    }
+    ui.horizontal(|ui| {
+        ui.label("Brush radius");
+        ui.add(
+            egui::DragValue::new(&mut s.radius_mm)
+                .speed(0.5)
+                .range(1.0..=5000.0)
+                .suffix(" mm"),
+        );
+    });
+}
+
+/// What the live preview says: face, volumes, the connector it would make, the verdict.
+fn preview_ui(ui: &mut egui::Ui, e: &SectionEdit, busy: bool, actions: &mut Vec<Action>) {
+    if !e.current() {
+        ui.horizontal(|ui| {
+            ui.spinner();
+            ui.label(RichText::new("previewing…").weak());
+        });
+    }
+    match &e.preview {
+        Ok(pv) => {
+            ui.label(format!(
+                "Face {:.0} mm², R = {:.1} mm",
+                pv.face_area_mm2, pv.radius_mm
+            ));
+            ui.label(format!(
+                "Cut-off piece {:.1} cm³, remainder {:.1} cm³",
+                pv.volumes_mm3[0] / 1e3,
+                pv.volumes_mm3[1] / 1e3
+            ));
+            ui.label(format!("Makes: {} (before the wall check)", pv.connector));
+            if let Some(f) = &pv.connector.fallback {
+                ui.colored_label(AMBER, f);
+            }
+            if let Some(k) = &pv.collision {
+                verdict(ui, "Preview", k);
+            }
+            if ui
+                .add_enabled(!busy, egui::Button::new("Optimize section"))
+                .on_hover_text(
+                    "turn the section (the paper's rotation steps), then search nearby, for one that screws out without collision",
+                )
+                .clicked()
+            {
+                actions.push(Action::Optimize);
+            }
+        }
+        Err(why) => {
+            ui.colored_label(RED, format!("Invalid section: {why}"));
+        }
+    }
+}
+
+/// What a built cut made, its warnings and its verdict.
+fn built_cut_ui(ui: &mut egui::Ui, out: &screwsplit_core::pipeline::CutOutput) {
+    let c = &out.info.connector;
+    ui.label(format!("Built: {c}"));
+    for w in c.warnings.iter().chain(c.fallback.iter()) {
+        ui.colored_label(AMBER, w);
+    }
+    if let Some(k) = &out.info.collision {
+        verdict(ui, "Built", k);
+    }
+    for w in out.info.paper.iter().flat_map(|p| &p.warnings) {
+        ui.colored_label(AMBER, w);
+    }
+}
+
+/// The screwing verdict in words (its one wording, [`CollisionReport`]'s), coloured.
+fn verdict(ui: &mut egui::Ui, what: &str, c: &CollisionReport) {
+    if c.collides {
+        ui.colored_label(
+            Color32::from_rgb(255, 110, 90),
+            format!("{what}: {c}; try Optimize section"),
+        );
+    } else {
+        ui.colored_label(Color32::from_rgb(120, 220, 140), format!("{what}: {c}"));
     }
 }
 
 fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
+    method_fields(ui, p);
+    let c = &mut p.connector;
+    egui::ComboBox::from_label("Connector")
+        .selected_text(c.kind.noun())
+        .show_ui(ui, |ui| {
+            for k in [
+                ConnectorKind::Bolt,
+                ConnectorKind::Stud,
+                ConnectorKind::Dowel,
+            ] {
+                ui.selectable_value(&mut c.kind, k, k.noun());
+            }
+        });
+    egui::ComboBox::from_label("Bolt side")
+        .selected_text(match c.bolt_side {
+            BoltSide::M1 => "on the cut-off piece",
+            BoltSide::M2 => "on the remainder",
+        })
+        .show_ui(ui, |ui| {
+            ui.selectable_value(&mut c.bolt_side, BoltSide::M1, "on the cut-off piece");
+            ui.selectable_value(&mut c.bolt_side, BoltSide::M2, "on the remainder");
+        });
+    ui.horizontal(|ui| {
+        let l = ui.label("Bolt ratio");
+        ui.add(
+            egui::DragValue::new(&mut c.bolt_ratio)
+                .range(0.2..=0.8)
+                .speed(0.005),
+        )
+        .labelled_by(l.id);
+    });
+    ui.horizontal(|ui| {
+        ui.label("Clearance mm");
+        ui.add(
+            egui::DragValue::new(&mut c.clearance_mm)
+                .range(0.0..=1.5)
+                .speed(0.01),
+        );
+    });
+    optional_mm(ui, "ISO pitch", &mut c.pitch_mm, 2.0, 0.5..=6.0, 0.05);
+    optional_mm(ui, "Auto length", &mut c.length_mm, 20.0, 2.0..=200.0, 0.2);
+}
+
+/// A value that is automatic (checked) or a number of mm.
+fn optional_mm(
+    ui: &mut egui::Ui,
+    auto_label: &str,
+    v: &mut Option<f64>,
+    manual: f64,
+    range: std::ops::RangeInclusive<f64>,
+    speed: f64,
+) {
+    ui.horizontal(|ui| {
+        let mut auto = v.is_none();
+        if ui.checkbox(&mut auto, auto_label).changed() {
+            *v = if auto { None } else { Some(manual) };
+        }
+        if let Some(x) = v {
+            ui.add(
+                egui::DragValue::new(x)
+                    .range(range)
+                    .speed(speed)
+                    .suffix(" mm"),
+            );
+        }
+    });
+}
+
+fn method_fields(ui: &mut egui::Ui, p: &mut CutParams) {
     egui::ComboBox::from_label("Center method")
         .selected_text(match p.center_method {
             CenterMethod::Inscribed => "inscribed circle",
@@ -211,68 +509,6 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
                 ui.selectable_value(&mut p.collision, m, collision_name(m));
             }
         });
-    let c = &mut p.connector;
-    egui::ComboBox::from_label("Connector")
-        .selected_text(format!("{:?}", c.kind).to_lowercase())
-        .show_ui(ui, |ui| {
-            ui.selectable_value(&mut c.kind, ConnectorKind::Bolt, "bolt");
-            ui.selectable_value(&mut c.kind, ConnectorKind::Stud, "stud");
-            ui.selectable_value(&mut c.kind, ConnectorKind::Dowel, "dowel");
-        });
-    egui::ComboBox::from_label("Bolt side")
-        .selected_text(match c.bolt_side {
-            BoltSide::M1 => "on the cut-off piece",
-            BoltSide::M2 => "on the remainder",
-        })
-        .show_ui(ui, |ui| {
-            ui.selectable_value(&mut c.bolt_side, BoltSide::M1, "on the cut-off piece");
-            ui.selectable_value(&mut c.bolt_side, BoltSide::M2, "on the remainder");
-        });
-    ui.horizontal(|ui| {
-        let l = ui.label("Bolt ratio");
-        ui.add(
-            egui::DragValue::new(&mut c.bolt_ratio)
-                .range(0.2..=0.8)
-                .speed(0.005),
-        )
-        .labelled_by(l.id);
-    });
-    ui.horizontal(|ui| {
-        ui.label("Clearance mm");
-        ui.add(
-            egui::DragValue::new(&mut c.clearance_mm)
-                .range(0.0..=1.5)
-                .speed(0.01),
-        );
-    });
-    ui.horizontal(|ui| {
-        let mut auto = c.pitch_mm.is_none();
-        if ui.checkbox(&mut auto, "ISO pitch").changed() {
-            c.pitch_mm = if auto { None } else { Some(2.0) };
-        }
-        if let Some(pitch) = &mut c.pitch_mm {
-            ui.add(
-                egui::DragValue::new(pitch)
-                    .range(0.5..=6.0)
-                    .speed(0.05)
-                    .suffix(" mm"),
-            );
-        }
-    });
-    ui.horizontal(|ui| {
-        let mut auto = c.length_mm.is_none();
-        if ui.checkbox(&mut auto, "Auto length").changed() {
-            c.length_mm = if auto { None } else { Some(20.0) };
-        }
-        if let Some(l) = &mut c.length_mm {
-            ui.add(
-                egui::DragValue::new(l)
-                    .range(2.0..=200.0)
-                    .speed(0.2)
-                    .suffix(" mm"),
-            );
-        }
-    });
 }
 
 fn collision_name(m: CollisionMethod) -> &'static str {
@@ -283,392 +519,102 @@ fn collision_name(m: CollisionMethod) -> &'static str {
     }
 }
 
-/// The screwing verdict in words, coloured.
-fn verdict(ui: &mut egui::Ui, what: &str, c: &CollisionReport) {
-    if c.collides {
-        ui.colored_label(
+/// The running screwing animation, in words.
+fn screw_status_ui(ui: &mut egui::Ui, ed: &Editor) {
+    let Some(sp) = ed.view.screw else { return };
+    let Some(out) = ed.snap().tree.cut(sp.cut) else {
+        return;
+    };
+    let c = &out.info.connector;
+    ui.label(format!(
+        "Unscrewing cut {}: {:.1} turns over {:.0} mm ({}).",
+        sp.cut,
+        c.turns,
+        c.length_mm,
+        if c.pitch_mm > 0.0 {
+            "threaded"
+        } else {
+            "pulled straight out"
+        }
+    ));
+    match out.info.collision.as_ref().filter(|k| k.collides) {
+        Some(k) => ui.colored_label(
             Color32::from_rgb(255, 110, 90),
             format!(
-                "{what}: the piece hits the rest while screwed out ({:.1} mm³{}); try Optimize section",
-                c.volume_mm3,
-                c.first_contact_mm
-                    .map(|f| format!(", first contact after {f:.1} mm"))
-                    .unwrap_or_default()
+                "It stops at the first contact, after {:.1} mm of travel.",
+                k.first_contact_mm.unwrap_or(0.0)
             ),
-        );
-    } else {
-        ui.colored_label(
-            Color32::from_rgb(120, 220, 140),
-            format!(
-                "{what}: screws out freely ({:.1} turns, {} check)",
-                c.turns,
-                match c.method {
-                    CollisionMethod::Swept => "swept-volume",
-                    _ => "revolve",
-                }
-            ),
-        );
-    }
+        ),
+        None => ui.label("No contact on the way out."),
+    };
 }
 
-/// The inspector (right panel): the edited section, the selected part, printer settings.
-pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
-    ui.heading("Inspector");
-    let busy = ed.busy();
-    if ed.edit.is_none()
-        && ui
-            .add_enabled(!busy, egui::Button::new("New section"))
-            .on_hover_text("or click on the model")
-            .clicked()
-    {
-        ed.new_section_default();
-        eu.section_text = None;
+/// The selected part: facts, rename, isolate.
+fn part_ui(ui: &mut egui::Ui, ed: &mut Editor, id: PartId) {
+    let snap = ed.snap().clone();
+    let name = snap
+        .tree
+        .parts
+        .get(&id)
+        .map(|p| p.name.clone())
+        .unwrap_or_default();
+    ui.label(RichText::new(format!("Part {name} ({id})")).strong());
+    if let Some(f) = snap.facts.get(&id) {
+        ui.label(format!("{} triangles", f.triangles));
+        ui.label(format!("Volume {:.1} cm³", f.volume_mm3 / 1e3));
+        let s = f.bbox.size();
+        ui.label(format!("Box {:.1} × {:.1} × {:.1} mm", s.x, s.y, s.z));
+        let p = f.print_size_mm;
+        ui.label(format!(
+            "Print size {:.1} × {:.1} × {:.1} mm: {}",
+            p.x,
+            p.y,
+            p.z,
+            if f.fits {
+                "fits"
+            } else {
+                "too big for the printer"
+            }
+        ));
     }
-    let mut commit = false;
-    let mut discard = false;
-    let mut remove: Option<u32> = None;
-    let mut screw: Option<u32> = None;
-    let mut optimize = false;
-    let ed_cuts = ed.tree.cuts.clone();
-    if eu.section_revision != ed.section_revision {
-        eu.section_revision = ed.section_revision;
-        eu.section_text = None;
-    }
-    if let Some(e) = &mut ed.edit {
-        ui.separator();
-        ui.label(
-            RichText::new(match e.target {
-                EditTarget::New => "New section".to_string(),
-                EditTarget::Cut(id) => format!("Cut {id}"),
-            })
-            .strong(),
-        );
-        // The section as text, the CLI's --section syntax.
-        let text_id = ui.make_persistent_id("section-text");
-        let text = eu
-            .section_text
-            .get_or_insert_with(|| format_section(&e.params.section));
-        // Changed elsewhere (a handle, the optimizer, a script) while the field is idle:
-        // show the section as it is.
-        if !ui.memory(|m| m.has_focus(text_id))
-            && parse_section(text, e.params.section.radius_mm).ok() != Some(e.params.section)
-        {
-            *text = format_section(&e.params.section);
+    let mut rename = None;
+    ui.horizontal(|ui| {
+        let rn = ed
+            .prompts
+            .renaming
+            .get_or_insert_with(|| (id, name.clone()));
+        if rn.0 != id {
+            *rn = (id, name.clone());
         }
-        let lab = ui.label("Section");
+        let lab = ui.label("Name");
         let r = ui
-            .add(
-                egui::TextEdit::singleline(text)
-                    .id(text_id)
-                    .hint_text("cx,cy,cz,nx,ny,nz,r"),
-            )
+            .add(egui::TextEdit::singleline(&mut rn.1).desired_width(120.0))
             .labelled_by(lab.id);
-        if r.changed() {
-            match parse_section(text, e.params.section.radius_mm) {
-                Ok(s) => {
-                    e.params.section = s;
-                    eu.section_error = None;
-                }
-                Err(m) => eu.section_error = Some(m),
-            }
+        let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        if (ui.button("Rename").clicked() || enter) && rn.1 != name {
+            rename = Some(rn.1.clone());
         }
-        let text_focused = r.has_focus();
-        if let Some(m) = &eu.section_error {
-            ui.colored_label(Color32::from_rgb(255, 120, 120), m);
-        }
-        let before = e.params.section;
-        let s = &mut e.params.section;
-        ui.horizontal(|ui| {
-            ui.label("Center");
-            ui.add(
-                egui::DragValue::new(&mut s.center_mm.x)
-                    .speed(0.5)
-                    .prefix("x "),
-            );
-            ui.add(
-                egui::DragValue::new(&mut s.center_mm.y)
-                    .speed(0.5)
-                    .prefix("y "),
-            );
-            ui.add(
-                egui::DragValue::new(&mut s.center_mm.z)
-                    .speed(0.5)
-                    .prefix("z "),
-            );
-        });
-        let mut n = s.normal;
-        ui.horizontal(|ui| {
-            ui.label("Normal");
-            ui.add(
-                egui::DragValue::new(&mut n.x)
-                    .speed(0.01)
-                    .range(-1.0..=1.0)
-                    .prefix("x "),
-            );
-            ui.add(
-                egui::DragValue::new(&mut n.y)
-                    .speed(0.01)
-                    .range(-1.0..=1.0)
-                    .prefix("y "),
-            );
-            ui.add(
-                egui::DragValue::new(&mut n.z)
-                    .speed(0.01)
-                    .range(-1.0..=1.0)
-                    .prefix("z "),
-            );
-        });
-        if n != s.normal && n.length() > 1e-6 {
-            s.normal = n.normalize();
-        }
-        ui.horizontal(|ui| {
-            ui.label("Brush radius");
-            ui.add(
-                egui::DragValue::new(&mut s.radius_mm)
-                    .speed(0.5)
-                    .range(1.0..=5000.0)
-                    .suffix(" mm"),
-            );
-        });
-        if e.params.section != before && !text_focused {
-            eu.section_text = Some(format_section(&e.params.section));
-        }
-        if ui
-            .button("Flip side")
-            .on_hover_text("cut off the other side")
-            .clicked()
-        {
-            e.params.section.normal = -e.params.section.normal;
-            eu.section_text = Some(format_section(&e.params.section));
-        }
-        connector_fields(ui, &mut e.params);
-        ui.separator();
-        match &e.preview {
-            Ok(pv) => {
-                ui.label(format!(
-                    "Face {:.0} mm², R = {:.1} mm",
-                    pv.face_area_mm2, pv.radius_mm
-                ));
-                ui.label(format!(
-                    "Cut-off piece {:.1} cm³, remainder {:.1} cm³",
-                    pv.volumes_mm3[0] / 1e3,
-                    pv.volumes_mm3[1] / 1e3
-                ));
-                let c = &pv.connector;
-                ui.label(match c.kind {
-                    ConnectorKind::Dowel => {
-                        format!("Dowel Ø{:.1} mm, {:.0} mm deep", c.diameter_mm, c.length_mm)
-                    }
-                    _ => format!(
-                        "Thread M{:.0} × {:.2} mm pitch, {:.0} mm long (before the wall check)",
-                        c.diameter_mm, c.pitch_mm, c.length_mm
-                    ),
-                });
-                if let Some(f) = &c.fallback {
-                    ui.colored_label(Color32::from_rgb(255, 200, 80), f);
-                }
-                if let Some(k) = &pv.collision {
-                    verdict(ui, "Preview", k);
-                }
-                if ui
-                    .add_enabled(!busy, egui::Button::new("Optimize section"))
-                    .on_hover_text(
-                        "turn the section (the paper's rotation steps), then search nearby, for one that screws out without collision",
-                    )
-                    .clicked()
-                {
-                    optimize = true;
-                }
-            }
-            Err(why) => {
-                ui.colored_label(
-                    Color32::from_rgb(255, 120, 120),
-                    format!("Invalid section: {why}"),
-                );
-            }
-        }
-        match e.target {
-            EditTarget::New => {
-                ui.horizontal(|ui| {
-                    commit = ui
-                        .add_enabled(!busy && e.preview.is_ok(), egui::Button::new("Cut"))
-                        .on_hover_text("Enter")
-                        .clicked();
-                    discard = ui.button("Discard").on_hover_text("Esc").clicked();
-                });
-            }
-            EditTarget::Cut(id) => {
-                if let Some((_, out)) = ed_cuts.iter().find(|(c, _)| *c == id) {
-                    let c = &out.info.connector;
-                    ui.label(match c.kind {
-                        ConnectorKind::Dowel => format!(
-                            "Built: dowel Ø{:.1} mm, {:.0} mm deep",
-                            c.nominal_diameter_mm, c.length_mm
-                        ),
-                        k => format!(
-                            "Built: {} M{:.0} × {:.2}, {:.0} mm, {:.1} turns",
-                            if k == ConnectorKind::Stud {
-                                "stud"
-                            } else {
-                                "bolt"
-                            },
-                            c.nominal_diameter_mm,
-                            c.pitch_mm,
-                            c.length_mm,
-                            c.turns
-                        ),
-                    });
-                    for w in c.warnings.iter().chain(c.fallback.iter()) {
-                        ui.colored_label(Color32::from_rgb(255, 200, 80), w);
-                    }
-                    if let Some(k) = &out.info.collision {
-                        verdict(ui, "Built", k);
-                    }
-                    for w in out.info.paper.iter().flat_map(|p| &p.warnings) {
-                        ui.colored_label(Color32::from_rgb(255, 200, 80), w);
-                    }
-                }
-                ui.horizontal(|ui| {
-                    if ui
-                        .add_enabled(!busy, egui::Button::new("Remove cut"))
-                        .clicked()
-                    {
-                        remove = Some(id);
-                    }
-                    if ui.button("Preview screwing").clicked() {
-                        screw = Some(id);
-                    }
-                });
-                ui.label(
-                    RichText::new("Edits apply when you let go; downstream parts recompute.")
-                        .weak(),
-                );
-            }
-        }
+    });
+    if let Some(n) = rename {
+        ed.rename(id, n);
     }
-    if commit {
-        let w = eu.waker();
-        ed.commit_section(w);
-        eu.section_text = None;
-    }
-    if discard {
-        ed.edit = None;
-        eu.section_text = None;
-    }
-    if optimize {
-        let w = eu.waker();
-        ed.optimize_section(w);
-        eu.section_text = None;
-    }
-    if let Some(id) = remove {
-        let w = eu.waker();
-        ed.submit(Work::Apply(Command::RemoveCut { id }, None), w);
-        ed.edit = None;
-        eu.section_text = None;
-    }
-    if let Some(id) = screw {
-        ed.screw = Some(super::state::ScrewPreview { cut: id, t: 0.0 });
-    }
-    if let Some(sp) = ed.screw {
-        if let Some((_, out)) = ed.tree.cuts.iter().find(|(c, _)| *c == sp.cut) {
-            let c = &out.info.connector;
-            ui.label(format!(
-                "Unscrewing cut {}: {:.1} turns over {:.0} mm ({}).",
-                sp.cut,
-                c.turns,
-                c.length_mm,
-                if c.pitch_mm > 0.0 {
-                    "threaded"
-                } else {
-                    "pulled straight out"
-                }
-            ));
-            match out.info.collision.as_ref().filter(|k| k.collides) {
-                Some(k) => ui.colored_label(
-                    Color32::from_rgb(255, 110, 90),
-                    format!(
-                        "It stops at the first contact, after {:.1} mm of travel.",
-                        k.first_contact_mm.unwrap_or(0.0)
-                    ),
-                ),
-                None => ui.label("No contact on the way out."),
-            };
+    ui.horizontal(|ui| {
+        let isolated = ed.view.isolated == Some(id);
+        if ui.selectable_label(isolated, "Isolate").clicked() {
+            ed.view.isolated = if isolated { None } else { Some(id) };
         }
-    }
+        if ui.button("Show all").clicked() {
+            ed.view.show_all();
+        }
+    });
+}
 
-    // The selected part.
-    if let Selection::Part(id) = ed.selection.clone() {
-        ui.separator();
-        let name = ed
-            .tree
-            .parts
-            .get(&id)
-            .map(|p| p.name.clone())
-            .unwrap_or_default();
-        ui.label(RichText::new(format!("Part {name} ({id})")).strong());
-        if let Some(info) = ed.infos.get(&id) {
-            ui.label(format!("{} triangles", info.triangles));
-            ui.label(format!("Volume {:.1} cm³", info.volume_mm3 / 1e3));
-            let s = info.bbox.size();
-            ui.label(format!("Box {:.1} × {:.1} × {:.1} mm", s.x, s.y, s.z));
-            let p = info.print_size_mm;
-            ui.label(format!(
-                "Print size {:.1} × {:.1} × {:.1} mm: {}",
-                p.x,
-                p.y,
-                p.z,
-                if info.fits {
-                    "fits"
-                } else {
-                    "too big for the printer"
-                }
-            ));
-        }
-        ui.horizontal(|ui| {
-            let rn = ed
-                .renaming
-                .get_or_insert_with(|| (id.clone(), name.clone()));
-            if rn.0 != id {
-                *rn = (id.clone(), name.clone());
-            }
-            let lab = ui.label("Name");
-            let r = ui
-                .add(egui::TextEdit::singleline(&mut rn.1).desired_width(120.0))
-                .labelled_by(lab.id);
-            let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
-            let text = rn.1.clone();
-            if (ui.button("Rename").clicked() || enter) && text != name {
-                let w = eu.waker();
-                ed.submit(
-                    Work::Apply(
-                        Command::RenamePart {
-                            part: id.clone(),
-                            name: text,
-                        },
-                        None,
-                    ),
-                    w,
-                );
-            }
-        });
-        ui.horizontal(|ui| {
-            let isolated = ed.isolated.as_deref() == Some(id.as_str());
-            if ui.selectable_label(isolated, "Isolate").clicked() {
-                ed.isolated = if isolated { None } else { Some(id.clone()) };
-            }
-            if ui.button("Show all").clicked() {
-                ed.hidden.clear();
-                ed.isolated = None;
-            }
-        });
-    }
-
-    // Printer settings.
-    ui.separator();
+/// The printer: presets, build volume, default clearance (one command when let go).
+fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
     egui::CollapsingHeader::new("Printer")
         .default_open(false)
         .show(ui, |ui| {
-            let mut p: PrinterSettings = ed.project.printer;
+            let mut p: PrinterSettings = ed.project().printer;
             egui::ComboBox::from_label("Preset")
                 .selected_text(
                     PRINTER_PRESETS
@@ -703,10 +649,8 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
                 );
                 dragging |= r.dragged();
             });
-            if p != ed.project.printer && !dragging && !busy {
-                ed.new_connector.clearance_mm = p.default_clearance_mm;
-                let w = eu.waker();
-                ed.submit(Work::Apply(Command::SetPrinter(p), None), w);
+            if p != ed.project().printer && !dragging && !busy {
+                ed.set_printer(p);
             }
         });
 }

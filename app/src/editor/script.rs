@@ -4,10 +4,10 @@
 //!
 //! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it),
 //! `optimize` (optimize the edited section), `printer:W,D,H` (the build volume, mm),
-//! `select:ID` (open cut ID), `screw:ID` (start
-//! cut ID's screwing preview), `method:M` (the
-//! edited section's collision check `swept`/`revolve`, or `paper` segmentation), `wait`
-//! (until no job runs), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
+//! `select:ID` (open cut ID), `screw:ID` (start cut ID's screwing preview), `method:M` (the
+//! edited section's collision check `swept`/`revolve`, or `paper` segmentation),
+//! `rename:PART=NAME`, `undo`, `redo`, `wait` (until the host, the previews and the render
+//! meshes are idle), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
 //! the recovery prompt), `dump:NAME` (leaf parts to NAME.json), `touch:NAME` (an empty
 //! file), `hold` (stay open), `quit`. With `SCREWSPLIT_TRACE_FRAMES` set, the editor prints
 //! every frame's UI time and frame interval to stderr (how the responsiveness was measured).
@@ -21,8 +21,11 @@ use std::sync::Arc;
 use anyhow::{bail, Result};
 use serde_json::json;
 
-use super::panels::parse_section;
-use super::state::Editor;
+use screwsplit_core::contour::Section;
+use screwsplit_core::document::PartId;
+
+use super::edit::Selection;
+use super::state::{Editor, ScrewPreview};
 use super::viewport::Viewport;
 
 /// A parsed script and where it stands.
@@ -63,6 +66,9 @@ impl Script {
             if !matches!(
                 head,
                 "preview"
+                    | "rename"
+                    | "undo"
+                    | "redo"
                     | "cut"
                     | "optimize"
                     | "printer"
@@ -94,7 +100,7 @@ impl Script {
     }
 
     /// Runs at most one step; call once per frame before the UI is drawn.
-    pub fn step(&mut self, ed: &mut Editor, _view: &mut Viewport, ctx: &egui::Context) {
+    pub fn step(&mut self, ed: &mut Editor, view: &mut Viewport, ctx: &egui::Context) {
         ctx.request_repaint();
         if self.frames_left > 0 {
             self.frames_left -= 1;
@@ -113,19 +119,20 @@ impl Script {
         };
         let (head, arg) = step.split_once(':').unwrap_or((step.as_str(), ""));
         match head {
-            "preview" => match parse_section(arg, 60.0) {
+            "preview" => match Section::parse(arg) {
                 Ok(s) => ed.new_section(s),
                 Err(e) => ed.error(format!("script: {e}")),
             },
             "cut" => {
-                let c = ctx.clone();
-                if !ed.commit_section(move || c.request_repaint()) {
+                if !ed.commit_section() {
                     ed.error("script: the cut was refused");
                 }
             }
             "optimize" => {
-                let c = ctx.clone();
-                if !ed.optimize_section(move || c.request_repaint()) {
+                if ed.edit.as_ref().is_some_and(|e| !e.current()) {
+                    return;
+                }
+                if !ed.optimize_section() {
                     ed.error("script: optimize was refused");
                 }
             }
@@ -135,26 +142,30 @@ impl Script {
                     .filter_map(|x| x.trim().parse().ok())
                     .collect();
                 if let [w, d, h] = v[..] {
-                    let mut p = ed.project.printer;
+                    let mut p = ed.project().printer;
                     p.build_volume_mm = [w, d, h];
-                    let c = ctx.clone();
-                    ed.submit(
-                        super::state::Work::Apply(
-                            screwsplit_core::document::Command::SetPrinter(p),
-                            None,
-                        ),
-                        move || c.request_repaint(),
-                    );
+                    ed.set_printer(p);
                 } else {
                     ed.error(format!("script: printer:{arg} is not W,D,H in mm"));
                 }
             }
+            "rename" => match arg.split_once('=').map(|(p, n)| (p.parse::<PartId>(), n)) {
+                Some((Ok(part), name)) => ed.rename(part, name.to_string()),
+                _ => ed.error(format!("script: rename:{arg} is not PART=NAME")),
+            },
+            "undo" => ed.undo(),
+            "redo" => ed.redo(),
             "screw" => match arg.parse::<u32>() {
-                Ok(id) => ed.screw = Some(super::state::ScrewPreview { cut: id, t: 0.0 }),
+                Ok(id) => {
+                    ed.view.screw = Some(ScrewPreview {
+                        cut: screwsplit_core::document::CutId(id),
+                        t: 0.0,
+                    })
+                }
                 Err(_) => ed.error(format!("script: screw:{arg} is not a cut id")),
             },
             "select" => match arg.parse::<u32>() {
-                Ok(id) => ed.select(super::state::Selection::Cut(id)),
+                Ok(id) => ed.select(Selection::Cut(screwsplit_core::document::CutId(id))),
                 Err(_) => ed.error(format!("script: select:{arg} is not a cut id")),
             },
             "method" => {
@@ -169,7 +180,7 @@ impl Script {
                     }
                 }
             }
-            "wait" if ed.busy() => return,
+            "wait" if ed.busy() || ed.previewing() || !ed.meshes.all_ready() => return,
             "wait" => {}
             "frames" => self.frames_left = arg.parse().unwrap_or(1),
             "shot" => {
@@ -185,14 +196,7 @@ impl Script {
                     }),
                 ));
             }
-            "restore" => {
-                if let Some(p) = ed.pending_restore.take() {
-                    let c = ctx.clone();
-                    ed.submit(super::state::Work::Restore(p), move || c.request_repaint());
-                } else {
-                    ed.error("script: there was no session to restore");
-                }
-            }
+            "restore" if !ed.restore() => ed.error("script: there was no session to restore"),
             "dump" => {
                 let parts: Vec<_> = ed
                     .leaf_summary()
@@ -209,9 +213,11 @@ impl Script {
                     .collect();
                 let v = json!({
                     "parts": parts,
-                    "cuts": ed.project.cuts.len(),
+                    "cuts": ed.project().cuts.len(),
                     "errors": errors,
                     "max_busy_frame_ms": self.max_busy_frame_ms,
+                    "render_meshes_built": ed.meshes.built(),
+                    "gpu_uploads": view.renderer.uploads(),
                     "max_busy_interval_ms": self.max_busy_interval_ms,
                 });
                 let _ = std::fs::write(self.out.join(format!("{arg}.json")), v.to_string());

@@ -237,6 +237,52 @@ impl Bvh {
         best
     }
 
+    /// Appends to `out` every triangle whose box is not entirely more than `margin_mm`
+    /// above or below the plane through `origin` with unit normal `n` — and, with `ball =
+    /// Some((c, r))`, whose box meets the ball of radius `r` mm around `c`: a superset of
+    /// the triangles the plane crosses (within the ball). Pass at least the contour's
+    /// snapping distance as the margin. Order: the hierarchy's, deterministic.
+    pub fn triangles_near_plane(
+        &self,
+        origin: DVec3,
+        n: DVec3,
+        margin_mm: f64,
+        ball: Option<(DVec3, f64)>,
+        out: &mut Vec<u32>,
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let d0 = n.dot(origin);
+        let an = n.abs();
+        let outside = |b: &Aabb| {
+            let c = (b.min + b.max) * 0.5;
+            let e = (b.max - b.min) * 0.5;
+            let h = n.dot(c) - d0;
+            let r = an.dot(e);
+            h - r > margin_mm
+                || h + r < -margin_mm
+                || ball.is_some_and(|(bc, br)| box_distance2(b, bc) > br * br)
+        };
+        let mut stack = vec![0usize];
+        while let Some(ni) = stack.pop() {
+            let nd = &self.nodes[ni];
+            if outside(&nd.bbox) {
+                continue;
+            }
+            if nd.count > 0 {
+                for &t in &self.order[nd.start as usize..(nd.start + nd.count) as usize] {
+                    if !outside(&self.tri_boxes[t as usize]) {
+                        out.push(t);
+                    }
+                }
+            } else {
+                stack.push(nd.right as usize);
+                stack.push(nd.left as usize);
+            }
+        }
+    }
+
     /// Number of crossings of the ray with the surface (for parity tests).
     fn crossings(&self, mesh: &Mesh, origin: DVec3, dir: DVec3) -> usize {
         let inv = DVec3::ONE / dir;

@@ -12,6 +12,32 @@ use sha2::{Digest, Sha256};
 
 use crate::geom::Aabb;
 
+/// Identity of a mesh by content: the SHA-256 of its positions and triangles. Caches of
+/// things derived from a mesh (render data, GPU buffers, BVHs, cut results) are keyed by
+/// it, so equal meshes share one entry and an unchanged part is never rebuilt.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct MeshKey(pub [u8; 32]);
+
+/// A shared mesh with its content key, computed once when it was made.
+#[derive(Clone, Debug)]
+pub struct KeyedMesh {
+    /// The mesh.
+    pub mesh: std::sync::Arc<Mesh>,
+    /// Its content key.
+    pub key: MeshKey,
+}
+
+impl KeyedMesh {
+    /// Shares `mesh` and computes its key.
+    pub fn new(mesh: Mesh) -> KeyedMesh {
+        let key = mesh.key();
+        KeyedMesh {
+            mesh: std::sync::Arc::new(mesh),
+            key,
+        }
+    }
+}
+
 /// An indexed triangle mesh in mm. Triangles are counter-clockwise seen from outside.
 ///
 /// Invariant (checked by [`report::MeshReport`], not by construction): every index is
@@ -190,17 +216,38 @@ impl Mesh {
     pub fn content_hash(&self) -> [u8; 32] {
         let mut h = Sha256::new();
         h.update((self.positions.len() as u64).to_le_bytes());
+        // Hashed through a buffer: one `update` per 64 KiB, not per coordinate.
+        let mut buf: Vec<u8> = Vec::with_capacity(1 << 16);
         for p in &self.positions {
-            h.update(p.x.to_bits().to_le_bytes());
-            h.update(p.y.to_bits().to_le_bytes());
-            h.update(p.z.to_bits().to_le_bytes());
+            for c in [p.x, p.y, p.z] {
+                buf.extend_from_slice(&c.to_bits().to_le_bytes());
+            }
+            if buf.len() >= (1 << 16) - 24 {
+                h.update(&buf);
+                buf.clear();
+            }
         }
         for t in &self.triangles {
             for i in t {
-                h.update(i.to_le_bytes());
+                buf.extend_from_slice(&i.to_le_bytes());
+            }
+            if buf.len() >= (1 << 16) - 12 {
+                h.update(&buf);
+                buf.clear();
             }
         }
+        h.update(&buf);
         h.finalize().into()
+    }
+    /// The mesh's content key ([`MeshKey`]): hashes the whole mesh, so compute it once per
+    /// mesh and keep it beside the mesh (the parts tree does).
+    pub fn key(&self) -> MeshKey {
+        MeshKey(self.content_hash())
+    }
+    /// Bytes the mesh's buffers hold (for cache budgets).
+    pub fn heap_bytes(&self) -> usize {
+        self.positions.len() * std::mem::size_of::<DVec3>()
+            + self.triangles.len() * std::mem::size_of::<[u32; 3]>()
     }
     /// Splits every triangle into four (midpoint subdivision); the surface is unchanged, so
     /// volume and closedness are kept. Used to make large benchmark meshes.

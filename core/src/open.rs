@@ -1,15 +1,14 @@
-//! Opening models and projects into a [`Session`]: one path for the CLI and the editor, so
-//! both read the embedded demo, model files and project files the same way.
+//! Opening models and projects into a [`Session`]: one path for the CLI, the desktop
+//! editor, the VR mode and the document host, so all of them read the embedded demo, model
+//! files and project files the same way.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context, Result};
-
-use screwsplit_core::document::{self, Evaluator, Project, Scaling, Session, SourceModel};
-use screwsplit_core::tolerance::Tolerances;
-use screwsplit_core::Mesh;
-
 use crate::demo;
+use crate::document::{self, Evaluator, Project, Scaling, Session, SourceModel};
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::tolerance::Tolerances;
 
 /// The name that stands for the embedded demo model on the command line.
 pub const DEMO_ARG: &str = "@demo";
@@ -46,11 +45,7 @@ pub fn open_model(model: &str, scaling: Option<Scaling>, repair: bool) -> Result
     let (mesh, source) = load_model(model, scaling, repair)?;
     let tol = Tolerances::default();
     let (mesh, _rep) = document::prepare_source(mesh, &source, &tol)?;
-    Ok(Session::new(
-        Project::new(source),
-        mesh,
-        Evaluator::default(),
-    )?)
+    Session::new(Project::new(source), mesh, Evaluator::default())
 }
 
 /// Opens `project` whose relative model path is relative to `base`: reads its model, checks
@@ -63,7 +58,9 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
             Some(demo::NAME),
         ),
         (Some(b), _) => {
-            bail!("the project uses a built-in model {b:?} this screwsplit does not have")
+            return Err(Error::Project(format!(
+                "the project uses a built-in model {b:?} this screwsplit does not have; update screwsplit"
+            )))
         }
         (None, Some(p)) => {
             let p = if p.is_absolute() {
@@ -71,11 +68,14 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
             } else {
                 base.join(p)
             };
-            let bytes = std::fs::read(&p)
-                .with_context(|| format!("the project's model {}", p.display()))?;
+            let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
             (bytes, p, None)
         }
-        (None, None) => bail!("the project names no model"),
+        (None, None) => {
+            return Err(Error::Project(
+                "the project names no model; it cannot be opened".into(),
+            ))
+        }
     };
     let (mesh, mut source) = document::source_from_bytes(
         &bytes,
@@ -84,19 +84,29 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
         Scaling::Factor(project.source.scale),
     )?;
     if source.sha256 != project.source.sha256 {
-        bail!(
+        return Err(Error::Project(format!(
             "the model file {} changed since the project was saved; open the model and place the cuts again",
             name.display()
-        );
+        )));
     }
     source.repair = project.source.repair;
     let tol = Tolerances::default();
     let (mesh, _) = document::prepare_source(mesh, &source, &tol)?;
-    Ok(Session::new(project, mesh, Evaluator::default())?)
+    Session::new(project, mesh, Evaluator::default())
 }
 
 /// Opens the project file at `path` (see [`open_project`]).
 pub fn open_project_file(path: &Path) -> Result<Session> {
     let project = Project::load(path)?;
     open_project(project, path.parent().unwrap_or(Path::new(".")))
+}
+
+/// The model argument a session was opened on: its file, or [`DEMO_ARG`].
+pub fn model_arg(s: &Session) -> String {
+    s.project()
+        .source
+        .path
+        .as_ref()
+        .map(|x| x.display().to_string())
+        .unwrap_or_else(|| DEMO_ARG.into())
 }

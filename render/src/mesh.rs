@@ -1,0 +1,222 @@
+//! A part's mesh as the GPU draws it: three f32 corners per triangle with crease-aware
+//! normals (smooth across gentle bends, sharp at cut edges), and a cache of them keyed by
+//! mesh content and built off the front end's thread, so an unchanged part is never
+//! rebuilt and a new one never stalls a frame.
+
+use std::collections::{HashMap, HashSet};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex, PoisonError};
+
+use glam::{DVec3, Vec3};
+
+use screwsplit_core::mesh::MeshKey;
+use screwsplit_core::Mesh;
+
+/// Faces meeting at more than this angle get a sharp edge, degrees.
+pub const CREASE_DEG: f64 = 40.0;
+
+/// Unindexed triangle corners and their normals, model coordinates (mm).
+#[derive(Debug, Default)]
+pub struct RenderMesh {
+    /// Corner positions, three per triangle.
+    pub positions: Vec<Vec3>,
+    /// Corner normals, unit length.
+    pub normals: Vec<Vec3>,
+}
+
+impl RenderMesh {
+    /// Builds the render data of `mesh` (any triangle soup; degenerate faces get any normal).
+    pub fn new(mesh: &Mesh) -> RenderMesh {
+        let nv = mesh.positions.len();
+        let face_n: Vec<DVec3> = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+                (b - a).cross(c - a)
+            })
+            .collect();
+        // Vertex → incident faces (CSR).
+        let mut start = vec![0usize; nv + 1];
+        for t in &mesh.triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut faces = vec![0u32; start[nv]];
+        for (f, t) in mesh.triangles.iter().enumerate() {
+            for &v in t {
+                faces[fill[v as usize]] = f as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        let cos_crease = CREASE_DEG.to_radians().cos();
+        let mut positions = Vec::with_capacity(mesh.triangles.len() * 3);
+        let mut normals = Vec::with_capacity(mesh.triangles.len() * 3);
+        for (f, t) in mesh.triangles.iter().enumerate() {
+            let nf = face_n[f].normalize_or_zero();
+            for &v in t {
+                let v = v as usize;
+                let mut n = DVec3::ZERO;
+                for &g in &faces[start[v]..start[v + 1]] {
+                    let ng = face_n[g as usize];
+                    if ng.normalize_or_zero().dot(nf) >= cos_crease {
+                        n += ng;
+                    }
+                }
+                let n = if n.length_squared() > 0.0 {
+                    n.normalize()
+                } else {
+                    nf
+                };
+                positions.push(mesh.positions[v].as_vec3());
+                normals.push(n.as_vec3());
+            }
+        }
+        RenderMesh { positions, normals }
+    }
+}
+
+type Waker = Box<dyn Fn() + Send + Sync>;
+
+/// Render meshes by content key, built on a worker thread of their own: a front end asks
+/// with [`RenderMeshes::want`] every frame and draws what is ready, so building the render
+/// data of a large new part never stalls a frame.
+pub struct RenderMeshes {
+    ready: HashMap<MeshKey, Arc<RenderMesh>>,
+    asked: HashSet<MeshKey>,
+    tx: Option<Sender<(MeshKey, Arc<Mesh>)>>,
+    rx: Receiver<(MeshKey, Arc<RenderMesh>)>,
+    built: Arc<AtomicU64>,
+    waker: Arc<Mutex<Option<Waker>>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Default for RenderMeshes {
+    fn default() -> Self {
+        RenderMeshes::new()
+    }
+}
+
+impl RenderMeshes {
+    /// An empty cache and its worker.
+    pub fn new() -> RenderMeshes {
+        let (tx, jobs) = mpsc::channel::<(MeshKey, Arc<Mesh>)>();
+        let (done, rx) = mpsc::channel();
+        let built = Arc::new(AtomicU64::new(0));
+        let waker: Arc<Mutex<Option<Waker>>> = Arc::new(Mutex::new(None));
+        let (b, w) = (built.clone(), waker.clone());
+        let worker = std::thread::Builder::new()
+            .name("screwsplit-render-meshes".into())
+            .spawn(move || {
+                for (key, mesh) in jobs {
+                    let r = Arc::new(RenderMesh::new(&mesh));
+                    b.fetch_add(1, Ordering::Relaxed);
+                    if done.send((key, r)).is_err() {
+                        break;
+                    }
+                    if let Some(w) = w.lock().unwrap_or_else(PoisonError::into_inner).as_ref() {
+                        w();
+                    }
+                }
+            })
+            .ok();
+        RenderMeshes {
+            ready: HashMap::new(),
+            asked: HashSet::new(),
+            tx: Some(tx),
+            rx,
+            built,
+            waker,
+            worker,
+        }
+    }
+
+    /// Calls `wake` (on the worker) when a render mesh is ready: a UI repaints there.
+    pub fn set_waker(&self, wake: impl Fn() + Send + Sync + 'static) {
+        *self.waker.lock().unwrap_or_else(PoisonError::into_inner) = Some(Box::new(wake));
+    }
+
+    /// Takes the render meshes finished since the last call.
+    pub fn poll(&mut self) {
+        for (k, r) in self.rx.try_iter() {
+            self.ready.insert(k, r);
+        }
+    }
+
+    /// The render mesh of `mesh` (content key `key`) if it is ready; otherwise asks the
+    /// worker to build it (once) and returns `None`.
+    pub fn want(&mut self, key: MeshKey, mesh: &Arc<Mesh>) -> Option<Arc<RenderMesh>> {
+        if let Some(r) = self.ready.get(&key) {
+            return Some(r.clone());
+        }
+        if self.asked.insert(key) {
+            if let Some(tx) = &self.tx {
+                let _ = tx.send((key, mesh.clone()));
+            }
+        }
+        None
+    }
+
+    /// The render mesh of `key`, if it is ready.
+    pub fn cached(&self, key: MeshKey) -> Option<Arc<RenderMesh>> {
+        self.ready.get(&key).cloned()
+    }
+
+    /// True when every key asked for is ready.
+    pub fn all_ready(&self) -> bool {
+        self.asked.iter().all(|k| self.ready.contains_key(k))
+    }
+
+    /// Blocks until every key asked for is ready (at most `timeout`); for tests and
+    /// scripts.
+    pub fn wait_ready(&mut self, timeout: std::time::Duration) -> bool {
+        let end = std::time::Instant::now() + timeout;
+        while !self.all_ready() {
+            let left = end.saturating_duration_since(std::time::Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok((k, r)) => {
+                    self.ready.insert(k, r);
+                }
+                Err(_) => return false,
+            }
+        }
+        true
+    }
+
+    /// Drops every render mesh whose key `keep` refuses (they are built again if asked).
+    pub fn retain(&mut self, keep: impl Fn(&MeshKey) -> bool) {
+        self.ready.retain(|k, _| keep(k));
+        let ready = &self.ready;
+        self.asked.retain(|k| keep(k) || ready.contains_key(k));
+    }
+
+    /// How many render meshes were built so far (for tests of the cache).
+    pub fn built(&self) -> u64 {
+        self.built.load(Ordering::Relaxed)
+    }
+
+    /// How many are ready now.
+    pub fn len(&self) -> usize {
+        self.ready.len()
+    }
+
+    /// True when none is ready.
+    pub fn is_empty(&self) -> bool {
+        self.ready.is_empty()
+    }
+}
+
+impl Drop for RenderMeshes {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
+}
