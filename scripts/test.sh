@@ -12,8 +12,9 @@ need=()
 command -v prusa-slicer >/dev/null 2>&1 || need+=(prusa-slicer)
 command -v admesh >/dev/null 2>&1 || need+=(admesh)
 command -v Xvfb >/dev/null 2>&1 || need+=(xvfb)
-# The editor's window under Xvfb: Mesa's software GL and the X libraries winit loads.
-for pkg in libgl1-mesa-dri libegl1 libgl1 libxkbcommon-x11-0 libxcursor1 libxrandr2 libxi6 libx11-xcb1; do
+# The editor's window under Xvfb: Mesa's software GL and the X libraries winit loads;
+# Mesa's EGL for the renderer's off-screen tests.
+for pkg in libgl1-mesa-dri libegl1 libegl-mesa0 libgl1 libxkbcommon-x11-0 libxcursor1 libxrandr2 libxi6 libx11-xcb1; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
 if [ ${#need[@]} -gt 0 ]; then

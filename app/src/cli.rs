@@ -518,7 +518,7 @@ fn bench(
     json: bool,
     out: &mut dyn Write,
 ) -> Result<()> {
-    use screwsplit_core::bench::{self, Stage};
+    use screwsplit_core::bench;
     let (models, click_models): (Vec<String>, Vec<String>) = if models.is_empty() {
         (
             vec!["@demo".into(), "@demo:2".into()],
@@ -539,21 +539,75 @@ fn bench(
         let label = format!("{name} ({}k triangles)", mesh.triangle_count() / 1000);
         clicks.push(bench::bench_click(&label, &mesh, sec, runs)?);
     }
+    // The frame after a rename, on the largest click model (skipped without off-screen GL).
+    let frame = match click_models.last() {
+        Some(name) => {
+            let (mesh, sec) = bench_mesh(name, section)?;
+            let (_, src) = open::load_model(open::DEMO_ARG, None, false)?;
+            crate::frame_bench::rename_frame(mesh, src, sec, runs).map_err(|e| format!("{e:#}"))
+        }
+        None => Err("no model".into()),
+    };
     if json {
+        let frame = match &frame {
+            Ok(f) => json!(f),
+            Err(why) => json!({ "skipped": why }),
+        };
         writeln!(
             out,
             "{}",
-            serde_json::to_string(
-                &json!({ "runs": runs, "voxels": voxels, "models": results, "click": clicks })
-            )?
+            serde_json::to_string(&json!({
+                "runs": runs, "voxels": voxels, "models": results, "click": clicks,
+                "rename_frame": frame,
+            }))?
         )?;
         return Ok(());
     }
+    print_bench(out, runs, &results, &clicks)?;
+    match frame {
+        Ok(f) => print_rename_frame(out, &f),
+        Err(why) => Ok(writeln!(out, "\nframe after a rename: skipped ({why})")?),
+    }
+}
+
+fn print_rename_frame(out: &mut dyn Write, f: &crate::frame_bench::RenameFrame) -> Result<()> {
+    writeln!(
+        out,
+        "\nframe after a rename ({}k triangles, {} parts, {}×{} off-screen frame, ms)",
+        f.triangles / 1000,
+        f.parts,
+        f.frame_px[0],
+        f.frame_px[1]
+    )?;
+    writeln!(
+        out,
+        "  apply {:.1} + old evaluation's re-hash and copies {:.1} + render meshes rebuilt {:.1} + frame re-uploading {:.1} = before {:.1}",
+        f.apply_ms, f.old_evaluation_extra_ms, f.rebuild_ms, f.upload_frame_ms, f.before_ms
+    )?;
+    writeln!(
+        out,
+        "  apply {:.1} + frame from the caches {:.1} = now {:.1}  ({:.1}× less)",
+        f.apply_ms,
+        f.cached_frame_ms,
+        f.after_ms,
+        f.before_ms / f.after_ms.max(1e-9)
+    )?;
+    Ok(())
+}
+
+/// The benchmark as tables: every stage beside the paper's Table 1, then click placement.
+fn print_bench(
+    out: &mut dyn Write,
+    runs: usize,
+    results: &[screwsplit_core::bench::ModelBench],
+    clicks: &[screwsplit_core::bench::ClickBench],
+) -> Result<()> {
+    use screwsplit_core::bench::Stage;
     writeln!(
         out,
         "screwsplit bench: median of {runs} runs per stage, this machine; the paper's Table 1 ran on an i7-6700K"
     )?;
-    for r in &results {
+    for r in results {
         let s = r.section;
         writeln!(
             out,
@@ -621,7 +675,7 @@ fn bench(
         "  {:<26} {:>12} {:>16} {:>18} {:>10}",
         "model", "placement ms", "click→preview ms", "full-contour ms", "speed-up"
     )?;
-    for c in &clicks {
+    for c in clicks {
         writeln!(
             out,
             "  {:<26} {:>12.1} {:>16.1} {:>18.1} {:>9.1}×{}",

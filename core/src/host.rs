@@ -595,6 +595,39 @@ struct DocumentPart {
     model_size_mm: f64,
 }
 
+/// A new session on `src`, and where it came from.
+fn open_source(src: OpenSource) -> crate::Result<(Session, Origin)> {
+    Ok(match src {
+        OpenSource::Model { model, repair } => {
+            let s = open::open_model(&model, None, repair)?;
+            let origin = Origin {
+                model,
+                project_file: None,
+                recovered: false,
+            };
+            (s, origin)
+        }
+        OpenSource::ProjectFile(p) => {
+            let s = open::open_project_file(&p)?;
+            let origin = Origin {
+                model: open::model_arg(&s),
+                project_file: Some(p),
+                recovered: false,
+            };
+            (s, origin)
+        }
+        OpenSource::Recovered(project) => {
+            let s = open::open_project(project, std::path::Path::new("."))?;
+            let origin = Origin {
+                model: open::model_arg(&s),
+                project_file: None,
+                recovered: true,
+            };
+            (s, origin)
+        }
+    })
+}
+
 fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = p.downcast_ref::<&str>() {
         (*s).to_string()
@@ -710,43 +743,7 @@ impl Worker {
                 Outcome::Unchanged
             }),
             Request::Open(src) => {
-                let (session, origin) = match src {
-                    OpenSource::Model { model, repair } => {
-                        let s = open::open_model(&model, None, repair)?;
-                        (
-                            s,
-                            Origin {
-                                model,
-                                project_file: None,
-                                recovered: false,
-                            },
-                        )
-                    }
-                    OpenSource::ProjectFile(p) => {
-                        let s = open::open_project_file(&p)?;
-                        let model = open::model_arg(&s);
-                        (
-                            s,
-                            Origin {
-                                model,
-                                project_file: Some(p),
-                                recovered: false,
-                            },
-                        )
-                    }
-                    OpenSource::Recovered(project) => {
-                        let s = open::open_project(project, std::path::Path::new("."))?;
-                        let model = open::model_arg(&s);
-                        (
-                            s,
-                            Origin {
-                                model,
-                                project_file: None,
-                                recovered: true,
-                            },
-                        )
-                    }
-                };
+                let (session, origin) = open_source(src)?;
                 self.session = session;
                 self.origin = Arc::new(origin);
                 self.document += 1;

@@ -169,14 +169,7 @@ impl Offscreen {
             &target,
             &FrameSetup::whole(self.width, self.height, clear),
         );
-        let mut px: Vec<[u8; 4]> = target.read_color();
-        // GL rows run bottom up.
-        let w = self.width as usize;
-        let rows: Vec<Vec<[u8; 4]>> = px.chunks(w).rev().map(|r| r.to_vec()).collect();
-        px.clear();
-        for r in rows {
-            px.extend(r);
-        }
-        px
+        // three-d reads GL's bottom-up rows and flips them: top row first.
+        target.read_color()
     }
 }

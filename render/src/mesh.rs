@@ -25,7 +25,15 @@ pub struct RenderMesh {
     pub normals: Vec<Vec3>,
 }
 
+/// Bytes of render meshes a front end keeps beyond those of its current document.
+pub const RENDER_CACHE_BYTES: usize = 256 << 20;
+
 impl RenderMesh {
+    /// Bytes its buffers hold.
+    pub fn heap_bytes(&self) -> usize {
+        (self.positions.len() + self.normals.len()) * std::mem::size_of::<Vec3>()
+    }
+
     /// Builds the render data of `mesh` (any triangle soup; degenerate faces get any normal).
     pub fn new(mesh: &Mesh) -> RenderMesh {
         let nv = mesh.positions.len();
@@ -89,6 +97,9 @@ type Waker = Box<dyn Fn() + Send + Sync>;
 /// data of a large new part never stalls a frame.
 pub struct RenderMeshes {
     ready: HashMap<MeshKey, Arc<RenderMesh>>,
+    /// When each ready mesh was last asked for (a counter of `want` calls).
+    last_wanted: HashMap<MeshKey, u64>,
+    clock: u64,
     asked: HashSet<MeshKey>,
     tx: Option<Sender<(MeshKey, Arc<Mesh>)>>,
     rx: Receiver<(MeshKey, Arc<RenderMesh>)>,
@@ -128,6 +139,8 @@ impl RenderMeshes {
             .ok();
         RenderMeshes {
             ready: HashMap::new(),
+            last_wanted: HashMap::new(),
+            clock: 0,
             asked: HashSet::new(),
             tx: Some(tx),
             rx,
@@ -152,6 +165,8 @@ impl RenderMeshes {
     /// The render mesh of `mesh` (content key `key`) if it is ready; otherwise asks the
     /// worker to build it (once) and returns `None`.
     pub fn want(&mut self, key: MeshKey, mesh: &Arc<Mesh>) -> Option<Arc<RenderMesh>> {
+        self.clock += 1;
+        self.last_wanted.insert(key, self.clock);
         if let Some(r) = self.ready.get(&key) {
             return Some(r.clone());
         }
@@ -189,11 +204,30 @@ impl RenderMeshes {
         true
     }
 
-    /// Drops every render mesh whose key `keep` refuses (they are built again if asked).
-    pub fn retain(&mut self, keep: impl Fn(&MeshKey) -> bool) {
-        self.ready.retain(|k, _| keep(k));
-        let ready = &self.ready;
-        self.asked.retain(|k| keep(k) || ready.contains_key(k));
+    /// Keeps every render mesh `live` accepts, and of the others the most recently
+    /// wanted ones up to `budget_bytes` (an undo or redo brings them back without a
+    /// rebuild); drops the rest.
+    pub fn trim(&mut self, live: impl Fn(&MeshKey) -> bool, budget_bytes: usize) {
+        let mut old: Vec<(u64, MeshKey, usize)> = self
+            .ready
+            .iter()
+            .filter(|(k, _)| !live(k))
+            .map(|(k, r)| {
+                let last = self.last_wanted.get(k).copied().unwrap_or(0);
+                (last, *k, r.heap_bytes())
+            })
+            .collect();
+        old.sort();
+        let mut total: usize = old.iter().map(|o| o.2).sum();
+        for (_, k, b) in old {
+            if total <= budget_bytes {
+                break;
+            }
+            self.ready.remove(&k);
+            self.last_wanted.remove(&k);
+            self.asked.remove(&k);
+            total -= b;
+        }
     }
 
     /// How many render meshes were built so far (for tests of the cache).

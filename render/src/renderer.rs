@@ -156,6 +156,60 @@ fn overlay(ctx: &Context, tris: Vec<Vec3>, color: Rgba) -> Gm<Mesh, ColorMateria
     )
 }
 
+/// A fan of `n` triangles around `c`: the circle `c + (u cos a + v sin a) r`.
+fn fan(c: DVec3, u: DVec3, v: DVec3, r: f64, n: usize) -> Vec<Vec3> {
+    let p = |k: usize| {
+        let a = k as f64 / n as f64 * std::f64::consts::TAU;
+        v3(c + (u * a.cos() + v * a.sin()) * r)
+    };
+    (0..n).flat_map(|k| [v3(c), p(k), p(k + 1)]).collect()
+}
+
+/// The overlays of `scene` as unlit triangles for a target `height_px` tall: discs, then
+/// lines (quads facing the eye, their width in pixels), then markers (dots facing the
+/// eye), in that order.
+fn overlays(
+    ctx: &Context,
+    scene: &Scene,
+    view: &View,
+    height_px: f64,
+) -> Vec<Gm<Mesh, ColorMaterial>> {
+    let mut over = Vec::new();
+    let eye = view.eye();
+    let inv = view.view.inverse();
+    let right = inv.x_axis.truncate().normalize_or_zero();
+    let up = inv.y_axis.truncate().normalize_or_zero();
+    for d in &scene.discs {
+        let f = screwsplit_core::geom::PlaneFrame::new(d.center, d.normal);
+        over.push(overlay(
+            ctx,
+            fan(d.center, f.u, f.v, d.radius_mm, 64),
+            d.color,
+        ));
+    }
+    for l in &scene.lines {
+        let n = l.points.len();
+        let segs = if l.closed { n } else { n.saturating_sub(1) };
+        let mut tris = Vec::with_capacity(segs * 6);
+        for i in 0..segs {
+            let (a, b) = (l.points[i], l.points[(i + 1) % n]);
+            let mid = (a + b) * 0.5;
+            let side = (b - a).cross(eye - mid).normalize_or_zero()
+                * (0.5 * l.width_px * view.mm_per_px(mid, height_px));
+            let q = [a - side, a + side, b + side, b - side].map(v3);
+            tris.extend([q[0], q[1], q[2], q[0], q[2], q[3]]);
+        }
+        if !tris.is_empty() {
+            over.push(overlay(ctx, tris, l.color));
+        }
+    }
+    for m in &scene.markers {
+        let r = m.radius_px * view.mm_per_px(m.center, height_px);
+        over.push(overlay(ctx, fan(m.center, right, up, r, 12), m.color));
+    }
+    over
+}
+
 impl Renderer {
     /// A renderer on the GL context `gl` (current on this thread whenever the renderer is
     /// used). Errors when three-d cannot use the context (too old a GL).
@@ -230,7 +284,6 @@ impl Renderer {
                 ColorMapping::None
             },
         };
-        let eye_pos = view.eye();
         let inv = view.view.inverse();
         let forward = -inv.z_axis.truncate().normalize_or_zero();
         let up = inv.y_axis.truncate().normalize_or_zero();
@@ -283,50 +336,7 @@ impl Renderer {
         }
         target.render_partially(setup.scissor, &eye, objs, &[&ambient, &key, &fill]);
 
-        // Overlays: discs, lines, markers, in that order, over the meshes.
-        let h = setup.viewport.height as f64;
-        let mut over = Vec::new();
-        for d in &scene.discs {
-            let f = screwsplit_core::geom::PlaneFrame::new(d.center, d.normal);
-            let n = 64;
-            let mut tris = Vec::with_capacity(n * 3);
-            for k in 0..n {
-                let a0 = k as f64 / n as f64 * std::f64::consts::TAU;
-                let a1 = (k + 1) as f64 / n as f64 * std::f64::consts::TAU;
-                let p = |a: f64| d.center + (f.u * a.cos() + f.v * a.sin()) * d.radius_mm;
-                tris.extend([v3(d.center), v3(p(a0)), v3(p(a1))]);
-            }
-            over.push(overlay(&ctx, tris, d.color));
-        }
-        for l in &scene.lines {
-            let n = l.points.len();
-            let segs = if l.closed { n } else { n.saturating_sub(1) };
-            let mut tris = Vec::with_capacity(segs * 6);
-            for i in 0..segs {
-                let (a, b) = (l.points[i], l.points[(i + 1) % n]);
-                let mid = (a + b) * 0.5;
-                let side = (b - a).cross(eye_pos - mid).normalize_or_zero()
-                    * (0.5 * l.width_px * view.mm_per_px(mid, h));
-                let q = [a - side, a + side, b + side, b - side].map(v3);
-                tris.extend([q[0], q[1], q[2], q[0], q[2], q[3]]);
-            }
-            if !tris.is_empty() {
-                over.push(overlay(&ctx, tris, l.color));
-            }
-        }
-        let right = inv.x_axis.truncate().normalize_or_zero();
-        for m in &scene.markers {
-            let r = m.radius_px * view.mm_per_px(m.center, h);
-            let k = 12;
-            let mut tris = Vec::with_capacity(k * 3);
-            for i in 0..k {
-                let a0 = i as f64 / k as f64 * std::f64::consts::TAU;
-                let a1 = (i + 1) as f64 / k as f64 * std::f64::consts::TAU;
-                let p = |a: f64| m.center + (right * a.cos() + up * a.sin()) * r;
-                tris.extend([v3(m.center), v3(p(a0)), v3(p(a1))]);
-            }
-            over.push(overlay(&ctx, tris, m.color));
-        }
+        let over = overlays(&ctx, scene, view, setup.viewport.height as f64);
         if !over.is_empty() {
             target.render_partially(setup.scissor, &eye, over.iter(), &[]);
         }

@@ -137,3 +137,34 @@ fn exact_cut_keeps_untouched_triangles_bit_identical() {
         "every uncrossed triangle is kept exactly"
     );
 }
+
+#[test]
+fn the_section_text_parses_and_prints_one_way_everywhere() {
+    use screwsplit_core::contour::Section;
+    let s = Section::parse("85, 45,5 ,2,0,0").unwrap();
+    assert_eq!(s.center_mm, glam::DVec3::new(85.0, 45.0, 5.0));
+    assert_eq!(s.normal, glam::DVec3::X, "the normal is normalised");
+    assert_eq!(s.radius_mm, Section::DEFAULT_RADIUS_MM);
+    assert_eq!(s.to_string(), "85,45,5,1,0,0,20");
+    let t = Section::parse("-0.0001,1.23456,-7,0,0,-3,12.5").unwrap();
+    assert_eq!(t.to_string(), "0,1.235,-7,0,0,-1,12.5");
+    assert_eq!(
+        Section::parse(&t.to_string()).unwrap().to_string(),
+        t.to_string()
+    );
+    for (bad, why) in [
+        ("1,2,3", "six or seven"),
+        ("a,b,c,d,e,f", "must be numbers"),
+        ("0,0,0,0,0,0", "normal is zero"),
+        ("0,0,0,0,0,1,-4", "positive"),
+        ("0,0,0,0,0,1,nan", "positive"),
+        ("1,2,3,4,5,6,7,8", "six or seven"),
+    ] {
+        let e = Section::parse(bad).unwrap_err().to_string();
+        assert!(e.contains(why), "{bad}: {e}");
+    }
+    // A long text is not repeated in full in the message.
+    let long = "1,".repeat(2000);
+    let e = Section::parse(&long).unwrap_err().to_string();
+    assert!(e.len() < 300, "{} characters", e.len());
+}

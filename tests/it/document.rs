@@ -280,3 +280,58 @@ fn a_click_on_a_cylinder_places_a_section_across_its_axis() {
     let a = 0.5 * 96.0 * 400.0 * (std::f64::consts::TAU / 96.0).sin();
     assert!(rel(pl.area_mm2, a) < 1e-3, "area {} vs {a}", pl.area_mm2);
 }
+
+#[test]
+fn the_cut_cache_is_bounded_by_bytes_and_keeps_what_the_tree_uses() {
+    // A budget of one byte: only the latest evaluation's results stay.
+    let (m, src) = document::load_source(&demo_path(), Scaling::MaxExtent(300.0)).unwrap();
+    let mut s = Session::new(
+        Project::new(src),
+        m,
+        Evaluator::default().with_cache_budget(1),
+    )
+    .unwrap();
+    s.apply(Command::AddCut {
+        params: params(ARM, 20.0),
+        target: None,
+    })
+    .unwrap();
+    s.apply(Command::AddCut {
+        params: params(HEAD, 60.0),
+        target: None,
+    })
+    .unwrap();
+    assert_eq!(s.evaluator().cached(), 2, "both cuts of the tree stay");
+    let two_cuts = files(&s);
+    let mut p = s.project().cuts[0].params;
+    p.connector.bolt_ratio = 0.45;
+    s.apply(Command::EditCut {
+        id: CutId(1),
+        params: p,
+    })
+    .unwrap();
+    // The edit made two new results (the head's input changed too); the old two went.
+    assert_eq!(s.evaluator().cached(), 2);
+    let bytes = s.evaluator().cached_bytes();
+    assert!(bytes > 1_000_000, "{bytes} bytes for two cuts of the bear");
+    // Undo recomputes what was evicted, byte for byte.
+    s.undo().unwrap();
+    assert_eq!(files(&s), two_cuts);
+    // With the default budget the same steps keep all four.
+    let mut s = demo_session();
+    for c in [ARM, HEAD] {
+        let r = if c == ARM { 20.0 } else { 60.0 };
+        s.apply(Command::AddCut {
+            params: params(c, r),
+            target: None,
+        })
+        .unwrap();
+    }
+    s.apply(Command::EditCut {
+        id: CutId(1),
+        params: p,
+    })
+    .unwrap();
+    assert_eq!(s.evaluator().cached(), 4);
+    assert!(s.evaluator().cached_bytes() <= screwsplit_core::document::DEFAULT_CACHE_BYTES);
+}

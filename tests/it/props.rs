@@ -1,13 +1,18 @@
-//! Property tests: random sections of the demo never panic, and every cut that succeeds
-//! conserves volume and gives closed parts.
+//! Property tests: random sections through the inside of three models never panic, and
+//! every cut that succeeds conserves volume and gives closed parts. The tests count the
+//! cuts that really happened and fail when fewer than 80% of the sections gave parts, so a
+//! pipeline that started refusing everything could not pass them.
 
+use std::cell::Cell;
 use std::sync::OnceLock;
 
 use glam::DVec3;
 use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
 use screwsplit_core::boolean::ManifoldEngine;
 use screwsplit_core::contour::{self, Section};
 use screwsplit_core::cut::exact_cut;
+use screwsplit_core::mesh::bvh::Bvh;
 use screwsplit_core::mesh::report::MeshReport;
 use screwsplit_core::pipeline::{run_cut, CutParams};
 use screwsplit_core::tolerance::Tolerances;
@@ -20,26 +25,91 @@ fn demo() -> &'static Mesh {
     M.get_or_init(demo_300)
 }
 
-fn section() -> impl Strategy<Value = Section> {
-    (
-        (-130.0..130.0f64, -140.0..180.0f64, -70.0..70.0f64),
-        (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
-        1.0..80.0f64,
-    )
-        .prop_filter_map("non-zero normal", |(c, n, r)| {
-            Section::new(DVec3::new(c.0, c.1, c.2), DVec3::new(n.0, n.1, n.2), r).ok()
-        })
+/// Closed genus-0 test models at 300 mm (no repair needed), with their BVHs.
+fn models() -> &'static [(&'static str, Mesh, Bvh)] {
+    static M: OnceLock<Vec<(&'static str, Mesh, Bvh)>> = OnceLock::new();
+    M.get_or_init(|| {
+        ["bear", "triceratops_cgal_5660t.stl", "dino_cgal_7828t.stl"]
+            .into_iter()
+            .map(|n| {
+                let m = load_300(n, false).0;
+                let b = Bvh::build(&m);
+                (n, m, b)
+            })
+            .collect()
+    })
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
-    #[test]
-    fn random_exact_cuts_conserve_volume_and_close(s in section()) {
-        let m = demo();
-        let tol = Tolerances::default();
-        let Ok(con) = contour::compute(m, &s, &tol) else { return Ok(()) };
-        let Ok(r) = con.pick_region(&s) else { return Ok(()) };
-        let Ok(p) = exact_cut(m, &con, r) else { return Ok(()) };
+/// A section through a point inside `m`: the centre is drawn in the box and kept only when
+/// it is inside the solid; any normal; a brush of 5–80 mm.
+fn section_in(m: &'static Mesh, bvh: &'static Bvh) -> impl Strategy<Value = Section> {
+    let b = m.bbox();
+    (
+        (b.min.x..b.max.x, b.min.y..b.max.y, b.min.z..b.max.z),
+        (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+        5.0..80.0f64,
+    )
+        .prop_filter_map(
+            "a centre inside the model and a non-zero normal",
+            move |(c, n, r)| {
+                let c = DVec3::new(c.0, c.1, c.2);
+                if !bvh.contains(m, c) {
+                    return None;
+                }
+                Section::new(c, DVec3::new(n.0, n.1, n.2), r).ok()
+            },
+        )
+}
+
+/// Runs `cases` cases of `check` over sections of model `k`; returns (cases run, cuts
+/// made). `check` returns `Ok(true)` for a cut that was made and checked.
+fn count(
+    k: usize,
+    cases: u32,
+    check: impl Fn(&Mesh, Section) -> Result<bool, TestCaseError>,
+) -> (u32, u32) {
+    let (_, m, bvh) = &models()[k];
+    let mut runner = TestRunner::new(Config {
+        cases,
+        failure_persistence: None,
+        max_global_rejects: cases * 50,
+        ..Config::default()
+    });
+    let (ran, made) = (Cell::new(0u32), Cell::new(0u32));
+    let r = runner.run(&section_in(m, bvh), |s| {
+        ran.set(ran.get() + 1);
+        if check(m, s)? {
+            made.set(made.get() + 1);
+        }
+        Ok(())
+    });
+    if let Err(e) = r {
+        panic!("{}: {e}", models()[k].0);
+    }
+    (ran.get(), made.get())
+}
+
+fn assert_most_cut(what: &str, ran: u32, made: u32, at_least: u32) {
+    assert!(ran >= at_least, "{what}: only {ran} cases ran");
+    assert!(
+        made as f64 >= 0.8 * ran as f64,
+        "{what}: only {made} of {ran} sections gave parts"
+    );
+}
+
+#[test]
+fn random_exact_cuts_conserve_volume_and_close() {
+    let tol = Tolerances::default();
+    let check = |m: &Mesh, s: Section| -> Result<bool, TestCaseError> {
+        let Ok(con) = contour::compute(m, &s, &tol) else {
+            return Ok(false);
+        };
+        let Ok(r) = con.pick_region(&s) else {
+            return Ok(false);
+        };
+        let Ok(p) = exact_cut(m, &con, r) else {
+            return Ok(false);
+        };
         let v = m.signed_volume();
         let (v1, v2) = (p.m1.signed_volume(), p.m2.signed_volume());
         prop_assert!(rel(v1 + v2, v) < 1e-9, "{} + {} vs {}", v1, v2, v);
@@ -48,25 +118,39 @@ proptest! {
             let rep = MeshReport::of(part, false, &tol);
             prop_assert!(rep.is_closed_manifold(), "{:?}", rep);
         }
+        Ok(true)
+    };
+    let mut total = (0, 0);
+    for k in 0..models().len() {
+        let (ran, made) = count(k, 350, check);
+        assert_most_cut(models()[k].0, ran, made, 350);
+        total = (total.0 + ran, total.1 + made);
     }
+    assert!(total.0 >= 1000, "{} sections in all", total.0);
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, failure_persistence: None, ..ProptestConfig::default() })]
-    #[test]
-    fn random_threaded_cuts_never_panic_and_close(s in section()) {
-        let m = demo();
-        let tol = Tolerances::default();
-        let p = CutParams::new(s);
-        if let Ok(o) = run_cut(m, &p, &tol, &ManifoldEngine::default()) {
-            prop_assert!(rel(o.split[0].signed_volume() + o.split[1].signed_volume(), m.signed_volume()) < 1e-9);
-            for part in [&o.m1, &o.m2] {
-                let rep = MeshReport::of(part, false, &tol);
-                prop_assert!(rep.is_closed_manifold(), "{:?}", rep);
-                prop_assert!(rep.signed_volume_mm3 > 0.0);
-            }
+#[test]
+fn random_threaded_cuts_never_panic_and_close() {
+    let tol = Tolerances::default();
+    let check = |m: &Mesh, s: Section| -> Result<bool, TestCaseError> {
+        let Ok(o) = run_cut(m, &CutParams::new(s), &tol, &ManifoldEngine::default()) else {
+            return Ok(false);
+        };
+        prop_assert!(
+            rel(
+                o.split[0].signed_volume() + o.split[1].signed_volume(),
+                m.signed_volume()
+            ) < 1e-9
+        );
+        for part in [&o.m1, &o.m2] {
+            let rep = MeshReport::of(part, false, &tol);
+            prop_assert!(rep.is_closed_manifold(), "{:?}", rep);
+            prop_assert!(rep.signed_volume_mm3 > 0.0);
         }
-    }
+        Ok(true)
+    };
+    let (ran, made) = count(0, 16, check);
+    assert_most_cut("bear, threaded", ran, made, 16);
 }
 
 fn demo_sdf() -> &'static screwsplit_core::sdf::SignedDistance<'static> {

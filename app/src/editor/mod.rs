@@ -278,65 +278,7 @@ impl EditorApp {
 
     fn menu_bar(&mut self, ui: &mut egui::Ui) {
         egui::MenuBar::new().ui(ui, |ui| {
-            ui.menu_button("File", |ui| {
-                if ui.button("Open model…").clicked() {
-                    self.open_dialog(DialogKind::OpenModel);
-                }
-                if ui.button("Open project…").clicked() {
-                    self.open_dialog(DialogKind::OpenProject);
-                }
-                if ui.button("Open the demo bear").clicked() {
-                    self.ed.open_model(screwsplit_core::open::DEMO_ARG.into());
-                }
-                ui.menu_button("Open recent", |ui| {
-                    if self.ed.files.recent.is_empty() {
-                        ui.label("nothing yet");
-                    }
-                    for p in self.ed.files.recent.clone() {
-                        if ui.button(p.display().to_string()).clicked() {
-                            let is_project = p
-                                .extension()
-                                .is_some_and(|e| e == "screwsplit" || e == "json");
-                            let kind = if is_project {
-                                DialogKind::OpenProject
-                            } else {
-                                DialogKind::OpenModel
-                            };
-                            self.file_chosen(kind, p);
-                        }
-                    }
-                });
-                ui.menu_button("Type a path…", |ui| {
-                    for (k, l) in [
-                        (DialogKind::OpenModel, "Open model"),
-                        (DialogKind::OpenProject, "Open project"),
-                        (DialogKind::SaveAs, "Save project as"),
-                        (DialogKind::Export, "Export parts to folder"),
-                    ] {
-                        if ui.button(l).clicked() {
-                            self.ui.path_prompt = Some((k, String::new()));
-                        }
-                    }
-                });
-                ui.checkbox(
-                    &mut self.ed.settings.repair_on_open,
-                    "Repair self-intersections on open",
-                );
-                ui.separator();
-                if ui.button("Save  (Ctrl+S)").clicked() {
-                    self.save(false);
-                }
-                if ui.button("Save as…").clicked() {
-                    self.save(true);
-                }
-                if ui.button("Export parts folder…  (Ctrl+E)").clicked() {
-                    self.open_dialog(DialogKind::Export);
-                }
-                ui.separator();
-                if ui.button("Quit").clicked() {
-                    ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
-                }
-            });
+            ui.menu_button("File", |ui| self.file_menu(ui));
             ui.menu_button("Edit", |ui| {
                 if ui.button("Undo  (Ctrl+Z)").clicked() {
                     self.undo();
@@ -345,48 +287,115 @@ impl EditorApp {
                     self.redo();
                 }
             });
-            ui.menu_button("View", |ui| {
-                if ui.button("Frame all  (F)").clicked() {
-                    self.view.frame_all(&self.ed);
-                }
-                use camera::StdView::*;
-                for (v, l) in [
-                    (Front, "Front"),
-                    (Back, "Back"),
-                    (Left, "Left"),
-                    (Right, "Right"),
-                    (Top, "Top"),
-                    (Bottom, "Bottom"),
-                    (Iso, "Isometric"),
-                ] {
-                    if ui.button(l).clicked() {
-                        self.view.camera.set_view(v);
-                    }
-                }
-                ui.separator();
-                ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Y, "Y up");
-                ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Z, "Z up");
-            });
-            ui.separator();
-            let busy = self.ed.busy();
-            let snap = self.ed.snap().clone();
-            if ui
-                .add_enabled(!busy && !snap.undo.is_empty(), egui::Button::new("Undo"))
-                .clicked()
-            {
-                self.undo();
-            }
-            if ui
-                .add_enabled(!busy && !snap.redo.is_empty(), egui::Button::new("Redo"))
-                .clicked()
-            {
-                self.redo();
-            }
-            ui.separator();
-            let l = ui.label("Explode");
-            ui.add(egui::Slider::new(&mut self.ed.view.explode, 0.0..=1.0).show_value(false))
-                .labelled_by(l.id);
+            ui.menu_button("View", |ui| self.view_menu(ui));
+            self.toolbar(ui);
         });
+    }
+
+    fn file_menu(&mut self, ui: &mut egui::Ui) {
+        if ui.button("Open model…").clicked() {
+            self.open_dialog(DialogKind::OpenModel);
+        }
+        if ui.button("Open project…").clicked() {
+            self.open_dialog(DialogKind::OpenProject);
+        }
+        if ui.button("Open the demo bear").clicked() {
+            self.ed.open_model(screwsplit_core::open::DEMO_ARG.into());
+        }
+        ui.menu_button("Open recent", |ui| {
+            if self.ed.files.recent.is_empty() {
+                ui.label("nothing yet");
+            }
+            for p in self.ed.files.recent.clone() {
+                if ui.button(p.display().to_string()).clicked() {
+                    let is_project = p
+                        .extension()
+                        .is_some_and(|e| e == "screwsplit" || e == "json");
+                    let kind = if is_project {
+                        DialogKind::OpenProject
+                    } else {
+                        DialogKind::OpenModel
+                    };
+                    self.file_chosen(kind, p);
+                }
+            }
+        });
+        ui.menu_button("Type a path…", |ui| {
+            for (k, l) in [
+                (DialogKind::OpenModel, "Open model"),
+                (DialogKind::OpenProject, "Open project"),
+                (DialogKind::SaveAs, "Save project as"),
+                (DialogKind::Export, "Export parts to folder"),
+            ] {
+                if ui.button(l).clicked() {
+                    self.ui.path_prompt = Some((k, String::new()));
+                }
+            }
+        });
+        ui.checkbox(
+            &mut self.ed.settings.repair_on_open,
+            "Repair self-intersections on open",
+        );
+        ui.separator();
+        if ui.button("Save  (Ctrl+S)").clicked() {
+            self.save(false);
+        }
+        if ui.button("Save as…").clicked() {
+            self.save(true);
+        }
+        if ui.button("Export parts folder…  (Ctrl+E)").clicked() {
+            self.open_dialog(DialogKind::Export);
+        }
+        ui.separator();
+        if ui.button("Quit").clicked() {
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+    }
+
+    fn view_menu(&mut self, ui: &mut egui::Ui) {
+        if ui.button("Frame all  (F)").clicked() {
+            self.view.frame_all(&self.ed);
+        }
+        use camera::StdView::*;
+        for (v, l) in [
+            (Front, "Front"),
+            (Back, "Back"),
+            (Left, "Left"),
+            (Right, "Right"),
+            (Top, "Top"),
+            (Bottom, "Bottom"),
+            (Iso, "Isometric"),
+        ] {
+            if ui.button(l).clicked() {
+                self.view.camera.set_view(v);
+            }
+        }
+        ui.separator();
+        ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Y, "Y up");
+        ui.radio_value(&mut self.view.camera.up, camera::UpAxis::Z, "Z up");
+    }
+
+    /// Undo, Redo and the explode slider, beside the menus.
+    fn toolbar(&mut self, ui: &mut egui::Ui) {
+        ui.separator();
+        let busy = self.ed.busy();
+        let snap = self.ed.snap().clone();
+        if ui
+            .add_enabled(!busy && !snap.undo.is_empty(), egui::Button::new("Undo"))
+            .clicked()
+        {
+            self.undo();
+        }
+        if ui
+            .add_enabled(!busy && !snap.redo.is_empty(), egui::Button::new("Redo"))
+            .clicked()
+        {
+            self.redo();
+        }
+        ui.separator();
+        let l = ui.label("Explode");
+        ui.add(egui::Slider::new(&mut self.ed.view.explode, 0.0..=1.0).show_value(false))
+            .labelled_by(l.id);
     }
 
     fn status_bar(&mut self, ui: &mut egui::Ui) {
@@ -439,12 +448,19 @@ impl EditorApp {
 
     fn modals(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
+        self.restore_modal(&ctx);
+        self.quit_modal(&ctx);
+        self.path_modal(&ctx);
+    }
+
+    /// After a crash: restore the recovered session, or discard it.
+    fn restore_modal(&mut self, ctx: &egui::Context) {
         if let Some(p) = self.ed.files.pending_restore.clone() {
             egui::Window::new("Restore the last session?")
                 .collapsible(false)
                 .resizable(false)
                 .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
-                .show(&ctx, |ui| {
+                .show(ctx, |ui| {
                     ui.label(format!(
                         "screwsplit did not close cleanly. The last session had {} cut(s) on {}.",
                         p.cuts.len(),
@@ -464,12 +480,16 @@ impl EditorApp {
                     });
                 });
         }
+    }
+
+    /// Unsaved changes at quit: save, quit anyway, or stay.
+    fn quit_modal(&mut self, ctx: &egui::Context) {
         if self.ed.prompts.quit_prompt {
             egui::Window::new("Unsaved changes")
                 .collapsible(false)
                 .resizable(false)
                 .anchor(egui::Align2::CENTER_CENTER, egui::vec2(0.0, 0.0))
-                .show(&ctx, |ui| {
+                .show(ctx, |ui| {
                     ui.label("The project has changes that are not saved.");
                     ui.horizontal(|ui| {
                         if ui.button("Save").clicked() {
@@ -492,11 +512,15 @@ impl EditorApp {
                     });
                 });
         }
+    }
+
+    /// A typed path, where no file-dialog portal runs.
+    fn path_modal(&mut self, ctx: &egui::Context) {
         if let Some((kind, mut text)) = self.ui.path_prompt.take() {
             let mut keep = true;
             egui::Window::new("Path")
                 .collapsible(false)
-                .show(&ctx, |ui| {
+                .show(ctx, |ui| {
                     ui.label(format!("{kind:?}: type a path"));
                     let r = ui.text_edit_singleline(&mut text);
                     ui.horizontal(|ui| {

@@ -123,11 +123,7 @@ impl Script {
                 Ok(s) => ed.new_section(s),
                 Err(e) => ed.error(format!("script: {e}")),
             },
-            "cut" => {
-                if !ed.commit_section() {
-                    ed.error("script: the cut was refused");
-                }
-            }
+            "cut" if !ed.commit_section() => ed.error("script: the cut was refused"),
             "optimize" => {
                 if ed.edit.as_ref().is_some_and(|e| !e.current()) {
                     return;

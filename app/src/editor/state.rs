@@ -98,6 +98,8 @@ pub struct Editor {
     previews: Previewer,
     /// The pick waiting for its answer (newer picks replace older ones).
     pending_pick: Option<u64>,
+    /// The document (`Snapshot::document`) the editor's state is about.
+    document: u64,
 }
 
 impl Editor {
@@ -126,6 +128,7 @@ impl Editor {
             meshes: RenderMeshes::new(),
             previews: Previewer::spawn(),
             pending_pick: None,
+            document: snap.document,
         };
         e.settings.new_connector.clearance_mm = snap.project.printer.default_clearance_mm;
         if let Some(n) = note {
@@ -269,7 +272,6 @@ impl Editor {
     fn on_reply(&mut self, purpose: Purpose, reply: Reply) {
         match reply.result {
             Ok(outcome) => match (purpose, outcome) {
-                (Purpose::Open, _) => self.opened(),
                 (Purpose::Export, Outcome::Exported(s)) => self.info(format!(
                     "exported {} parts to {}",
                     s.parts.len(),
@@ -285,9 +287,10 @@ impl Editor {
         }
     }
 
-    /// A new document is open: start afresh on it.
+    /// A new document is open (whichever front end opened it): start afresh on it.
     fn opened(&mut self) {
         let snap = self.doc.snap().clone();
+        self.document = snap.document;
         self.files.saved = (!snap.origin.recovered).then(|| snap.project.clone());
         self.files.project_path = snap.origin.project_file.clone();
         self.selection = Selection::None;
@@ -304,6 +307,9 @@ impl Editor {
     /// The snapshot changed: keep the selection and the edit valid, drop what is gone.
     fn after_change(&mut self) {
         let snap = self.doc.snap().clone();
+        if snap.document != self.document {
+            self.opened();
+        }
         match self.selection {
             Selection::Part(p) if !snap.tree.parts.contains_key(&p) => {
                 self.selection = Selection::None
@@ -337,7 +343,8 @@ impl Editor {
         {
             self.view.screw = None;
         }
-        // Render meshes: keep those of every part of the tree (undo shows ancestors again).
+        // Render meshes: keep those of every part of the tree (undo shows ancestors again)
+        // and, within a budget, the most recent others (redo shows them again).
         let live: std::collections::HashSet<_> = snap
             .tree
             .parts
@@ -350,8 +357,10 @@ impl Editor {
             }))
             .collect();
         let keep_preview = self.edit.as_ref().and_then(|e| e.swept().map(|s| s.key));
-        self.meshes
-            .retain(|k| live.contains(k) || Some(*k) == keep_preview);
+        self.meshes.trim(
+            |k| live.contains(k) || Some(*k) == keep_preview,
+            screwsplit_render::mesh::RENDER_CACHE_BYTES,
+        );
         self.warm();
     }
 
