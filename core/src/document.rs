@@ -281,18 +281,19 @@ pub fn write_atomic_with(
         std::process::id(),
         NEXT.fetch_add(1, Ordering::Relaxed)
     ));
-    let written = File::options()
+    // `create_new`: never opens a file that is already there; only a file this call
+    // created is ever removed.
+    let mut file = File::options()
         .write(true)
         .create_new(true)
         .open(&tmp)
-        .and_then(|mut f| {
-            write(&mut f)?;
-            f.sync_all()
-        });
-    if let Err(e) = written {
+        .map_err(|e| Error::io(&tmp, e))?;
+    if let Err(e) = write(&mut file).and_then(|_| file.sync_all()) {
+        drop(file);
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::io(&tmp, e));
     }
+    drop(file);
     if let Err(e) = std::fs::rename(&tmp, path) {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::io(path, e));

@@ -366,8 +366,43 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     Ok((files, parts))
 }
 
+/// True for the names an export writes: `NN-name.stl`, `assembly.3mf`, `assembly.json`,
+/// `ASSEMBLY.md`.
+fn written_by_export(name: &str) -> bool {
+    let b = name.as_bytes();
+    matches!(name, "assembly.3mf" | "assembly.json" | "ASSEMBLY.md")
+        || (name.ends_with(".stl")
+            && b.len() > 7
+            && b[0].is_ascii_digit()
+            && b[1].is_ascii_digit()
+            && b[2] == b'-')
+}
+
+/// An existing folder is replaced only when everything in it is what an export writes:
+/// a folder with anything else (a project file, the user's own files) is refused, so an
+/// export never deletes a file it did not write.
+fn refuse_foreign_files(out: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(out) else {
+        return Ok(());
+    };
+    for e in entries {
+        let e = e.map_err(|err| Error::io(out, err))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        let is_file = e.file_type().map(|t| t.is_file()).unwrap_or(false);
+        if !is_file || !written_by_export(&name) {
+            let shown: String = name.chars().take(60).collect();
+            return Err(Error::Project(format!(
+                "the output folder {} holds {shown:?}, which an export did not write; export to a new or empty folder, or one an earlier export wrote",
+                out.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Writes the export folder `out` atomically: everything goes to a sibling temp folder
-/// that then replaces `out`. Refuses a folder that holds `protect` (the source model).
+/// that then replaces `out`. Refuses a folder that holds `protect` (the source model) or
+/// anything an export does not write.
 pub fn export_folder(
     project: &Project,
     tree: &PartsTree,
@@ -390,6 +425,7 @@ pub fn export_folder(
             out.display()
         )));
     }
+    refuse_foreign_files(out)?;
     let (files, parts) = render(project, tree)?;
     let parent = out
         .parent()

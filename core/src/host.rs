@@ -83,8 +83,13 @@ pub enum Request {
         /// The section and connector as edited.
         params: CutParams,
     },
-    /// Removes the recovery file (a clean quit, or the user discarded a recovered session).
+    /// Removes the recovery file (a clean quit).
     ClearRecovery,
+    /// Starts (or stops, with `None`) writing the recovery file there, writing the current
+    /// project at once. A front end that finds a recovery file from a crash starts the host
+    /// without one, so the crashed session's file is not overwritten before the user has
+    /// restored or discarded it.
+    SetRecoveryFile(Option<PathBuf>),
 }
 
 impl Request {
@@ -100,6 +105,7 @@ impl Request {
             Request::Export { folder } => format!("Export to {}", folder.display()),
             Request::Optimize { .. } => "Optimize section".into(),
             Request::ClearRecovery => "Clear the recovery file".into(),
+            Request::SetRecoveryFile(_) => "Keep a recovery file".into(),
         }
     }
 }
@@ -239,6 +245,8 @@ pub struct Snapshot {
     pub recovery_error: Option<String>,
     /// The source model's largest extent, mm.
     pub model_size_mm: f64,
+    /// The source model's bounding box, mm (so a frame need not walk the mesh).
+    pub model_box: Aabb,
 }
 
 impl Snapshot {
@@ -431,6 +439,12 @@ impl HostHandle {
         }
     }
 
+    /// True once the host's worker has stopped: requests in flight get no reply, new ones
+    /// are answered [`HostError::Stopped`].
+    pub fn stopped(&self) -> bool {
+        lock(&self.shared.state).stopped
+    }
+
     /// Blocks until no request is queued or running (at most `timeout`); true when idle.
     pub fn wait_idle(&self, timeout: Duration) -> bool {
         let end = Instant::now() + timeout;
@@ -492,7 +506,12 @@ impl Host {
         let handle = HostHandle::subscribe(tx.clone(), shared);
         let thread = std::thread::Builder::new()
             .name("screwsplit-host".into())
-            .spawn(move || worker.run(rx));
+            .spawn(move || {
+                // However the worker ends (a panic outside a request included), the
+                // handles learn it: `stopped` is set and waiters wake.
+                let _guard = StopOnExit(worker.shared.clone());
+                worker.run(rx)
+            });
         let worker = match thread {
             Ok(t) => Some(t),
             Err(_) => {
@@ -535,6 +554,20 @@ impl Drop for Host {
     }
 }
 
+/// Marks the host stopped when the worker thread ends, normally or by a panic.
+struct StopOnExit(Arc<Shared>);
+
+impl Drop for StopOnExit {
+    fn drop(&mut self) {
+        let mut st = lock(&self.0.state);
+        st.stopped = true;
+        st.unfinished = 0;
+        drop(st);
+        self.0.changed.notify_all();
+        self.0.wake_all();
+    }
+}
+
 fn placeholder_snapshot() -> Snapshot {
     Snapshot {
         generation: 0,
@@ -558,6 +591,7 @@ fn placeholder_snapshot() -> Snapshot {
         last_error: None,
         recovery_error: None,
         model_size_mm: 0.0,
+        model_box: Aabb::EMPTY,
     }
 }
 
@@ -593,6 +627,7 @@ struct DocumentPart {
     tree: Arc<PartsTree>,
     facts: Arc<BTreeMap<PartId, PartFacts>>,
     model_size_mm: f64,
+    model_box: Aabb,
 }
 
 /// A new session on `src`, and where it came from.
@@ -641,20 +676,25 @@ fn panic_message(p: &(dyn std::any::Any + Send)) -> String {
 impl Worker {
     fn run(&mut self, rx: Receiver<Envelope>) {
         while let Ok(env) = rx.recv() {
-            if lock(&self.shared.state).stopped {
+            let label = env.request.label();
+            let progress = Arc::new(Progress::new());
+            // Checked and installed under the state lock: a shutdown either comes first
+            // (and this request is answered Stopped) or finds this progress to cancel.
+            let stopped = {
+                let mut st = lock(&self.shared.state);
+                if !st.stopped {
+                    st.queued = st.queued.saturating_sub(1);
+                    *lock(&self.shared.current) = Some(progress.clone());
+                }
+                st.stopped
+            };
+            if stopped {
                 self.finish(env, Err(HostError::Stopped), false);
                 // Answer whatever is still queued, then stop.
                 while let Ok(env) = rx.try_recv() {
                     self.finish(env, Err(HostError::Stopped), false);
                 }
                 break;
-            }
-            let label = env.request.label();
-            let progress = Arc::new(Progress::new());
-            *lock(&self.shared.current) = Some(progress.clone());
-            {
-                let mut st = lock(&self.shared.state);
-                st.queued = st.queued.saturating_sub(1);
             }
             self.publish(Some(JobStatus {
                 label: label.clone(),
@@ -776,6 +816,11 @@ impl Worker {
                 )?;
                 Ok(Outcome::Optimized(Box::new(o)))
             }
+            Request::SetRecoveryFile(path) => {
+                self.config.recovery_file = path;
+                self.write_recovery();
+                Ok(Outcome::Unchanged)
+            }
             Request::ClearRecovery => {
                 if let Some(p) = &self.config.recovery_file {
                     match std::fs::remove_file(p) {
@@ -799,7 +844,19 @@ impl Worker {
             }
             _ => Ok(()),
         }
-        .and_then(|_| self.session.project().save(&path));
+        .and_then(|_| {
+            // A model path relative to the working folder would not be found when the
+            // recovered session is opened from elsewhere: the recovery file has it absolute.
+            let mut p = self.session.project().clone();
+            if let Some(m) = &p.source.path {
+                if m.is_relative() {
+                    if let Ok(abs) = std::fs::canonicalize(m) {
+                        p.source.path = Some(abs);
+                    }
+                }
+            }
+            p.save(&path)
+        });
         self.recovery_error = r
             .err()
             .map(|e| format!("could not write the recovery file: {e}"));
@@ -841,16 +898,30 @@ impl Worker {
             _ => {
                 let project = Arc::new(self.session.project().clone());
                 let tree = Arc::new(self.session.tree().clone());
-                let facts = Arc::new(self.facts(&tree, &project));
-                let model_size_mm = tree
-                    .root()
-                    .map_or(0.0, |p| p.mesh.bbox().size().max_element());
+                // Geometry runs here (print orientation): a panic in it must not kill the
+                // host, so it is guarded like a request; the facts are then left out.
+                let facts = catch_unwind(AssertUnwindSafe(|| self.facts(&tree, &project)))
+                    .unwrap_or_else(|p| {
+                        self.last_error = Some(HostError::Panicked {
+                            label: "Part facts".into(),
+                            message: panic_message(p.as_ref()),
+                        });
+                        BTreeMap::new()
+                    });
+                let facts = Arc::new(facts);
+                let model_box = tree.root().map_or(Aabb::EMPTY, |p| p.mesh.bbox());
+                let model_size_mm = if tree.root().is_some() {
+                    model_box.size().max_element()
+                } else {
+                    0.0
+                };
                 let d = DocumentPart {
                     revision: self.revision,
                     project,
                     tree,
                     facts,
                     model_size_mm,
+                    model_box,
                 };
                 self.cached = Some(d.clone());
                 d
@@ -876,6 +947,7 @@ impl Worker {
             last_error: self.last_error.clone(),
             recovery_error: self.recovery_error.clone(),
             model_size_mm: doc.model_size_mm,
+            model_box: doc.model_box,
         };
         st.latest = Arc::new(snap);
         drop(st);

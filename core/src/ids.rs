@@ -101,16 +101,20 @@ impl FromStr for PartId {
             return Ok(PartId::Root);
         }
         let bad = || {
+            let shown: String = s.chars().take(24).collect();
+            let more = if shown.len() < s.len() { "…" } else { "" };
             Error::Project(format!(
-                "{s:?} is not a part id; part ids are root, or a cut number followed by a (cut-off piece), b (remainder) or s (stud), such as 1a"
+                "{shown:?}{more} is not a part id; part ids are root, or a cut number followed by a (cut-off piece), b (remainder) or s (stud), such as 1a"
             ))
         };
-        let (num, last) = s.split_at(s.len().saturating_sub(1));
-        let role = match last {
-            "a" => PartRole::CutOff,
-            "b" => PartRole::Remainder,
-            "s" => PartRole::Stud,
-            _ => return Err(bad()),
+        let (num, role) = if let Some(n) = s.strip_suffix('a') {
+            (n, PartRole::CutOff)
+        } else if let Some(n) = s.strip_suffix('b') {
+            (n, PartRole::Remainder)
+        } else if let Some(n) = s.strip_suffix('s') {
+            (n, PartRole::Stud)
+        } else {
+            return Err(bad());
         };
         if num.is_empty() || !num.bytes().all(|b| b.is_ascii_digit()) {
             return Err(bad());

@@ -56,8 +56,9 @@ pub fn region_area_at(c: &Contour, center: DVec3) -> Option<(f64, f64)> {
 /// Without a ball it gives exactly what [`region_area_at`] gives on the full
 /// [`contour::compute`] (the same loops, from a superset of the crossed triangles). With a
 /// ball it gives the same answer whenever the region lies inside the ball, and `None`
-/// when it does not (its outline is then not closed among the ball's triangles): a region
-/// that closes inside the ball is a loop of the whole mesh, and so are the holes inside it.
+/// when it does not: a region inside the ball has its outer loop and every hole among the
+/// ball's triangles (each crosses the plane inside the ball), so its loops are the whole
+/// mesh's loops.
 fn area_near(
     mesh: &Mesh,
     bvh: &Bvh,
@@ -88,7 +89,14 @@ fn area_near(
         loops,
         regions,
     };
-    region_area_at(&c, center)
+    let (area, reach) = region_area_at(&c, center)?;
+    // The outer loop may close through large triangles that merely touch the ball; only
+    // a region inside the ball (a convex set) is sure to have all its holes among the
+    // ball's triangles.
+    if ball_mm.is_some_and(|r| reach > r) {
+        return None;
+    }
+    Some((area, reach))
 }
 
 /// A unit vector perpendicular to `n`.

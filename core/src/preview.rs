@@ -267,13 +267,18 @@ fn run(shared: Arc<Shared>) {
                 if l.stop {
                     return;
                 }
+                // `running` is set in the same critical section that takes the work, so
+                // `busy` never sees a moment with neither.
                 if let Some((seq, job)) = l.pick.take() {
+                    l.running = true;
                     break Work::Pick(seq, job);
                 }
                 if let Some((seq, job)) = l.preview.take() {
+                    l.running = true;
                     break Work::Preview(seq, job);
                 }
                 if !l.warm.is_empty() {
+                    l.running = true;
                     break Work::Warm(std::mem::take(&mut l.warm));
                 }
                 l = shared
@@ -282,7 +287,6 @@ fn run(shared: Arc<Shared>) {
                     .unwrap_or_else(PoisonError::into_inner);
             }
         };
-        lock(&shared.lanes).running = true;
         clock += 1;
         let mut bvh_of = |key: MeshKey, mesh: &Mesh| -> Arc<Bvh> {
             let e = bvhs
@@ -318,11 +322,16 @@ fn run(shared: Arc<Shared>) {
                 format!("internal error while previewing ({why}); move the section a little"),
             ))
         });
-        // Keep the BVHs used most recently.
+        // Keep the BVHs used most recently, and all of this job's.
         if bvhs.len() > BVH_CACHE {
-            let mut ages: Vec<(u64, MeshKey)> = bvhs.iter().map(|(k, v)| (v.1, *k)).collect();
+            let mut ages: Vec<(u64, MeshKey)> = bvhs
+                .iter()
+                .filter(|(_, v)| v.1 < clock)
+                .map(|(k, v)| (v.1, *k))
+                .collect();
             ages.sort();
-            for (_, k) in ages.iter().take(bvhs.len() - BVH_CACHE) {
+            let excess = bvhs.len() - BVH_CACHE;
+            for (_, k) in ages.iter().take(excess) {
                 bvhs.remove(k);
             }
         }

@@ -99,6 +99,8 @@ pub struct RenderMeshes {
     ready: HashMap<MeshKey, Arc<RenderMesh>>,
     /// When each ready mesh was last asked for (a counter of `want` calls).
     last_wanted: HashMap<MeshKey, u64>,
+    /// Keys of the front end's current document: never trimmed.
+    live: HashSet<MeshKey>,
     clock: u64,
     asked: HashSet<MeshKey>,
     tx: Option<Sender<(MeshKey, Arc<Mesh>)>>,
@@ -126,7 +128,12 @@ impl RenderMeshes {
             .name("screwsplit-render-meshes".into())
             .spawn(move || {
                 for (key, mesh) in jobs {
-                    let r = Arc::new(RenderMesh::new(&mesh));
+                    // A panic here is a bug; the key still becomes ready (empty, drawing
+                    // nothing) so nothing waits for it forever.
+                    let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        RenderMesh::new(&mesh)
+                    }));
+                    let r = Arc::new(built.unwrap_or_default());
                     b.fetch_add(1, Ordering::Relaxed);
                     if done.send((key, r)).is_err() {
                         break;
@@ -140,6 +147,7 @@ impl RenderMeshes {
         RenderMeshes {
             ready: HashMap::new(),
             last_wanted: HashMap::new(),
+            live: HashSet::new(),
             clock: 0,
             asked: HashSet::new(),
             tx: Some(tx),
@@ -204,14 +212,20 @@ impl RenderMeshes {
         true
     }
 
-    /// Keeps every render mesh `live` accepts, and of the others the most recently
-    /// wanted ones up to `budget_bytes` (an undo or redo brings them back without a
-    /// rebuild); drops the rest.
-    pub fn trim(&mut self, live: impl Fn(&MeshKey) -> bool, budget_bytes: usize) {
+    /// Marks the keys of the current document: [`RenderMeshes::trim`] keeps them.
+    pub fn set_live(&mut self, keys: HashSet<MeshKey>) {
+        self.live = keys;
+    }
+
+    /// Keeps every live render mesh, and of the others the most recently wanted ones up
+    /// to `budget_bytes` (an undo or redo brings them back without a rebuild); drops the
+    /// rest. Cheap when nothing is over budget: call it every frame.
+    pub fn trim(&mut self, budget_bytes: usize) {
+        let live = &self.live;
         let mut old: Vec<(u64, MeshKey, usize)> = self
             .ready
             .iter()
-            .filter(|(k, _)| !live(k))
+            .filter(|(k, _)| !live.contains(k))
             .map(|(k, r)| {
                 let last = self.last_wanted.get(k).copied().unwrap_or(0);
                 (last, *k, r.heap_bytes())

@@ -158,11 +158,22 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
         std::fs::read(out.join("assembly.json")).unwrap(),
         std::fs::read(out2.join("assembly.json")).unwrap()
     );
-    // Exporting again replaces the folder atomically (no stale files, no temp folders).
-    std::fs::write(out.join("stale.txt"), "x").unwrap();
+    // Exporting again replaces the folder atomically (no stale parts of an earlier export,
+    // no temp folders)...
+    std::fs::write(out.join("09-stale-part.stl"), "x").unwrap();
     let (code, _, _) = cli(&["run", s(&proj), "--out", s(&out)]);
     assert_eq!(code, 0);
-    assert!(!out.join("stale.txt").exists());
+    assert!(!out.join("09-stale-part.stl").exists());
+    // ...but never a folder holding a file an export did not write.
+    std::fs::write(out.join("notes.txt"), "mine").unwrap();
+    let (code, _, err) = cli(&["run", s(&proj), "--out", s(&out)]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("notes.txt") && err.contains("did not write"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(out.join("notes.txt")).unwrap(), b"mine");
+    std::fs::remove_file(out.join("notes.txt")).unwrap();
     let parent = out.parent().unwrap();
     let leftovers = std::fs::read_dir(parent)
         .unwrap()

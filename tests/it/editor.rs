@@ -442,3 +442,79 @@ fn a_colliding_section_shows_its_verdict_and_optimize_frees_it_in_one_step() {
         .expect("cut 1");
     assert!(out.info.collision.as_ref().is_some_and(|k| k.collides));
 }
+
+#[test]
+fn a_cut_pressed_before_the_preview_cuts_only_the_section_pressed_and_a_late_click_is_dropped() {
+    use glam::DVec3;
+    use screwsplit_core::contour::Section;
+    use screwsplit_core::preview::PickIntent;
+    let wait = std::time::Duration::from_secs(120);
+    let mut ed = Editor::demo(None).unwrap();
+    let arm = Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 30.0).unwrap();
+    // Cut pressed at once: it waits for the preview...
+    ed.new_section(arm);
+    assert!(ed.commit_section(), "the press is taken");
+    // ...and the section moves before the preview is back: nothing is cut.
+    let moved = Section::new(DVec3::new(80.0, 45.0, 5.0), DVec3::X, 30.0).unwrap();
+    ed.edit.as_mut().unwrap().params.section = moved;
+    assert!(ed.settle(wait));
+    assert!(
+        ed.project().cuts.is_empty(),
+        "a section that moved after the press was cut"
+    );
+    let e = ed.edit.as_ref().expect("the edit stays");
+    assert_eq!(e.params.section, moved);
+    assert!(e.current() && e.preview.is_ok());
+    // Pressed again with its preview here: the moved section is cut.
+    assert!(ed.commit_section());
+    assert!(ed.settle(wait));
+    assert_eq!(ed.project().cuts.len(), 1);
+    assert_eq!(ed.project().cuts[0].params.section, moved);
+
+    // A click still being answered when the user starts another section is dropped.
+    ed.click(DVec3::new(-95.0, 45.0, 500.0), -DVec3::Z, PickIntent::Place);
+    let head = Section::new(DVec3::new(0.0, 75.0, 0.0), DVec3::Y, 60.0).unwrap();
+    ed.new_section(head);
+    assert!(ed.settle(wait));
+    assert_eq!(ed.edit.as_ref().map(|e| e.params.section), Some(head));
+}
+
+#[test]
+fn a_crashed_sessions_recovery_file_waits_for_the_users_answer() {
+    use screwsplit_core::document::{Command, Project};
+    let wait = std::time::Duration::from_secs(120);
+    let dir = std::env::temp_dir().join(format!("ss-editor-recovery-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // A crashed session's recovery file: the demo with one rename.
+    let mut crashed = Editor::demo(Some(dir.clone())).unwrap();
+    crashed.rename(PartId::Root, "crashed-bear".into());
+    assert!(crashed.settle(wait));
+    let file = dir.join("recovery.screwsplit");
+    let saved = std::fs::read(&file).unwrap();
+    std::mem::forget(crashed); // no clean quit
+                               // The next start offers it; working before answering does not overwrite it.
+    let mut ed = Editor::demo(Some(dir.clone())).unwrap();
+    assert!(ed.files.pending_restore.is_some());
+    ed.apply(Command::RenamePart {
+        part: PartId::Root,
+        name: "new-bear".into(),
+    });
+    assert!(ed.settle(wait));
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        saved,
+        "overwritten before the answer"
+    );
+    // Discard: the recovery file now follows this session.
+    ed.discard_restore();
+    assert!(ed.settle(wait));
+    let now = Project::load(&file).unwrap();
+    assert_eq!(
+        now.names.get(&PartId::Root).map(String::as_str),
+        Some("new-bear")
+    );
+    ed.quit(wait);
+    assert!(!file.exists(), "a clean quit removes it");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -114,3 +114,47 @@ fn the_editor_reports_a_failed_save_and_keeps_the_old_file() {
     assert_ne!(std::fs::read(&good).unwrap(), saved);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn an_export_replaces_only_a_folder_of_its_own() {
+    use screwsplit_core::export::export_folder;
+    let dir = tmp("export");
+    let s = screwsplit_core::open::open_model("@demo", None, false).unwrap();
+    let out = dir.join("parts");
+    export_folder(s.project(), s.tree(), &out, None).unwrap();
+    let first = names(&out);
+    assert_eq!(
+        first,
+        vec![
+            "01-demo-bear.stl",
+            "ASSEMBLY.md",
+            "assembly.3mf",
+            "assembly.json"
+        ]
+    );
+    // An earlier export's folder is replaced.
+    export_folder(s.project(), s.tree(), &out, None).unwrap();
+    assert_eq!(names(&out), first);
+    // A folder holding anything else — a project file, the user's notes — is refused,
+    // and nothing in it is touched.
+    std::fs::write(out.join("bear.screwsplit"), b"the user's project").unwrap();
+    let e = export_folder(s.project(), s.tree(), &out, None)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("bear.screwsplit") && e.contains("did not write"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("bear.screwsplit")).unwrap(),
+        b"the user's project"
+    );
+    let mine = dir.join("mine");
+    std::fs::create_dir(&mine).unwrap();
+    std::fs::write(mine.join("notes.txt"), b"keep").unwrap();
+    assert!(export_folder(s.project(), s.tree(), &mine, None).is_err());
+    assert_eq!(names(&mine), vec!["notes.txt"]);
+    // No temporary folder is left beside them.
+    assert_eq!(names(&dir), vec!["mine", "parts"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}

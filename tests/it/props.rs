@@ -90,6 +90,7 @@ fn count(
 }
 
 fn assert_most_cut(what: &str, ran: u32, made: u32, at_least: u32) {
+    eprintln!("{what}: {made} of {ran} random sections gave parts");
     assert!(ran >= at_least, "{what}: only {ran} cases ran");
     assert!(
         made as f64 >= 0.8 * ran as f64,

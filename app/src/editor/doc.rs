@@ -15,7 +15,7 @@ use screwsplit_core::host::{
 use super::edit::EditTarget;
 
 /// What a request was sent for, so its reply can be acted on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Purpose {
     /// A command, undo or redo: the snapshot says what changed.
     Edit,
@@ -23,9 +23,9 @@ pub enum Purpose {
     Open,
     /// Writing the parts folder.
     Export,
-    /// Optimizing the section of this edit.
-    Optimize(EditTarget),
-    /// Removing the recovery file.
+    /// Optimizing the section of this edit, as it was when asked.
+    Optimize(EditTarget, screwsplit_core::pipeline::CutParams),
+    /// Removing or (re)starting the recovery file.
     ClearRecovery,
 }
 
@@ -115,7 +115,7 @@ impl Doc {
     /// Takes the latest snapshot and the replies that arrived; call once per frame. The
     /// bool is true when the snapshot is a new one.
     pub fn poll(&mut self) -> (bool, Vec<(Purpose, Reply)>) {
-        let replies = self
+        let mut replies: Vec<(Purpose, Reply)> = self
             .handle
             .poll()
             .into_iter()
@@ -124,6 +124,19 @@ impl Doc {
                 (p, r)
             })
             .collect();
+        // A host that stopped answers nothing more: what was in flight failed.
+        if self.handle.stopped() {
+            let generation = self.snap.generation;
+            replies.extend(self.pending.drain().map(|(ticket, p)| {
+                let reply = Reply {
+                    ticket,
+                    label: "the last request".into(),
+                    result: Err(screwsplit_core::host::HostError::Stopped),
+                    generation,
+                };
+                (p, reply)
+            }));
+        }
         let latest = self.handle.snapshot();
         let fresh = latest.generation != self.snap.generation;
         self.snap = latest;
@@ -135,9 +148,10 @@ impl Doc {
         !self.pending.is_empty()
     }
 
-    /// True while a request of any front end is queued or running.
+    /// True while a request of any front end is queued or running (never once the host
+    /// has stopped).
     pub fn busy(&self) -> bool {
-        self.snap.busy() || self.waiting()
+        (self.snap.busy() && !self.handle.stopped()) || self.waiting()
     }
 
     /// True while a request of this editor of `purpose` is in flight.

@@ -25,10 +25,24 @@ pub enum EditTarget {
     Cut(CutId),
 }
 
+/// One question to the preview worker: the parameters, the document revision they were
+/// asked on, and the worker's sequence number.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Asked {
+    /// The parameters previewed.
+    pub params: CutParams,
+    /// The snapshot revision the preview was computed on (0: unknown, older).
+    pub revision: u64,
+    /// The worker's sequence number of the question.
+    pub seq: u64,
+}
+
 /// The section being placed or edited and its live preview.
 ///
-/// Invariant: `preview`, `part` and `swept` are the answer for `shown` (which lags
-/// `params` while a newer preview is being computed); `asked` is what was last asked for.
+/// Invariant: `preview` and `part` are the answer to `shown` (which lags `asked` while a
+/// newer preview is being computed); `asked` is the newest question. Answers older than
+/// `shown` or than this edit's first question are ignored, so a preview never goes back
+/// in time.
 #[derive(Clone, Debug)]
 pub struct SectionEdit {
     /// What it edits.
@@ -39,16 +53,21 @@ pub struct SectionEdit {
     pub preview: Result<CutPreview, String>,
     /// The part the section applies to (when found).
     pub part: Option<PartId>,
-    /// The parameters `preview` is of (`None`: no answer yet).
-    pub shown: Option<CutParams>,
-    /// The parameters and document revision last sent to the preview worker.
-    pub(super) asked: Option<(CutParams, u64)>,
+    /// The question `preview` answers (`None`: no answer yet).
+    pub shown: Option<Asked>,
+    /// The newest question sent to the preview worker.
+    pub(super) asked: Option<Asked>,
+    /// The sequence number of this edit's first question.
+    pub(super) first_seq: u64,
     /// For a cut: its parameters in the project when this edit last took them. A change
     /// of the project's (undo, another front end) replaces the edit's; edits in progress
     /// stay while the project's stand.
     pub(super) base: Option<CutParams>,
-    /// Cut was pressed before the preview of `params` came back: cut when it does.
-    pub(super) commit_when_ready: bool,
+    /// For a cut: the parameters last sent as an `EditCut` (never sent twice).
+    pub(super) sent: Option<CutParams>,
+    /// Cut was pressed on these parameters before their preview came back: cut when it
+    /// does, if they are still the edit's.
+    pub(super) commit_when_ready: Option<CutParams>,
 }
 
 impl SectionEdit {
@@ -61,14 +80,19 @@ impl SectionEdit {
             part: None,
             shown: None,
             asked: None,
+            first_seq: 0,
             base: matches!(target, EditTarget::Cut(_)).then_some(params),
-            commit_when_ready: false,
+            sent: None,
+            commit_when_ready: None,
         }
     }
 
-    /// True when the preview shown is of the parameters as they are now.
+    /// True when the preview shown answers the newest question, and that question is
+    /// about the parameters as they are now.
     pub fn current(&self) -> bool {
-        self.shown == Some(self.params)
+        self.shown.is_some()
+            && self.shown == self.asked
+            && self.asked.map(|a| a.params) == Some(self.params)
     }
 
     /// The preview's swept envelope S, if it has one.

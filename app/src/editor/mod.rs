@@ -190,7 +190,7 @@ impl EditorApp {
             self.ed.commit_section();
         }
         if esc && !typing {
-            self.ed.edit = None;
+            self.ed.discard_edit();
         }
         if f {
             self.view.frame_all(&self.ed);

@@ -163,7 +163,7 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
             Action::Commit => {
                 ed.commit_section();
             }
-            Action::Discard => ed.edit = None,
+            Action::Discard => ed.discard_edit(),
             Action::Optimize => {
                 ed.optimize_section();
             }

@@ -108,8 +108,10 @@ pub fn build(ed: &mut Editor, up: UpAxis) -> Scene {
 /// The build volume as a wire box standing under the model's centre on its lowest point.
 fn build_volume(ed: &Editor, up: UpAxis, scene: &mut Scene) {
     let snap = ed.snap();
-    let Some(root) = snap.tree.root() else { return };
-    let b = root.mesh.bbox();
+    if snap.tree.root().is_none() {
+        return;
+    }
+    let b = snap.model_box;
     let [w, d, h] = snap.project.printer.build_volume_mm;
     let c = b.center();
     let (lo, hi) = match up {

@@ -6,7 +6,9 @@
 //! `optimize` (optimize the edited section), `printer:W,D,H` (the build volume, mm),
 //! `select:ID` (open cut ID), `screw:ID` (start cut ID's screwing preview), `method:M` (the
 //! edited section's collision check `swept`/`revolve`, or `paper` segmentation),
-//! `rename:PART=NAME`, `undo`, `redo`, `wait` (until the host, the previews and the render
+//! `click:FX,FY` (a click at that fraction of the viewport's width and height, placing a
+//! section as a mouse click does), `rename:PART=NAME`, `undo`, `redo`, `wait` (until the
+//! host, the previews and the render
 //! meshes are idle), `frames:N`, `shot:NAME` (screenshot to NAME.png), `restore` (accept
 //! the recovery prompt), `dump:NAME` (leaf parts to NAME.json), `touch:NAME` (an empty
 //! file), `hold` (stay open), `quit`. With `SCREWSPLIT_TRACE_FRAMES` set, the editor prints
@@ -66,6 +68,7 @@ impl Script {
             if !matches!(
                 head,
                 "preview"
+                    | "click"
                     | "rename"
                     | "undo"
                     | "redo"
@@ -143,6 +146,22 @@ impl Script {
                     ed.set_printer(p);
                 } else {
                     ed.error(format!("script: printer:{arg} is not W,D,H in mm"));
+                }
+            }
+            "click" => {
+                let v: Vec<f64> = arg
+                    .split(',')
+                    .filter_map(|x| x.trim().parse().ok())
+                    .collect();
+                if let [fx, fy] = v[..] {
+                    let size = view.size_px;
+                    let px = glam::DVec2::new(fx * size.x, fy * size.y);
+                    let (o, d) = view.camera.ray(px, size);
+                    ed.click(o, d, screwsplit_core::preview::PickIntent::Place);
+                } else {
+                    ed.error(format!(
+                        "script: click:{arg} is not FX,FY (fractions of the view)"
+                    ));
                 }
             }
             "rename" => match arg.split_once('=').map(|(p, n)| (p.parse::<PartId>(), n)) {

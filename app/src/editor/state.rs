@@ -27,6 +27,7 @@ use screwsplit_core::preview::{
 use screwsplit_render::RenderMeshes;
 
 use super::doc::{Doc, Purpose};
+use super::edit::Asked;
 pub use super::edit::{EditTarget, SectionEdit, Selection};
 pub use super::files::default_data_dir;
 use super::files::Files;
@@ -96,8 +97,9 @@ pub struct Editor {
     /// Render meshes by content (built off the UI thread).
     pub meshes: RenderMeshes,
     previews: Previewer,
-    /// The pick waiting for its answer (newer picks replace older ones).
-    pending_pick: Option<u64>,
+    /// The pick waiting for its answer (newer picks replace older ones) and the revision
+    /// it was made on.
+    pending_pick: Option<(u64, u64)>,
     /// The document (`Snapshot::document`) the editor's state is about.
     document: u64,
 }
@@ -107,7 +109,11 @@ impl Editor {
     /// when one from an earlier run is there, it waits in `files.pending_restore`.
     pub fn new(session: Session, origin: Origin, data_dir: Option<PathBuf>) -> Editor {
         let (files, note) = Files::open(data_dir);
-        let doc = Doc::new(session, origin, files.recovery_path());
+        // A crashed session's recovery file is kept until the user restores or discards it.
+        let recovery = files
+            .recovery_path()
+            .filter(|_| files.pending_restore.is_none());
+        let doc = Doc::new(session, origin, recovery);
         Editor::with_doc(doc, files, note)
     }
 
@@ -248,6 +254,8 @@ impl Editor {
             self.on_answer(a);
         }
         self.meshes.poll();
+        self.meshes
+            .trim(screwsplit_render::mesh::RENDER_CACHE_BYTES);
         self.update_preview();
     }
 
@@ -277,7 +285,9 @@ impl Editor {
                     s.parts.len(),
                     s.folder.display()
                 )),
-                (Purpose::Optimize(target), Outcome::Optimized(o)) => self.optimized(&o, target),
+                (Purpose::Optimize(target, sent), Outcome::Optimized(o)) => {
+                    self.optimized(&o, target, sent)
+                }
                 _ => {}
             },
             Err(HostError::Cancelled { label }) => {
@@ -356,11 +366,7 @@ impl Editor {
                 })
             }))
             .collect();
-        let keep_preview = self.edit.as_ref().and_then(|e| e.swept().map(|s| s.key));
-        self.meshes.trim(
-            |k| live.contains(k) || Some(*k) == keep_preview,
-            screwsplit_render::mesh::RENDER_CACHE_BYTES,
-        );
+        self.meshes.set_live(live);
         self.warm();
     }
 
@@ -415,18 +421,24 @@ impl Editor {
     pub fn open_project(&mut self, path: PathBuf) {
         self.send(Request::Open(OpenSource::ProjectFile(path)), Purpose::Open);
     }
-    /// Reopens the session recovered after a crash.
+    /// Reopens the session recovered after a crash (and keeps the recovery file again).
     pub fn restore(&mut self) -> bool {
         let Some(p) = self.files.pending_restore.take() else {
             return false;
         };
+        self.keep_recovery();
         self.send(Request::Open(OpenSource::Recovered(p)), Purpose::Open);
         true
     }
-    /// Forgets the recovered session (and its file).
+    /// Forgets the recovered session: the recovery file now follows this session.
     pub fn discard_restore(&mut self) {
         self.files.pending_restore = None;
-        self.send(Request::ClearRecovery, Purpose::ClearRecovery);
+        self.keep_recovery();
+    }
+    fn keep_recovery(&mut self) {
+        if let Some(p) = self.files.recovery_path() {
+            self.send(Request::SetRecoveryFile(Some(p)), Purpose::ClearRecovery);
+        }
     }
     /// Writes the parts folder.
     pub fn export(&mut self, folder: PathBuf) {
@@ -477,7 +489,8 @@ impl Editor {
     }
 
     /// Commits the new section as an `AddCut` — at once, or as soon as the preview of the
-    /// section as it is now comes back (and only if it says the section is valid).
+    /// section as it is now comes back (and only if the section is still the same and the
+    /// preview says it is valid).
     pub fn commit_section(&mut self) -> bool {
         let Some(e) = &mut self.edit else {
             self.info("place a section first: click on the model, or press New section");
@@ -487,9 +500,10 @@ impl Editor {
             return false;
         }
         if !e.current() {
-            e.commit_when_ready = true;
+            e.commit_when_ready = Some(e.params);
             return true;
         }
+        e.commit_when_ready = None;
         if let Err(why) = &e.preview {
             let why = why.clone();
             self.error(format!("cannot cut here: {why}"));
@@ -502,6 +516,13 @@ impl Editor {
         self.apply(cmd);
         self.edit = None;
         true
+    }
+
+    /// Drops the section being placed or edited (Esc, Discard), and a click still being
+    /// answered.
+    pub fn discard_edit(&mut self) {
+        self.edit = None;
+        self.pending_pick = None;
     }
 
     /// When an existing cut's edited parameters differ from the project's, their preview
@@ -518,9 +539,13 @@ impl Editor {
         let Some(cut) = self.project().cuts.iter().find(|c| c.id == id) else {
             return;
         };
-        // Leave the cut as it is until the section is valid again.
-        if cut.params == params || !e.current() || e.preview.is_err() {
+        // Leave the cut as it is until the section is valid again, and never send the
+        // same parameters twice (a failed or cancelled edit waits for a new change).
+        if cut.params == params || e.sent == Some(params) || !e.current() || e.preview.is_err() {
             return;
+        }
+        if let Some(e) = &mut self.edit {
+            e.sent = Some(params);
         }
         self.apply(Command::EditCut { id, params });
     }
@@ -539,15 +564,19 @@ impl Editor {
         let (params, target) = (e.params, e.target);
         self.send(
             Request::Optimize { part, params },
-            Purpose::Optimize(target),
+            Purpose::Optimize(target, params),
         );
         true
     }
 
-    fn optimized(&mut self, o: &Optimized, target: EditTarget) {
+    fn optimized(&mut self, o: &Optimized, target: EditTarget, sent: CutParams) {
         let Some(e) = self.edit.as_mut().filter(|e| e.target == target) else {
             return;
         };
+        if e.params != sent {
+            self.info("the section changed while it was being optimized; press Optimize again");
+            return;
+        }
         let msg = match o.found_by {
             _ if !o.collision_free => format!(
                 "no collision-free section found near this one ({} rotation steps, {} candidates); the collision region is highlighted",
@@ -593,6 +622,7 @@ impl Editor {
             section,
             ..self.template()
         };
+        self.pending_pick = None;
         self.edit = Some(SectionEdit::new(EditTarget::New, params));
         self.update_preview();
     }
@@ -612,20 +642,28 @@ impl Editor {
     pub fn edit_cut(&mut self, id: CutId, params: CutParams) {
         match &mut self.edit {
             Some(e) if e.target == EditTarget::Cut(id) => {
-                // Keep an edit in progress while the project's values stand; a change of
-                // them (an applied edit, undo, another front end) replaces it.
-                if e.base != Some(params) {
+                if e.base == Some(params) {
+                    // The project's values stand: an edit in progress stays.
+                } else if e.sent == Some(params) || e.params == params {
+                    // Our own edit arrived: newer edits made meanwhile stay.
+                    e.base = Some(params);
+                } else {
+                    // Changed elsewhere (undo, another front end): that wins.
                     e.params = params;
                     e.base = Some(params);
                 }
             }
-            _ => self.edit = Some(SectionEdit::new(EditTarget::Cut(id), params)),
+            _ => {
+                self.pending_pick = None;
+                self.edit = Some(SectionEdit::new(EditTarget::Cut(id), params));
+            }
         }
         self.update_preview();
     }
 
     /// Selects `sel`; selecting a cut opens it in the inspector.
     pub fn select(&mut self, sel: Selection) {
+        self.pending_pick = None;
         if let Selection::Cut(id) = sel {
             if let Some(c) = self.project().cuts.iter().find(|c| c.id == id) {
                 let p = c.params;
@@ -645,10 +683,11 @@ impl Editor {
     pub fn update_preview(&mut self) {
         let snap = self.doc.snap().clone();
         let Some(e) = &mut self.edit else { return };
-        if e.asked == Some((e.params, snap.revision)) {
+        if e.asked
+            .is_some_and(|a| a.params == e.params && a.revision == snap.revision)
+        {
             return;
         }
-        e.asked = Some((e.params, snap.revision));
         let part = match e.target {
             EditTarget::New => None,
             EditTarget::Cut(id) => match snap.project.cuts.iter().find(|c| c.id == id) {
@@ -656,36 +695,73 @@ impl Editor {
                 None => return,
             },
         };
-        self.previews.preview(PreviewJob {
+        let seq = self.previews.preview(PreviewJob {
             tree: snap.tree.clone(),
             part,
             params: e.params,
+        });
+        if e.asked.is_none() {
+            e.first_seq = seq;
+        }
+        e.asked = Some(Asked {
+            params: e.params,
+            revision: snap.revision,
+            seq,
         });
     }
 
     fn on_answer(&mut self, a: Answer) {
         match a {
-            Answer::Previewed(_, pv) => {
+            Answer::Previewed(seq, pv) => {
                 let Some(e) = &mut self.edit else { return };
-                // An answer for parameters this edit never had belongs to an earlier edit.
-                if e.asked.map(|(p, _)| p) != Some(pv.params) && e.params != pv.params {
+                // Only this edit's answers, newest first: a preview never goes back.
+                if seq < e.first_seq || e.shown.is_some_and(|s| seq <= s.seq) {
                     return;
                 }
+                let asked = e.asked.filter(|a| a.seq == seq);
+                e.shown = Some(asked.unwrap_or(Asked {
+                    params: pv.params,
+                    revision: 0,
+                    seq,
+                }));
                 e.part = pv.part.ok();
                 e.preview = pv.preview;
-                e.shown = Some(pv.params);
-                if e.commit_when_ready && e.current() {
-                    e.commit_when_ready = false;
-                    self.commit_section();
-                }
             }
             Answer::Picked(p) => self.on_picked(p),
-            Answer::Failed(_, why) => self.error(why),
+            Answer::Failed(seq, why) => {
+                if let Some(e) = self
+                    .edit
+                    .as_mut()
+                    .filter(|e| e.asked.is_some_and(|a| a.seq == seq))
+                {
+                    e.shown = e.asked;
+                    e.preview = Err(why.clone());
+                }
+                self.error(why);
+            }
+        }
+        self.commit_if_ready();
+    }
+
+    /// Cuts a section whose Cut was pressed before its preview came back, once the preview
+    /// of those very parameters is here; forgets the press if the section changed since.
+    fn commit_if_ready(&mut self) {
+        let Some(e) = &mut self.edit else { return };
+        let Some(pressed) = e.commit_when_ready else {
+            return;
+        };
+        if pressed != e.params {
+            e.commit_when_ready = None;
+        } else if e.current() {
+            self.commit_section();
         }
     }
 
     fn on_picked(&mut self, p: Picked) {
-        if self.pending_pick != Some(p.seq) {
+        let Some((seq, revision)) = self.pending_pick else {
+            return;
+        };
+        if seq != p.seq {
             return;
         }
         self.pending_pick = None;
@@ -700,10 +776,18 @@ impl Editor {
                     };
                     let mut e = SectionEdit::new(EditTarget::New, params);
                     if let Some(pv) = p.preview {
+                        // The click's own preview, computed on the tree it was made on: if
+                        // the document changed since, `update_preview` asks again.
+                        let asked = Asked {
+                            params,
+                            revision,
+                            seq: p.seq,
+                        };
                         e.part = pv.part.ok();
                         e.preview = pv.preview;
-                        e.shown = Some(params);
-                        e.asked = Some((params, self.doc.snap().revision));
+                        e.shown = Some(asked);
+                        e.asked = Some(asked);
+                        e.first_seq = p.seq;
                     }
                     self.edit = Some(e);
                     self.update_preview();
@@ -738,7 +822,8 @@ impl Editor {
             intent,
             template: self.template(),
         };
-        self.pending_pick = Some(self.previews.pick(job));
+        let revision = self.doc.snap().revision;
+        self.pending_pick = Some((self.previews.pick(job), revision));
     }
 
     // ---- View ----
