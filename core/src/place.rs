@@ -105,6 +105,60 @@ fn any_perp(n: DVec3) -> DVec3 {
     n.cross(a).normalize()
 }
 
+/// The coarse pass's directions: Fibonacci points on the upper hemisphere (n and −n give
+/// the same plane).
+fn coarse_directions() -> Vec<DVec3> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..COARSE_DIRECTIONS)
+        .map(|i| {
+            let z = 1.0 - (i as f64 + 0.5) / COARSE_DIRECTIONS as f64;
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            let phi = golden * i as f64;
+            DVec3::new(r * phi.cos(), r * phi.sin(), z)
+        })
+        .collect()
+}
+
+/// The cone half-angles of the finer passes, degrees.
+const CONES_DEG: [f64; 2] = [12.0, 4.0];
+
+/// Twelve directions on a cone of half-angle `cone_deg` around `n0`.
+fn cone(n0: DVec3, cone_deg: f64) -> Vec<DVec3> {
+    let u = any_perp(n0);
+    let v = n0.cross(u);
+    let t = cone_deg.to_radians();
+    (0..12)
+        .map(|k| {
+            let phi = k as f64 * std::f64::consts::TAU / 12.0;
+            (n0 * t.cos() + (u * phi.cos() + v * phi.sin()) * t.sin()).normalize()
+        })
+        .collect()
+}
+
+/// The placement of the best (area, reach, normal) at `center`: the normal pointed away
+/// from the bulk of the model (the cut-off piece is the limb), the brush a little past the
+/// region's reach.
+fn placement(
+    mesh: &Mesh,
+    center: DVec3,
+    best: Option<(f64, f64, DVec3)>,
+    tried: usize,
+) -> Result<Placement> {
+    let (area, reach, mut n) = best.ok_or_else(|| {
+        Error::Section("no section through the click crosses the model; click on the model".into())
+    })?;
+    let centroid =
+        mesh.positions.iter().fold(DVec3::ZERO, |a, p| a + *p) / mesh.positions.len().max(1) as f64;
+    if n.dot(center - centroid) < 0.0 {
+        n = -n;
+    }
+    Ok(Placement {
+        section: Section::new(center, n, reach * 1.1)?,
+        area_mm2: area,
+        tried,
+    })
+}
+
 /// How far, in hit-to-exit thicknesses, the first search ball reaches from the centre.
 pub const BALL_THICKNESSES: f64 = 1.5;
 
@@ -143,16 +197,7 @@ pub fn thinnest_section(
     let center = (hit_mm + exit.point) * 0.5;
     let snap = contour::snap_mm(mesh, tol);
     let mut tried = 0;
-    // Fibonacci points on the upper hemisphere: n and −n give the same plane.
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    let coarse: Vec<DVec3> = (0..COARSE_DIRECTIONS)
-        .map(|i| {
-            let z = 1.0 - (i as f64 + 0.5) / COARSE_DIRECTIONS as f64;
-            let r = (1.0 - z * z).max(0.0).sqrt();
-            let phi = golden * i as f64;
-            DVec3::new(r * phi.cos(), r * phi.sin(), z)
-        })
-        .collect();
+    let coarse = coarse_directions();
     let mut ball = BALL_THICKNESSES * (exit.point - hit_mm).length().max(eps);
     let best = loop {
         let within = (ball < diag).then_some(ball);
@@ -174,38 +219,16 @@ pub fn thinnest_section(
             }
         };
         consider_all(&coarse, &mut best);
-        for cone_deg in [12.0f64, 4.0] {
+        for cone_deg in CONES_DEG {
             let Some((_, _, n0)) = best else { break };
-            let u = any_perp(n0);
-            let v = n0.cross(u);
-            let t = cone_deg.to_radians();
-            let ring: Vec<DVec3> = (0..12)
-                .map(|k| {
-                    let phi = k as f64 * std::f64::consts::TAU / 12.0;
-                    (n0 * t.cos() + (u * phi.cos() + v * phi.sin()) * t.sin()).normalize()
-                })
-                .collect();
-            consider_all(&ring, &mut best);
+            consider_all(&cone(n0, cone_deg), &mut best);
         }
         if best.is_some() || within.is_none() {
             break best;
         }
         ball *= 2.0;
     };
-    let (area, reach, mut n) = best.ok_or_else(|| {
-        Error::Section("no section through the click crosses the model; click on the model".into())
-    })?;
-    // Point the normal away from the bulk of the model: the cut-off piece is the limb.
-    let centroid =
-        mesh.positions.iter().fold(DVec3::ZERO, |a, p| a + *p) / mesh.positions.len().max(1) as f64;
-    if n.dot(center - centroid) < 0.0 {
-        n = -n;
-    }
-    Ok(Placement {
-        section: Section::new(center, n, reach * 1.1)?,
-        area_mm2: area,
-        tried,
-    })
+    placement(mesh, center, best, tried)
 }
 
 /// The pre-ball placement, kept as the benchmark's baseline and the tests' reference: every
@@ -237,36 +260,14 @@ pub fn thinnest_section_full(
             }
         }
     };
-    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-    for i in 0..COARSE_DIRECTIONS {
-        let z = 1.0 - (i as f64 + 0.5) / COARSE_DIRECTIONS as f64;
-        let r = (1.0 - z * z).max(0.0).sqrt();
-        let phi = golden * i as f64;
-        consider(DVec3::new(r * phi.cos(), r * phi.sin(), z), &mut best);
+    for n in coarse_directions() {
+        consider(n, &mut best);
     }
-    for cone_deg in [12.0f64, 4.0] {
+    for cone_deg in CONES_DEG {
         let Some((_, _, n0)) = best else { break };
-        let u = any_perp(n0);
-        let v = n0.cross(u);
-        let t = cone_deg.to_radians();
-        for k in 0..12 {
-            let phi = k as f64 * std::f64::consts::TAU / 12.0;
-            consider(
-                (n0 * t.cos() + (u * phi.cos() + v * phi.sin()) * t.sin()).normalize(),
-                &mut best,
-            );
+        for n in cone(n0, cone_deg) {
+            consider(n, &mut best);
         }
     }
-    let (area, reach, mut n) = best
-        .ok_or_else(|| Error::Section("no section through the click crosses the model".into()))?;
-    let centroid =
-        mesh.positions.iter().fold(DVec3::ZERO, |a, p| a + *p) / mesh.positions.len().max(1) as f64;
-    if n.dot(center - centroid) < 0.0 {
-        n = -n;
-    }
-    Ok(Placement {
-        section: Section::new(center, n, reach * 1.1)?,
-        area_mm2: area,
-        tried,
-    })
+    placement(mesh, center, best, tried)
 }
