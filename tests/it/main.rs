@@ -18,3 +18,4 @@ mod render;
 mod slicer;
 mod support;
 mod thread;
+mod vr;
