@@ -17,6 +17,12 @@ command -v Xvfb >/dev/null 2>&1 || need+=(xvfb)
 for pkg in libgl1-mesa-dri libegl1 libegl-mesa0 libgl1 libxkbcommon-x11-0 libxcursor1 libxrandr2 libxi6 libx11-xcb1; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
 done
+# VR: the Khronos OpenXR loader, its core validation layer and hello_xr (the test runtime
+# in xr-test-runtime/ is checked against them); Xorg with the dummy driver for hello_xr,
+# whose GL window needs XF86VidMode (Xvfb lacks it).
+for pkg in libopenxr-loader1 libopenxr-utils openxr-layer-corevalidation xserver-xorg-core xserver-xorg-video-dummy; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need+=("$pkg")
+done
 if [ ${#need[@]} -gt 0 ]; then
   echo "== installing ${need[*]} (apt-get)"
   SUDO=""

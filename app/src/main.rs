@@ -2,7 +2,16 @@
 //! demo model, or on the model or project given); with one it runs the command line.
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let mut args: Vec<String> = std::env::args().collect();
+    // `screwsplit --vr [MODEL | PROJECT]`: the editor, entering VR at once.
+    if args.get(1).map(String::as_str) == Some("--vr") {
+        args.remove(1);
+        if let Err(e) = screwsplit_app::editor::run_with_vr(args.get(1).cloned(), false, true) {
+            eprintln!("screwsplit: {e:#}");
+            std::process::exit(1);
+        }
+        return;
+    }
     let editor_arg = match args.get(1).map(String::as_str) {
         None => Some(None),
         Some(a) if a.starts_with('-') || screwsplit_app::cli::is_subcommand(a) => None,

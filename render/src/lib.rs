@@ -9,11 +9,13 @@
 //! Architecture invariant: this crate knows nothing of egui, windows or OpenXR; it
 //! depends on `core` (for meshes) and three-d, and `app` and `vr` both depend on it.
 
+pub mod framebuffer;
 pub mod headless;
 pub mod mesh;
 pub mod renderer;
 pub mod scene;
+pub mod style;
 
 pub use mesh::{RenderMesh, RenderMeshes};
 pub use renderer::{FrameSetup, Renderer};
-pub use scene::{Disc, Marker, MeshItem, Polyline, Rgba, Scene, View};
+pub use scene::{Disc, Image, Marker, MeshItem, Polyline, Rgba, Scene, View};

@@ -10,13 +10,14 @@ use glam::{DMat4, DVec3};
 use three_d::{
     AmbientLight, Blend, ClearState, ColorMapping, ColorMaterial, Context, CpuMaterial, CpuMesh,
     Cull, DepthTest, DirectionalLight, Gm, Mat4, Mesh, PhysicalMaterial, Positions, RenderStates,
-    RenderTarget, ScissorBox, Srgba, ToneMapping, Vec3, Viewer, Viewport, WriteMask,
+    RenderTarget, ScissorBox, Srgba, Texture2D, Texture2DRef, ToneMapping, Vec2, Vec3, Viewer,
+    Viewport, WriteMask,
 };
 
 use screwsplit_core::mesh::MeshKey;
 
 use crate::mesh::RenderMesh;
-use crate::scene::{Rgba, Scene, View};
+use crate::scene::{Image, Rgba, Scene, View};
 
 /// Bytes of GPU vertex data kept beyond what the last frame drew (least recently drawn
 /// go first).
@@ -101,6 +102,8 @@ struct GpuMesh {
 pub struct Renderer {
     ctx: Context,
     meshes: HashMap<MeshKey, GpuMesh>,
+    /// Textures of the scene's images by key (the few most recent).
+    images: Vec<(u64, Arc<Texture2D>)>,
     frame: u64,
     uploads: u64,
 }
@@ -145,6 +148,50 @@ fn overlay(ctx: &Context, tris: Vec<Vec3>, color: Rgba) -> Gm<Mesh, ColorMateria
         ColorMaterial {
             color: srgba(color),
             texture: None,
+            render_states: RenderStates {
+                write_mask: WriteMask::COLOR,
+                depth_test: DepthTest::Always,
+                blend: Blend::TRANSPARENCY,
+                cull: Cull::None,
+            },
+            is_transparent: true,
+        },
+    )
+}
+
+/// sRGB-encoded byte to linear.
+fn linear(c: u8) -> f32 {
+    let c = c as f32 / 255.0;
+    if c <= 0.04045 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// An image's quad, textured, unlit, over everything drawn before it.
+fn picture(ctx: &Context, im: &Image, tex: Arc<Texture2D>) -> Gm<Mesh, ColorMaterial> {
+    let [a, b, c, d] = im.corners.map(v3);
+    let cpu = CpuMesh {
+        positions: Positions::F32(vec![a, b, c, a, c, d]),
+        uvs: Some(vec![
+            Vec2::new(0.0, 1.0),
+            Vec2::new(1.0, 1.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(0.0, 1.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(0.0, 0.0),
+        ]),
+        ..Default::default()
+    };
+    Gm::new(
+        Mesh::new(ctx, &cpu),
+        ColorMaterial {
+            color: Srgba::WHITE,
+            texture: Some(Texture2DRef {
+                texture: tex,
+                transformation: three_d::Mat3::from_scale(1.0),
+            }),
             render_states: RenderStates {
                 write_mask: WriteMask::COLOR,
                 depth_test: DepthTest::Always,
@@ -220,6 +267,7 @@ impl Renderer {
         Ok(Renderer {
             ctx,
             meshes: HashMap::new(),
+            images: Vec::new(),
             frame: 0,
             uploads: 0,
         })
@@ -248,6 +296,22 @@ impl Renderer {
         // SAFETY: a plain GL state change on the context this renderer was made on,
         // which the caller has current on this thread (the type's precondition).
         unsafe { self.ctx.disable(three_d::context::FRAMEBUFFER_SRGB) };
+    }
+
+    /// Turns `GL_FRAMEBUFFER_SRGB` on (an sRGB target that encodes on write; draw with
+    /// `encode_srgb: false`) or off.
+    #[allow(unsafe_code)]
+    pub fn set_framebuffer_srgb(&self, on: bool) {
+        use three_d::context::HasContext as _;
+        // SAFETY: a plain GL state change on this renderer's context, current on this
+        // thread (the type's precondition).
+        unsafe {
+            if on {
+                self.ctx.enable(three_d::context::FRAMEBUFFER_SRGB)
+            } else {
+                self.ctx.disable(three_d::context::FRAMEBUFFER_SRGB)
+            }
+        };
     }
 
     /// Draws `scene` seen by `view` into `target` as `setup` says.
@@ -317,8 +381,16 @@ impl Renderer {
         }
         let mut clear = ClearState::depth(1.0);
         if let Some(c) = setup.clear_color {
-            let f = |x: u8| x as f32 / 255.0;
-            clear = ClearState::color_and_depth(f(c[0]), f(c[1]), f(c[2]), f(c[3]), 1.0);
+            // The clear colour is sRGB; an sRGB framebuffer (GL encodes) wants it linear.
+            let f = |x: u8| {
+                if setup.encode_srgb {
+                    x as f32 / 255.0
+                } else {
+                    linear(x)
+                }
+            };
+            clear =
+                ClearState::color_and_depth(f(c[0]), f(c[1]), f(c[2]), c[3] as f32 / 255.0, 1.0);
         }
         target.clear_partially(setup.scissor, clear);
         // Opaque first, then the translucent ones over them.
@@ -336,10 +408,54 @@ impl Renderer {
         }
         target.render_partially(setup.scissor, &eye, objs, &[&ambient, &key, &fill]);
 
-        let over = overlays(&ctx, scene, view, setup.viewport.height as f64);
+        let mut over = overlays(&ctx, scene, view, setup.viewport.height as f64);
+        let pictures: Vec<Gm<Mesh, ColorMaterial>> = scene
+            .images
+            .iter()
+            .map(|im| {
+                let tex = self.texture_of(im);
+                picture(&ctx, im, tex)
+            })
+            .collect();
+        // Discs first, then the pictures, then lines and markers.
+        let discs = scene.discs.len().min(over.len());
+        let rest = over.split_off(discs);
+        over.extend(pictures);
+        over.extend(rest);
         if !over.is_empty() {
             target.render_partially(setup.scissor, &eye, over.iter(), &[]);
         }
+    }
+
+    /// The texture of `im`, uploaded once per key (linear floats, so the shader's colour
+    /// handling gives back the image's own colours).
+    fn texture_of(&mut self, im: &Image) -> Arc<Texture2D> {
+        if let Some((_, t)) = self.images.iter().find(|(k, _)| *k == im.key) {
+            return t.clone();
+        }
+        let [w, h] = im.size;
+        let n = (w as usize) * (h as usize);
+        let data: Vec<[f32; 4]> = (0..n)
+            .map(|i| {
+                let p = im.pixels.get(i).copied().unwrap_or([0, 0, 0, 0]);
+                [
+                    linear(p[0]),
+                    linear(p[1]),
+                    linear(p[2]),
+                    p[3] as f32 / 255.0,
+                ]
+            })
+            .collect();
+        let cpu = three_d::CpuTexture {
+            data: three_d::TextureData::RgbaF32(data),
+            width: w.max(1),
+            height: h.max(1),
+            ..Default::default()
+        };
+        let t = Arc::new(Texture2D::new(&self.ctx, &cpu));
+        self.images.insert(0, (im.key, t.clone()));
+        self.images.truncate(4);
+        t
     }
 
     /// Drops least recently drawn GPU meshes beyond [`GPU_CACHE_BYTES`] (never those of

@@ -66,13 +66,30 @@ pub struct Disc {
     pub color: Rgba,
 }
 
-/// Everything one frame draws.
+/// A picture on a flat quad (the VR panel), drawn over the meshes and discs.
+#[derive(Clone, Debug)]
+pub struct Image {
+    /// Identifies the pixels: equal keys, equal pixels (the GPU texture is kept by key).
+    pub key: u64,
+    /// Width and height, pixels.
+    pub size: [u32; 2],
+    /// RGBA, sRGB-encoded, rows top first (`size[0] * size[1]` of them).
+    pub pixels: Arc<Vec<[u8; 4]>>,
+    /// The quad's corners in world units: top left, top right, bottom right, bottom left.
+    pub corners: [DVec3; 4],
+}
+
+/// Everything one frame draws. World units are whatever the view's are: millimetres on
+/// the desktop, metres in the headset (the `_mm` names of the overlay fields follow the
+/// desktop).
 #[derive(Clone, Default)]
 pub struct Scene {
     /// Lit meshes (parts, S, I).
     pub meshes: Vec<MeshItem>,
     /// Discs, drawn over the meshes.
     pub discs: Vec<Disc>,
+    /// Pictures, drawn over the discs.
+    pub images: Vec<Image>,
     /// Lines, drawn over the discs.
     pub lines: Vec<Polyline>,
     /// Dots, drawn last.

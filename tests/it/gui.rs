@@ -21,7 +21,7 @@ fn gui_child() {
     screwsplit_app::editor::run_with(None, true).expect("the editor runs");
 }
 
-struct Xvfb {
+pub(crate) struct Xvfb {
     child: Child,
     display: String,
 }
@@ -33,7 +33,7 @@ impl Drop for Xvfb {
     }
 }
 
-fn xvfb(n: u32) -> Xvfb {
+pub(crate) fn xvfb(n: u32) -> Xvfb {
     let display = format!(":{n}");
     let child = Command::new("Xvfb")
         .args([
@@ -60,34 +60,48 @@ fn xvfb(n: u32) -> Xvfb {
     Xvfb { child, display }
 }
 
-fn display_number(salt: u32) -> u32 {
+pub(crate) fn display_number(salt: u32) -> u32 {
     // Distinct per test and per process so parallel runs do not collide.
     200 + (std::process::id() % 400) * 2 + salt
 }
 
 fn editor(x: &Xvfb, data: &Path, out: &Path, script: &str) -> Child {
-    Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "gui::gui_child",
-            "--ignored",
-            "--nocapture",
-            "--test-threads=1",
-        ])
-        .env("DISPLAY", &x.display)
-        .env_remove("WAYLAND_DISPLAY")
-        .env("LIBGL_ALWAYS_SOFTWARE", "1")
-        .env("SCREWSPLIT_GUI_CHILD", "1")
-        .env("SCREWSPLIT_DATA_DIR", data)
-        .env("SCREWSPLIT_SCRIPT", script)
-        .env("SCREWSPLIT_SCRIPT_OUT", out)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    editor_with(x, data, out, script, &[])
 }
 
-fn wait_exit(mut c: Child, secs: u64) {
+/// [`editor`] with more environment variables (the VR tests' runtime settings).
+pub(crate) fn editor_with(
+    x: &Xvfb,
+    data: &Path,
+    out: &Path,
+    script: &str,
+    env: &[(&str, &std::ffi::OsStr)],
+) -> Child {
+    let mut c = Command::new(std::env::current_exe().unwrap());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.args([
+        "--exact",
+        "gui::gui_child",
+        "--ignored",
+        "--nocapture",
+        "--test-threads=1",
+    ])
+    .env("DISPLAY", &x.display)
+    .env_remove("WAYLAND_DISPLAY")
+    .env("LIBGL_ALWAYS_SOFTWARE", "1")
+    .env("SCREWSPLIT_GUI_CHILD", "1")
+    .env("SCREWSPLIT_DATA_DIR", data)
+    .env("SCREWSPLIT_SCRIPT", script)
+    .env("SCREWSPLIT_SCRIPT_OUT", out)
+    .stdout(Stdio::null())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap()
+}
+
+pub(crate) fn wait_exit(mut c: Child, secs: u64) {
     let t = Instant::now();
     loop {
         if let Some(st) = c.try_wait().unwrap() {
@@ -107,7 +121,7 @@ fn wait_exit(mut c: Child, secs: u64) {
     }
 }
 
-fn artifacts(name: &str) -> PathBuf {
+pub(crate) fn artifacts(name: &str) -> PathBuf {
     let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
@@ -149,7 +163,7 @@ fn count_hue(img: &image::RgbaImage, h: f64) -> usize {
     n
 }
 
-fn differs_from_background(img: &image::RgbaImage) -> f64 {
+pub(crate) fn differs_from_background(img: &image::RgbaImage) -> f64 {
     let bg = [38i32, 40, 46];
     let (w, h) = img.dimensions();
     let (mut n, mut all) = (0usize, 0usize);

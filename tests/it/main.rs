@@ -19,3 +19,4 @@ mod slicer;
 mod support;
 mod thread;
 mod vr;
+mod vr_session;

@@ -126,8 +126,17 @@ const ARM_RAY: (DVec3, DVec3) = (DVec3::new(95.0, 45.0, 500.0), DVec3::NEG_Z);
 fn write(name: &str, frames: Vec<Frame>) {
     let dir = data("vr");
     std::fs::create_dir_all(&dir).unwrap();
-    let t = Trace { frames };
-    std::fs::write(dir.join(name), serde_json::to_string_pretty(&t).unwrap()).unwrap();
+    // Long traces one frame a line, short ones pretty.
+    let text = if frames.len() > 100 {
+        let lines: Vec<String> = frames
+            .iter()
+            .map(|f| serde_json::to_string(f).unwrap())
+            .collect();
+        format!("{{\"frames\": [\n{}\n]}}\n", lines.join(",\n"))
+    } else {
+        serde_json::to_string_pretty(&Trace { frames }).unwrap()
+    };
+    std::fs::write(dir.join(name), text).unwrap();
 }
 
 #[test]
@@ -214,6 +223,83 @@ fn regenerate_vr_traces() {
         }
     }
     write("panel-undo-leave.json", frames);
+    write("session-grab-cut-undo-redo-leave.json", session_trace(&m));
+}
+
+/// The headset session of the desktop test (`vr_session`), in the test runtime's LOCAL
+/// space (its STAGE space, which the session uses, is LOCAL raised by 1.6 m): rest; both
+/// hands grab the model and move it 5 cm right; aim at the arm and pull the trigger (a
+/// cut); wait; Undo, Redo and Leave VR on the panel.
+pub fn session_trace(m: &Mesh) -> Vec<Frame> {
+    let up = DVec3::Y * screwsplit_xr_test_runtime::STAGE_HEIGHT_M as f64;
+    let head = Pose::new(up, DQuat::IDENTITY);
+    let b = m.bbox();
+    let s = Settings::default();
+    let pose0 = ModelPose::in_front_of(&head, b.center(), b.size().max_element(), &s);
+    let moved = ModelPose {
+        shift_m: pose0.shift_m + DVec3::new(0.05, 0.0, 0.0),
+        ..pose0
+    };
+    let local = |p: DVec3| p - up;
+    let dt = 1.0 / 90.0;
+    let at_rest = |i: usize| {
+        let mut f = rest(i as f64 * dt);
+        f.head = Pose::IDENTITY;
+        f
+    };
+    let aim_at = |target_w: DVec3, from_w: DVec3| {
+        Pose::new(
+            local(from_w),
+            DQuat::from_rotation_arc(DVec3::NEG_Z, (target_w - from_w).normalize()),
+        )
+    };
+    let panel_at = |b: Button| {
+        let p = panel::Placement::beside(&head, &s);
+        let r = panel::BUTTONS
+            .iter()
+            .find(|x| x.0 == b)
+            .map(|x| x.2)
+            .unwrap();
+        p.point(glam::DVec2::new((r[0] + r[2]) / 2.0, (r[1] + r[3]) / 2.0))
+    };
+    let from = up + DVec3::new(0.25, -0.2, -0.1);
+    let c = pose0.to_world(b.center());
+    let mut frames = Vec::new();
+    for i in 0..700 {
+        let mut f = at_rest(i);
+        match i {
+            30..=89 => {
+                // Both hands squeeze beside the model and move 5 cm right together.
+                let k = ((i - 30) as f64 / 40.0).min(1.0);
+                let mid = c + DVec3::new(0.05 * k, 0.2, 0.25);
+                f.left.grip = Pose::new(local(mid - DVec3::X * 0.15), DQuat::IDENTITY);
+                f.right.grip = Pose::new(local(mid + DVec3::X * 0.15), DQuat::IDENTITY);
+                f.left.squeeze = 1.0;
+                f.right.squeeze = 1.0;
+            }
+            140..=204 => {
+                let o = moved.to_world(ARM_RAY.0);
+                let d = moved.to_world_dir(ARM_RAY.1);
+                f.right.aim = Pose::new(
+                    local(o),
+                    DQuat::from_rotation_arc(DVec3::NEG_Z, d.normalize()),
+                );
+                f.right.trigger = if i >= 200 { 1.0 } else { 0.0 };
+            }
+            400..=409 | 550..=559 | 650..=659 => {
+                let (start, b) = match i {
+                    400..=409 => (400, Button::Undo),
+                    550..=559 => (550, Button::Redo),
+                    _ => (650, Button::Leave),
+                };
+                f.right.aim = aim_at(panel_at(b), from);
+                f.right.trigger = if i == start + 3 { 1.0 } else { 0.0 };
+            }
+            _ => {}
+        }
+        frames.push(f);
+    }
+    frames
 }
 
 /// The arm cut as the desktop makes it (cut 1 of a fresh demo).

@@ -10,4 +10,7 @@
 
 pub mod interaction;
 pub mod panel;
+pub mod panel_paint;
+pub mod session;
 pub mod trace;
+pub mod xlib;

@@ -17,6 +17,7 @@ pub mod script;
 pub mod state;
 pub mod view_state;
 pub mod viewport;
+pub mod vr_link;
 
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -82,6 +83,8 @@ pub struct EditorApp {
     pub ui: Ui,
     /// A scripted session (tests, screenshots), if any.
     pub script: Option<script::Script>,
+    /// Enter VR on the first frame (`screwsplit --vr`).
+    pub enter_vr_at_start: bool,
 }
 
 impl EditorApp {
@@ -92,6 +95,7 @@ impl EditorApp {
             view: Viewport::default(),
             ui: Ui::default(),
             script: None,
+            enter_vr_at_start: false,
         }
     }
 
@@ -104,7 +108,10 @@ impl EditorApp {
             self.ed.set_waker(self.ui.waker());
         }
         self.ed.poll();
-        if self.ed.busy() {
+        if std::mem::take(&mut self.enter_vr_at_start) {
+            self.toggle_vr();
+        }
+        if self.ed.busy() || self.ed.vr.active() {
             ctx.request_repaint_after(std::time::Duration::from_millis(50));
         }
         if self.ed.view.step_screw(ui.input(|i| i.stable_dt as f64)) {
@@ -352,7 +359,26 @@ impl EditorApp {
         }
     }
 
+    /// Enters VR (or leaves it) with the model's up axis as the view has it.
+    pub fn toggle_vr(&mut self) {
+        if self.ed.vr.active() {
+            self.ed.vr.leave();
+        } else {
+            let up = self.view.camera.up_vec();
+            self.ed.enter_vr(up);
+        }
+    }
+
     fn view_menu(&mut self, ui: &mut egui::Ui) {
+        let label = if self.ed.vr.active() {
+            "Leave VR"
+        } else {
+            "Enter VR"
+        };
+        if ui.button(label).clicked() {
+            self.toggle_vr();
+        }
+        ui.separator();
         if ui.button("Frame all  (F)").clicked() {
             self.view.frame_all(&self.ed);
         }
@@ -391,6 +417,21 @@ impl EditorApp {
             .clicked()
         {
             self.redo();
+        }
+        ui.separator();
+        let vr = if self.ed.vr.starting() {
+            "Starting VR…"
+        } else if self.ed.vr.active() {
+            "Leave VR"
+        } else {
+            "Enter VR"
+        };
+        if ui
+            .add_enabled(!self.ed.vr.starting(), egui::Button::new(vr))
+            .on_hover_text("put the headset on: the same parts, edited with both hands")
+            .clicked()
+        {
+            self.toggle_vr();
         }
         ui.separator();
         let l = ui.label("Explode");
@@ -628,6 +669,11 @@ pub fn run(model: Option<String>) -> anyhow::Result<()> {
 /// [`run`]; `any_thread` lets the window's event loop run off the main thread (the GUI
 /// tests start the editor from a test thread).
 pub fn run_with(model: Option<String>, any_thread: bool) -> anyhow::Result<()> {
+    run_with_vr(model, any_thread, false)
+}
+
+/// [`run_with`], entering VR at once when `vr` is set (`screwsplit --vr`).
+pub fn run_with_vr(model: Option<String>, any_thread: bool, vr: bool) -> anyhow::Result<()> {
     let data_dir = files::default_data_dir();
     let ed = match &model {
         Some(m) => Editor::open_arg(m, data_dir)?,
@@ -635,6 +681,7 @@ pub fn run_with(model: Option<String>, any_thread: bool) -> anyhow::Result<()> {
     };
     let mut app = EditorApp::new(ed);
     app.script = script::Script::from_env()?;
+    app.enter_vr_at_start = vr;
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("screwsplit")

@@ -5,35 +5,14 @@
 use glam::DVec3;
 
 use screwsplit_core::geom::PlaneFrame;
-use screwsplit_render::{Disc, Marker, MeshItem, Polyline, Rgba, Scene};
+use screwsplit_render::{Disc, Marker, MeshItem, Polyline, Scene};
 
 use super::camera::UpAxis;
 use super::edit::Selection;
 use super::state::Editor;
 
-/// Part colours, sRGB, in tree order.
-pub const PALETTE: [[u8; 3]; 8] = [
-    [86, 156, 214],
-    [230, 159, 0],
-    [0, 158, 115],
-    [204, 121, 167],
-    [240, 228, 66],
-    [213, 94, 0],
-    [120, 190, 240],
-    [150, 150, 150],
-];
-
-/// The colour of a part that does not fit the printer: its palette colour toward red.
-pub fn too_big(c: [u8; 3]) -> [u8; 3] {
-    [
-        ((c[0] as u16 + 230) / 2) as u8,
-        (c[1] as u16 / 3) as u8,
-        (c[2] as u16 / 3) as u8,
-    ]
-}
-
-/// Red of the collision region I.
-pub const COLLISION_RED: Rgba = [240, 40, 40, 255];
+use screwsplit_render::style;
+pub use screwsplit_render::style::{COLLISION_RED, PALETTE};
 
 /// The scene of `ed` with the model's up axis `up`. Asks for the render meshes it needs;
 /// a part whose render mesh is not built yet is left out of this frame.
@@ -51,15 +30,12 @@ pub fn build(ed: &mut Editor, up: UpAxis) -> Scene {
         let Some(mesh) = ed.meshes.want(p.key, &p.mesh) else {
             continue;
         };
-        let mut c = PALETTE[i % PALETTE.len()];
-        if snap.facts.get(&p.id).is_some_and(|f| !f.fits) {
-            c = too_big(c);
-        }
+        let fits = snap.facts.get(&p.id).is_none_or(|f| f.fits);
         scene.meshes.push(MeshItem {
             key: p.key,
             mesh,
             model: ed.part_motion(p.id).matrix(),
-            color: [c[0], c[1], c[2], 255],
+            color: style::part_color(i, fits),
             highlight: selected.is_some_and(|s| snap.tree.is_under(p.id, s)),
         });
     }
@@ -102,6 +78,7 @@ pub fn build(ed: &mut Editor, up: UpAxis) -> Scene {
             color: [255, 40, 40, 255],
         });
     }
+    ed.vr.draw(&mut scene, snap.model_size_mm);
     scene
 }
 
@@ -186,9 +163,9 @@ fn section(ed: &Editor, scene: &mut Scene) {
             points: l.iter().map(|p| m.apply(*p)).collect(),
             closed: true,
             color: if chosen {
-                [255, 230, 60, 255]
+                style::CONTOUR
             } else {
-                [160, 160, 160, 255]
+                style::OTHER_LOOPS
             },
             width_px: if chosen { 2.5 } else { 1.0 },
         });
@@ -196,12 +173,12 @@ fn section(ed: &Editor, scene: &mut Scene) {
     scene.lines.push(Polyline {
         points: circle(pv.center_mm, pv.radius_mm, 48),
         closed: true,
-        color: [255, 140, 40, 255],
+        color: style::CENTER,
         width_px: 1.5,
     });
     scene.markers.push(Marker {
         center: m.apply(pv.center_mm),
         radius_px: 4.0,
-        color: [255, 140, 40, 255],
+        color: style::CENTER,
     });
 }

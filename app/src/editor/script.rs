@@ -6,6 +6,8 @@
 //! `optimize` (optimize the edited section), `printer:W,D,H` (the build volume, mm),
 //! `select:ID` (open cut ID), `screw:ID` (start cut ID's screwing preview), `method:M` (the
 //! edited section's collision check `swept`/`revolve`, or `paper` segmentation),
+//! `frameall` (as the F key), `vr:enter` / `vr:leave` (the VR mode), `vrframes:N` (until the headset has shown N
+//! frames, or VR has ended), `vrend` (until VR has ended),
 //! `click:FX,FY` (a click at that fraction of the viewport's width and height, placing a
 //! section as a mouse click does), `rename:PART=NAME`, `undo`, `redo`, `wait` (until the
 //! host, the previews and the render
@@ -68,6 +70,10 @@ impl Script {
             if !matches!(
                 head,
                 "preview"
+                    | "frameall"
+                    | "vr"
+                    | "vrframes"
+                    | "vrend"
                     | "click"
                     | "rename"
                     | "undo"
@@ -164,6 +170,23 @@ impl Script {
                     ));
                 }
             }
+            "vr" => match arg {
+                "enter" => {
+                    let up = view.camera.up_vec();
+                    ed.enter_vr(up)
+                }
+                "leave" => ed.vr.leave(),
+                _ => ed.error(format!("script: vr:{arg} is not enter or leave")),
+            },
+            "vrframes" => {
+                let n: u64 = arg.parse().unwrap_or(1);
+                let shown = ed.vr.status.as_ref().map_or(0, |s| s.frames);
+                if ed.vr.active() && shown < n {
+                    return;
+                }
+            }
+            "vrend" if ed.vr.active() => return,
+            "frameall" => view.frame_all(ed),
             "rename" => match arg.split_once('=').map(|(p, n)| (p.parse::<PartId>(), n)) {
                 Some((Ok(part), name)) => ed.rename(part, name.to_string()),
                 _ => ed.error(format!("script: rename:{arg} is not PART=NAME")),
@@ -232,6 +255,15 @@ impl Script {
                     "errors": errors,
                     "max_busy_frame_ms": self.max_busy_frame_ms,
                     "render_meshes_built": ed.meshes.built(),
+                    "vr": ed.vr.status.as_ref().map(|v| json!({
+                        "frames": v.frames,
+                        "ended": v.ended,
+                        "period_ms": v.period_ms,
+                        "eye": v.eye.0,
+                        "format": v.eye.1,
+                        "frame_intervals_ms": v.frame_intervals_ms,
+                    })),
+                    "messages": ed.messages.iter().map(|m| m.text.clone()).collect::<Vec<_>>(),
                     "gpu_uploads": view.renderer.uploads(),
                     "max_busy_interval_ms": self.max_busy_interval_ms,
                 });

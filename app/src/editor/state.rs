@@ -102,6 +102,8 @@ pub struct Editor {
     pending_pick: Option<(u64, u64)>,
     /// The document (`Snapshot::document`) the editor's state is about.
     document: u64,
+    /// The VR session, if one starts or runs.
+    pub vr: super::vr_link::VrLink,
 }
 
 impl Editor {
@@ -135,6 +137,7 @@ impl Editor {
             previews: Previewer::spawn(),
             pending_pick: None,
             document: snap.document,
+            vr: super::vr_link::VrLink::default(),
         };
         e.settings.new_connector.clearance_mm = snap.project.printer.default_clearance_mm;
         if let Some(n) = note {
@@ -257,6 +260,23 @@ impl Editor {
         self.meshes
             .trim(screwsplit_render::mesh::RENDER_CACHE_BYTES);
         self.update_preview();
+        match self.vr.poll() {
+            Some(super::vr_link::VrEvent::Started) => {
+                self.info("VR: the headset shows the model; edits there appear here too")
+            }
+            Some(super::vr_link::VrEvent::Failed(why)) => self.error(format!("VR: {why}")),
+            Some(super::vr_link::VrEvent::Ended(why)) => {
+                self.info(format!("VR ended ({why}); everything is kept"))
+            }
+            None => {}
+        }
+    }
+
+    /// Starts VR on this document (off the UI thread); `model_up` is the model's up axis
+    /// (the desktop view's). The answer comes as a message in a later poll.
+    pub fn enter_vr(&mut self, model_up: DVec3) {
+        let handle = self.doc.handle();
+        self.vr.enter(handle, model_up);
     }
 
     /// Blocks until the host, the preview worker and the render meshes are idle (at most

@@ -108,12 +108,23 @@ fn dragged(h: Handle, start: Section, from: DVec3, target: DVec3) -> Section {
 }
 
 impl Viewport {
-    /// Frames the whole model.
+    /// Frames the whole model (and, in VR, the headset and the hands too).
     pub fn frame_all(&mut self, ed: &Editor) {
-        if let Some(root) = ed.snap().tree.root() {
-            let b = root.mesh.bbox();
-            self.camera.frame(b.min, b.max);
+        if ed.snap().tree.root().is_none() {
+            return;
         }
+        let mut b = ed.snap().model_box;
+        if let Some(st) = ed.vr.status.as_ref().filter(|_| ed.vr.active()) {
+            for p in st
+                .head_mm
+                .iter()
+                .map(|h| h.0)
+                .chain(st.rays_mm.iter().map(|r| r.0))
+            {
+                b.grow(p);
+            }
+        }
+        self.camera.frame(b.min, b.max);
     }
 
     /// Where handle `h` of the edited section is on screen (egui points), if shown.
