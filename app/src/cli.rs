@@ -321,7 +321,7 @@ fn load_model(
     model: &str,
     s: &ScaleArgs,
 ) -> Result<(screwsplit_core::Mesh, document::SourceModel)> {
-    let sc = scaling(s, model == open::DEMO_ARG)?;
+    let sc = scaling(s, open::demo_subdivisions(model)?.is_some())?;
     Ok(open::load_model(model, Some(sc), s.repair)?)
 }
 
@@ -476,38 +476,15 @@ fn cut(
 fn bench_mesh(name: &str, section: Option<&str>) -> Result<(screwsplit_core::Mesh, Section)> {
     use screwsplit_core::bench;
     let tol = Tolerances::default();
-    if let Some(rest) = name.strip_prefix(open::DEMO_ARG) {
-        let n: u32 = match rest.strip_prefix(':') {
-            Some(k) => k
-                .parse()
-                .map_err(|_| anyhow!("{name}: write @demo:N with N a small whole number"))?,
-            None if rest.is_empty() => 0,
-            None => bail!("{name}: write @demo or @demo:N"),
-        };
-        if n > 3 {
-            bail!("{name}: at most @demo:3 (1.8M triangles)");
-        }
-        let (m, src) = open::load_model(
-            open::DEMO_ARG,
-            Some(Scaling::MaxExtent(demo::HEIGHT_MM)),
-            false,
-        )?;
-        let (mut m, _) = document::prepare_source(m, &src, &tol)?;
-        for _ in 0..n {
-            m = m.subdivided();
-        }
-        let sec = match section {
-            Some(s) => parse_section(s)?,
-            None => bench::demo_section(),
-        };
-        Ok((m, sec))
-    } else {
-        let (m, src) = open::load_model(name, None, false)?;
-        let (m, _) = document::prepare_source(m, &src, &tol)?;
-        let s = section
-            .ok_or_else(|| anyhow!("{name}: give --section CX,CY,CZ,NX,NY,NZ for a model file"))?;
-        Ok((m, parse_section(s)?))
-    }
+    let is_demo = open::demo_subdivisions(name)?.is_some();
+    let (m, src) = open::load_model(name, None, false)?;
+    let (m, _) = document::prepare_source(m, &src, &tol)?;
+    let sec = match (section, is_demo) {
+        (Some(s), _) => parse_section(s)?,
+        (None, true) => bench::demo_section(),
+        (None, false) => bail!("{name}: give --section CX,CY,CZ,NX,NY,NZ for a model file"),
+    };
+    Ok((m, sec))
 }
 
 fn bench(
@@ -695,7 +672,7 @@ fn print_bench(
 }
 
 fn model_path(model: &str) -> Option<PathBuf> {
-    (model != "@demo").then(|| PathBuf::from(model))
+    (!model.starts_with(open::DEMO_ARG)).then(|| PathBuf::from(model))
 }
 
 fn run_project(

@@ -335,3 +335,22 @@ fn the_cut_cache_is_bounded_by_bytes_and_keeps_what_the_tree_uses() {
     assert_eq!(s.evaluator().cached(), 4);
     assert!(s.evaluator().cached_bytes() <= screwsplit_core::document::DEFAULT_CACHE_BYTES);
 }
+
+#[test]
+fn the_subdivided_demo_opens_and_its_project_reopens_at_the_same_size() {
+    use screwsplit_core::open;
+    let s = open::open_model("@demo:1", None, false).unwrap();
+    let n = s.source().triangle_count();
+    assert_eq!(n, 27_648 * 4);
+    assert_eq!(open::model_arg(&s), "@demo:1");
+    let again = open::open_project(s.project().clone(), std::path::Path::new(".")).unwrap();
+    assert_eq!(again.source().triangle_count(), n);
+    assert_eq!(again.source().key(), s.source().key());
+    for bad in ["@demo:9", "@demo:x"] {
+        let e = open::open_model(bad, None, false)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(e.contains("@demo"), "{bad}: {e}");
+    }
+}

@@ -378,6 +378,10 @@ impl EditorApp {
         if ui.button(label).clicked() {
             self.toggle_vr();
         }
+        ui.checkbox(
+            &mut self.ed.settings.vr_left_handed,
+            "VR: the left hand aims and cuts",
+        );
         ui.separator();
         if ui.button("Frame all  (F)").clicked() {
             self.view.frame_all(&self.ed);

@@ -49,6 +49,8 @@ pub struct Settings {
     pub new_connector: ConnectorSpec,
     /// Repair self-intersecting models when opening them.
     pub repair_on_open: bool,
+    /// In VR, the left hand aims and cuts (the right one by default).
+    pub vr_left_handed: bool,
 }
 
 /// Modal state of the UI that the editor's logic needs (quitting, renaming).
@@ -276,7 +278,12 @@ impl Editor {
     /// (the desktop view's). The answer comes as a message in a later poll.
     pub fn enter_vr(&mut self, model_up: DVec3) {
         let handle = self.doc.handle();
-        self.vr.enter(handle, model_up);
+        let dominant = if self.settings.vr_left_handed {
+            screwsplit_vr::interaction::Handedness::Left
+        } else {
+            screwsplit_vr::interaction::Handedness::Right
+        };
+        self.vr.enter(handle, model_up, dominant);
     }
 
     /// Blocks until the host, the preview worker and the render meshes are idle (at most
@@ -327,7 +334,8 @@ impl Editor {
         self.edit = None;
         self.view = ViewState::default();
         let recent = snap.origin.project_file.clone().or_else(|| {
-            (snap.origin.model != open::DEMO_ARG).then(|| PathBuf::from(&snap.origin.model))
+            (!snap.origin.model.starts_with(open::DEMO_ARG))
+                .then(|| PathBuf::from(&snap.origin.model))
         });
         if let Some(p) = recent {
             self.files.add_recent(p);

@@ -147,11 +147,12 @@ impl Viewport {
             return;
         }
         let model = ed.model().to_ascii_lowercase();
-        self.camera.up = if model.ends_with(".obj") || model == screwsplit_core::open::DEMO_ARG {
-            UpAxis::Y
-        } else {
-            UpAxis::Z
-        };
+        self.camera.up =
+            if model.ends_with(".obj") || model.starts_with(screwsplit_core::open::DEMO_ARG) {
+                UpAxis::Y
+            } else {
+                UpAxis::Z
+            };
         self.frame_all(ed);
         self.framed = Some(key);
     }

@@ -10,7 +10,7 @@ use glam::DVec3;
 
 use screwsplit_core::host::HostHandle;
 use screwsplit_render::{Polyline, Scene};
-use screwsplit_vr::interaction::Settings;
+use screwsplit_vr::interaction::{Handedness, Settings};
 use screwsplit_vr::session::{Options, Status, Vr, VrError};
 
 /// The VR session of the editor, if any.
@@ -44,7 +44,7 @@ impl VrLink {
     }
 
     /// Starts a session on `host`'s document, off the UI thread.
-    pub fn enter(&mut self, host: HostHandle, model_up: DVec3) {
+    pub fn enter(&mut self, host: HostHandle, model_up: DVec3, dominant: Handedness) {
         if self.active() {
             return;
         }
@@ -52,6 +52,7 @@ impl VrLink {
         let options = Options {
             settings: Settings {
                 model_up,
+                dominant,
                 ..Settings::default()
             },
             // A loader of the user's choice (or the tests' missing one) instead of the
