@@ -70,8 +70,9 @@ fn the_editor_enters_vr_and_the_headset_edits_the_shared_document() {
         &x,
         &data_dir,
         &out,
-        "frames:5;vr:enter;vrframes:120;frameall;frames:3;shot:01-desktop-during-vr;vrend;frames:3;dump:after-vr;\
-         undo;wait;frames:3;dump:after-undo;quit",
+        "frames:5;vr:enter;vrframes:120;frameall;frames:3;shot:01-desktop-during-vr;\
+         vrframes:380;dump:vr-cut;vrframes:520;dump:vr-undone;vrframes:630;dump:vr-redone;\
+         vrend;frames:3;dump:after-vr;undo;wait;frames:3;dump:after-undo;quit",
         &env_refs(&env),
     );
     wait_exit(c, 300);
@@ -80,6 +81,12 @@ fn the_editor_enters_vr_and_the_headset_edits_the_shared_document() {
     let vr = &after["vr"];
     assert!(vr["frames"].as_u64().unwrap() >= 600, "{vr}");
     assert_eq!(vr["ended"], "left VR", "{vr}");
+    // The trace cuts by frame 200, presses Undo at 403, Redo at 553 and Leave at 653.
+    for (name, cuts) in [("vr-cut", 1), ("vr-undone", 0), ("vr-redone", 1)] {
+        let d = read(&out, &format!("{name}.json"));
+        assert_eq!(d["cuts"], cuts, "{name}: {d}");
+        assert!(d["vr"]["ended"].is_null(), "{name}: still in VR: {d}");
+    }
     // The headset cut, undid and redid: one cut, kept after leaving VR.
     assert_eq!(after["cuts"], 1, "{after}");
     assert_eq!(after["parts"].as_array().unwrap().len(), 2);
@@ -131,6 +138,7 @@ fn a_quirky_runtime_under_the_validation_layer_reports_no_errors() {
         },
         out_dir: Some(xr_out.clone()),
         write_frames: vec![50],
+        end_file: Some(out.join("end-now")),
         ..Settings::default()
     };
     let mut env = runtime(&out, &settings);
@@ -145,7 +153,8 @@ fn a_quirky_runtime_under_the_validation_layer_reports_no_errors() {
         &x,
         &out.join("data"),
         &out,
-        "frames:5;vr:enter;vrframes:70;vr:leave;vrend;frames:3;dump:tree;quit",
+        "frames:5;vr:enter;vrframes:70;vr:leave;vrend;frames:3;dump:tree;\
+         vr:enter;vrframes:20;touch:end-now;vrend;frames:3;dump:ended;quit",
         &env_refs(&env),
     );
     wait_exit(c, 300);
@@ -166,6 +175,28 @@ fn a_quirky_runtime_under_the_validation_layer_reports_no_errors() {
     );
     let left = png(&xr_out.join("frame-00050-view0.png"));
     assert!(covered(&left) > 0.03);
+    // A second session in the same editor, which the runtime ends: the editor says so.
+    let ended = read(&out, "ended.json");
+    assert_eq!(ended["errors"], Value::Array(vec![]), "{ended}");
+    assert_eq!(
+        ended["vr"]["ended"], "the runtime ended the session",
+        "{ended}"
+    );
+    let said: Vec<&str> = ended["messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|m| m.as_str())
+        .filter(|m| m.starts_with("VR ended"))
+        .collect();
+    assert_eq!(
+        said,
+        [
+            "VR ended (left VR); everything is kept",
+            "VR ended (the runtime ended the session); everything is kept"
+        ],
+        "{ended}"
+    );
 }
 
 #[test]
