@@ -94,6 +94,9 @@ pub struct Status {
     pub rays_mm: Vec<(DVec3, DVec3)>,
     /// Intervals between the last frames' `xrWaitFrame` returns, ms (at most 1000).
     pub frame_intervals_ms: Vec<f64>,
+    /// The intervals that ended while the document host was computing (the last
+    /// 100 000): what the headset showed while a cut, an undo or an export ran.
+    pub busy_frame_intervals_ms: Vec<f64>,
     /// The runtime's display period, ms.
     pub period_ms: f64,
     /// Eye image size, pixels, and the swapchain format chosen.
@@ -695,6 +698,14 @@ fn run(
     st.ended = Some(why);
 }
 
+/// Appends `v`, keeping the last `n` values.
+fn keep_last(list: &mut Vec<f64>, v: f64, n: usize) {
+    list.push(v);
+    if list.len() > n {
+        list.drain(..list.len() - n);
+    }
+}
+
 /// Runs frames until the session ends; returns why it ended.
 fn frame_loop(
     s: &mut Setup,
@@ -764,10 +775,10 @@ fn frame_loop(
         {
             let mut st = lock(status);
             if let Some(t) = last_wait {
-                st.frame_intervals_ms.push((now - t).as_secs_f64() * 1e3);
-                let n = st.frame_intervals_ms.len();
-                if n > 1000 {
-                    st.frame_intervals_ms.drain(..n - 1000);
+                let dt_ms = (now - t).as_secs_f64() * 1e3;
+                keep_last(&mut st.frame_intervals_ms, dt_ms, 1000);
+                if live.snap.busy() {
+                    keep_last(&mut st.busy_frame_intervals_ms, dt_ms, 100_000);
                 }
             }
             st.period_ms = state.predicted_display_period.as_nanos() as f64 / 1e6;

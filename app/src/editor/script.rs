@@ -262,6 +262,7 @@ impl Script {
                         "eye": v.eye.0,
                         "format": v.eye.1,
                         "frame_intervals_ms": v.frame_intervals_ms,
+                        "busy_frame_intervals_ms": v.busy_frame_intervals_ms,
                     })),
                     "messages": ed.messages.iter().map(|m| m.text.clone()).collect::<Vec<_>>(),
                     "gpu_uploads": view.renderer.uploads(),
