@@ -36,6 +36,7 @@ pub mod pipeline;
 pub mod place;
 pub mod preview;
 pub mod progress;
+pub mod repair;
 pub mod sdf;
 pub mod thread;
 pub mod tolerance;

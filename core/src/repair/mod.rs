@@ -1,0 +1,249 @@
+//! Mesh repair on load, as slicers do it: the lossless fixes always, the shape-changing
+//! ones (hole filling, self-intersection resolution, solidify) when asked, each reported
+//! with counts ("dropped 108 zero-area faces; filled 3 holes with 14 triangles").
+//!
+//! Every step is a plain function of a mesh: `clean` (merge near-coincident vertices, drop
+//! degenerate and duplicate faces, split non-manifold edges and vertices, unify each
+//! shell's orientation, turn inside-out shells, drop tiny shells and shells inside
+//! another), `holes::fill_holes`, the robust Boolean rebuild of
+//! `boolean::resolve_self_intersections`, and `solidify::solidify` (a generalized winding
+//! number iso-surface) for inputs no local repair can close.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::mesh::Mesh;
+use crate::tolerance::Tolerances;
+
+pub mod clean;
+pub mod holes;
+pub mod solidify;
+
+/// One fix that changed the mesh, with its counts. Zero-count fixes are never reported.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "fix", rename_all = "snake_case")]
+pub enum Fix {
+    /// Vertices at (nearly) the same position merged into one.
+    MergedVertices {
+        /// Vertices removed by merging.
+        vertices: usize,
+    },
+    /// Faces with a repeated vertex or zero area dropped (a zero-area face with a vertex
+    /// on its opposite edge splits the neighbour there, so no hole is left).
+    DroppedDegenerateFaces {
+        /// Faces dropped.
+        faces: usize,
+    },
+    /// Faces with the same three vertices as another dropped (both, when the two face
+    /// opposite ways: a zero-thickness fin).
+    DroppedDuplicateFaces {
+        /// Faces dropped.
+        faces: usize,
+    },
+    /// Edges with more than two faces split so each edge joins two faces.
+    SplitNonManifoldEdges {
+        /// Edges split.
+        edges: usize,
+    },
+    /// Vertices where separate fans of faces met, split into one vertex per fan.
+    SplitNonManifoldVertices {
+        /// Vertices split.
+        vertices: usize,
+    },
+    /// Faces turned to agree with their shell's orientation.
+    FlippedFaces {
+        /// Faces turned.
+        faces: usize,
+    },
+    /// Closed shells turned inside out (negative volume, not inside another shell).
+    InvertedShells {
+        /// Shells turned.
+        shells: usize,
+    },
+    /// Shells too small to print (below the degenerate-volume tolerance) dropped.
+    RemovedTinyShells {
+        /// Shells dropped.
+        shells: usize,
+        /// Their triangles.
+        triangles: usize,
+    },
+    /// Outward-facing shells entirely inside another shell dropped (they add nothing to
+    /// the solid; inward-facing ones are cavities and stay).
+    RemovedInnerShells {
+        /// Shells dropped.
+        shells: usize,
+        /// Their triangles.
+        triangles: usize,
+    },
+    /// Boundary loops closed with new triangles (changes the shape: `--repair`).
+    FilledHoles {
+        /// Loops closed.
+        holes: usize,
+        /// Triangles added.
+        triangles: usize,
+    },
+    /// Self-intersections resolved by the robust Boolean rebuild (changes the shape:
+    /// `--repair`).
+    ResolvedSelfIntersections {
+        /// Intersecting triangle pairs found before (capped at the scan's limit).
+        pairs: usize,
+    },
+    /// The mesh replaced by the iso-surface of its generalized winding number
+    /// (`--solidify`).
+    Solidified {
+        /// Voxels along the longest side.
+        voxels: usize,
+        /// Signed volume before, mm³ (of whatever the input enclosed).
+        volume_before_mm3: f64,
+        /// Volume after, mm³.
+        volume_after_mm3: f64,
+    },
+}
+
+impl Fix {
+    /// True for fixes that change the shape (and so run only when asked).
+    pub fn changes_shape(&self) -> bool {
+        matches!(
+            self,
+            Fix::FilledHoles { .. }
+                | Fix::ResolvedSelfIntersections { .. }
+                | Fix::Solidified { .. }
+        )
+    }
+}
+
+impl fmt::Display for Fix {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let s = |n: usize| if n == 1 { "" } else { "s" };
+        match *self {
+            Fix::MergedVertices { vertices } => {
+                write!(
+                    f,
+                    "merged {vertices} coincident vertex{}",
+                    if vertices == 1 { "" } else { "es" }
+                )
+            }
+            Fix::DroppedDegenerateFaces { faces } => {
+                write!(f, "dropped {faces} zero-area face{}", s(faces))
+            }
+            Fix::DroppedDuplicateFaces { faces } => {
+                write!(f, "dropped {faces} duplicate face{}", s(faces))
+            }
+            Fix::SplitNonManifoldEdges { edges } => {
+                write!(f, "split {edges} non-manifold edge{}", s(edges))
+            }
+            Fix::SplitNonManifoldVertices { vertices } => write!(
+                f,
+                "split {vertices} non-manifold vert{}",
+                if vertices == 1 { "ex" } else { "ices" }
+            ),
+            Fix::FlippedFaces { faces } => write!(f, "turned {faces} flipped face{}", s(faces)),
+            Fix::InvertedShells { shells } => {
+                write!(f, "turned {shells} inside-out shell{}", s(shells))
+            }
+            Fix::RemovedTinyShells { shells, triangles } => write!(
+                f,
+                "removed {shells} tiny shell{} ({triangles} triangle{})",
+                s(shells),
+                s(triangles)
+            ),
+            Fix::RemovedInnerShells { shells, triangles } => write!(
+                f,
+                "removed {shells} shell{} inside another ({triangles} triangle{})",
+                s(shells),
+                s(triangles)
+            ),
+            Fix::FilledHoles { holes, triangles } => write!(
+                f,
+                "filled {holes} hole{} with {triangles} triangle{}",
+                s(holes),
+                s(triangles)
+            ),
+            Fix::ResolvedSelfIntersections { pairs } => write!(
+                f,
+                "resolved {pairs} self-intersecting triangle pair{}",
+                s(pairs)
+            ),
+            Fix::Solidified {
+                voxels,
+                volume_before_mm3,
+                volume_after_mm3,
+            } => write!(
+                f,
+                "solidified at {voxels} voxels (volume {:.0} → {:.0} mm³)",
+                volume_before_mm3, volume_after_mm3
+            ),
+        }
+    }
+}
+
+/// What a repair did, in order. Empty: the mesh needed nothing.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RepairReport {
+    /// The fixes, in the order they ran.
+    pub fixes: Vec<Fix>,
+}
+
+impl RepairReport {
+    /// Appends `fix` unless its counts are all zero.
+    pub fn push(&mut self, fix: Fix) {
+        let zero = match fix {
+            Fix::MergedVertices { vertices: n }
+            | Fix::DroppedDegenerateFaces { faces: n }
+            | Fix::DroppedDuplicateFaces { faces: n }
+            | Fix::SplitNonManifoldEdges { edges: n }
+            | Fix::SplitNonManifoldVertices { vertices: n }
+            | Fix::FlippedFaces { faces: n }
+            | Fix::InvertedShells { shells: n }
+            | Fix::RemovedTinyShells { shells: n, .. }
+            | Fix::RemovedInnerShells { shells: n, .. }
+            | Fix::FilledHoles { holes: n, .. }
+            | Fix::ResolvedSelfIntersections { pairs: n } => n == 0,
+            Fix::Solidified { .. } => false,
+        };
+        if !zero {
+            self.fixes.push(fix);
+        }
+    }
+    /// Appends every fix of `other`.
+    pub fn extend(&mut self, other: RepairReport) {
+        for f in other.fixes {
+            self.push(f);
+        }
+    }
+    /// True when nothing was changed.
+    pub fn is_empty(&self) -> bool {
+        self.fixes.is_empty()
+    }
+}
+
+impl fmt::Display for RepairReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.fixes.is_empty() {
+            return write!(f, "nothing to repair");
+        }
+        for (i, x) in self.fixes.iter().enumerate() {
+            if i > 0 {
+                write!(f, "; ")?;
+            }
+            write!(f, "{x}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Which shape-changing repairs to run (the lossless ones always run).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RepairOptions {
+    /// Fill holes and resolve self-intersections (`--repair`).
+    pub repair: bool,
+    /// Replace the mesh by its winding-number iso-surface at this many voxels along the
+    /// longest side (`--solidify [VOXELS]`).
+    pub solidify_voxels: Option<usize>,
+}
+
+/// Cleans `mesh` losslessly; see [`clean::clean`].
+pub fn clean(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
+    clean::clean(mesh, tol)
+}
