@@ -23,7 +23,7 @@ use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 use screwsplit_core::progress::Progress;
 use screwsplit_core::tolerance::Tolerances;
 
-use screwsplit_core::{demo, open};
+use screwsplit_core::{demo, limits, open};
 
 /// screwsplit: split a 3D model too large for your printer into parts that screw together.
 #[derive(Parser, Debug)]
@@ -40,15 +40,67 @@ struct ScaleArgs {
         long,
         value_name = "MM",
         conflicts_with = "scale",
-        allow_hyphen_values = true
+        allow_hyphen_values = true,
+        value_parser = ranged(limits::SCALE_TO_MM)
     )]
     scale_to: Option<f64>,
     /// Scale uniformly about the origin by F.
-    #[arg(long, value_name = "F", allow_hyphen_values = true)]
+    #[arg(long, value_name = "F", allow_hyphen_values = true, value_parser = ranged(limits::SCALE))]
     scale: Option<f64>,
-    /// Resolve self-intersections of a closed model before cutting.
+    /// Also run the repairs that change the shape: fill holes and resolve
+    /// self-intersections (the lossless fixes always run).
     #[arg(long)]
     repair: bool,
+    /// Rebuild the model as the solid its surface encloses (generalized winding number),
+    /// at VOXELS along the longest side (default 128): for triangle soups and overlapping
+    /// shells no local repair can close.
+    #[arg(
+        long,
+        value_name = "VOXELS",
+        num_args = 0..=1,
+        default_missing_value = "128",
+        allow_hyphen_values = true,
+        value_parser = solidify_voxels
+    )]
+    solidify: Option<usize>,
+}
+
+/// A clap value parser for a number in `range` (the one check of `crate::limits`).
+fn ranged(range: limits::Range) -> impl Fn(&str) -> std::result::Result<f64, String> + Clone {
+    move |s: &str| {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| format!("{} is not a number", screwsplit_core::error::quote(s)))?;
+        range.check(v).map_err(|e| e.to_string())
+    }
+}
+
+fn voxel_count(
+    s: &str,
+    range: std::ops::RangeInclusive<usize>,
+    what: &str,
+) -> std::result::Result<usize, String> {
+    let v: i64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{} is not a whole number", screwsplit_core::error::quote(s)))?;
+    let v = usize::try_from(v).map_err(|_| {
+        format!(
+            "{what} {v} is out of range; give {} to {} voxels along the longest side",
+            range.start(),
+            range.end()
+        )
+    })?;
+    limits::voxels(v, range, what).map_err(|e| e.to_string())
+}
+
+fn paper_voxels(s: &str) -> std::result::Result<usize, String> {
+    voxel_count(s, limits::VOXELS, "--voxels")
+}
+
+fn solidify_voxels(s: &str) -> std::result::Result<usize, String> {
+    voxel_count(s, limits::SOLIDIFY_VOXELS, "--solidify")
 }
 
 #[derive(Subcommand, Debug)]
@@ -81,26 +133,29 @@ enum Cmd {
         /// Which centre carries the bolt.
         #[arg(long, value_enum, default_value_t = CenterArg::Inscribed)]
         center: CenterArg,
-        /// Radial clearance between bolt and hole, mm.
-        #[arg(long, value_name = "MM")]
+        /// Radial clearance between bolt and hole, mm (0–2).
+        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::CLEARANCE_MM))]
         clearance: Option<f64>,
-        /// Bolt radius over inscribed radius (clamped to 0.2–0.8).
-        #[arg(long, value_name = "K")]
+        /// Bolt radius over inscribed radius (0.2–0.8).
+        #[arg(long, value_name = "K", allow_hyphen_values = true, value_parser = ranged(limits::BOLT_RATIO))]
         bolt_ratio: Option<f64>,
-        /// Thread pitch, mm (default: ISO coarse, at least 1.5).
-        #[arg(long, value_name = "MM")]
+        /// Thread pitch, mm (0.5–10; default: ISO coarse, at least 1.5).
+        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::PITCH_MM))]
         pitch: Option<f64>,
-        /// Thread engagement length, mm (default 1.5 × diameter, at most 40).
-        #[arg(long, value_name = "MM")]
+        /// Thread engagement length, mm (2–200; default 1.5 × diameter, at most 40).
+        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::LENGTH_MM))]
         length: Option<f64>,
+        /// Least wall around the hole, mm (0–20; default 1.2).
+        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::MIN_WALL_MM))]
+        min_wall: Option<f64>,
         /// What joins the parts.
         #[arg(long, value_enum, default_value_t = ConnectorArg::Bolt)]
         connector: ConnectorArg,
         /// How to split: our exact cut, or the paper's voxel bounding volume + Booleans.
         #[arg(long, value_enum, default_value_t = MethodArg::Exact)]
         method: MethodArg,
-        /// Voxels along the longest side for --method paper (default 96).
-        #[arg(long, value_name = "N")]
+        /// Voxels along the longest side for --method paper (8–256, default 96).
+        #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = paper_voxels)]
         voxels: Option<usize>,
         /// The screwing collision check: the fast revolve check, the paper's swept volume,
         /// or none.
@@ -110,10 +165,15 @@ enum Cmd {
         /// paper's rotation steps, then a search around it).
         #[arg(long)]
         optimize: bool,
-        /// The output folder (replaced atomically).
+        /// The output folder: new, empty, or one an earlier export wrote (replaced
+        /// atomically).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
-        /// Also save the project here (.screwsplit).
+        /// Write the parts into an --out folder that holds other files (they are kept).
+        #[arg(long)]
+        force: bool,
+        /// Also save the project here (.screwsplit): a new file or an earlier project,
+        /// never the model or a file inside --out.
         #[arg(long, value_name = "FILE")]
         save: Option<PathBuf>,
         /// Print one JSON object on stdout.
@@ -133,8 +193,8 @@ enum Cmd {
         /// Runs per stage.
         #[arg(long, default_value_t = 5)]
         runs: usize,
-        /// Voxels along the longest side for the paper's bounding volume.
-        #[arg(long, default_value_t = screwsplit_core::paper::DEFAULT_RESOLUTION)]
+        /// Voxels along the longest side for the paper's bounding volume (8–256).
+        #[arg(long, default_value_t = screwsplit_core::paper::DEFAULT_RESOLUTION, value_parser = paper_voxels)]
         voxels: usize,
         /// Print one JSON object instead of the table.
         #[arg(long)]
@@ -144,9 +204,13 @@ enum Cmd {
     Run {
         /// The project file.
         project: PathBuf,
-        /// The output folder (replaced atomically).
+        /// The output folder: new, empty, or one an earlier export wrote (replaced
+        /// atomically).
         #[arg(long, value_name = "DIR")]
         out: PathBuf,
+        /// Write the parts into an --out folder that holds other files (they are kept).
+        #[arg(long)]
+        force: bool,
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -223,12 +287,14 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             bolt_ratio,
             pitch,
             length,
+            min_wall,
             connector,
             method,
             voxels,
             collision,
             optimize,
             out: dir,
+            force,
             save,
             json,
         }) => {
@@ -238,6 +304,9 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             }
             if let Some(k) = bolt_ratio {
                 spec.bolt_ratio = k;
+            }
+            if let Some(w) = min_wall {
+                spec.min_wall_mm = w;
             }
             spec.pitch_mm = pitch;
             spec.length_mm = length;
@@ -265,16 +334,9 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 },
                 optimize,
             };
+            let outputs = Outputs { dir, save, force };
             cut(
-                &model,
-                &sections,
-                &scale,
-                &settings,
-                &dir,
-                save.as_deref(),
-                json,
-                out,
-                err,
+                &model, &sections, &scale, &settings, &outputs, json, out, err,
             )
         }
         Some(Cmd::Bench {
@@ -287,8 +349,16 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         Some(Cmd::Run {
             project,
             out: dir,
+            force,
             json,
-        }) => run_project(&project, &dir, json, out, err),
+        }) => {
+            let outputs = Outputs {
+                dir,
+                save: None,
+                force,
+            };
+            run_project(&project, &outputs, json, out, err)
+        }
     };
     match result {
         Ok(()) => 0,
@@ -303,8 +373,28 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
 /// True when `arg` names a command-line subcommand (else `screwsplit ARG` opens the editor
 /// on the model or project ARG).
 pub fn is_subcommand(arg: &str) -> bool {
-    matches!(arg, "info" | "cut" | "run" | "bench" | "help")
+    SUBCOMMANDS.contains(&arg)
 }
+
+/// What `screwsplit WORD` says when WORD is neither a file nor a subcommand (most likely
+/// a mistyped subcommand); `None` when WORD opens in the editor.
+pub fn unknown_word(word: &str) -> Option<String> {
+    if word.starts_with('@')
+        || word.starts_with('-')
+        || is_subcommand(word)
+        || Path::new(word).exists()
+    {
+        return None;
+    }
+    Some(format!(
+        "{}: no such file or subcommand; the subcommands are {} (see screwsplit --help)",
+        screwsplit_core::error::quote(word),
+        SUBCOMMANDS.join(", ")
+    ))
+}
+
+/// The command line's subcommands.
+pub const SUBCOMMANDS: [&str; 5] = ["info", "cut", "run", "bench", "help"];
 
 fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
     Ok(match (s.scale_to, s.scale) {
@@ -322,7 +412,9 @@ fn load_model(
     s: &ScaleArgs,
 ) -> Result<(screwsplit_core::Mesh, document::SourceModel)> {
     let sc = scaling(s, open::demo_subdivisions(model)?.is_some())?;
-    Ok(open::load_model(model, Some(sc), s.repair)?)
+    let (mesh, mut source) = open::load_model(model, Some(sc), s.repair)?;
+    source.solidify_voxels = s.solidify;
+    Ok((mesh, source))
 }
 
 fn info(
@@ -332,11 +424,18 @@ fn info(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
-    let (mesh, _source) = load_model(model, s)?;
+    let (mesh, source) = load_model(model, s)?;
     let tol = Tolerances::default();
     let rep = MeshReport::of(&mesh, true, &tol);
+    // What the repair on load (as asked) does, and whether the result can be cut.
+    let prepared = document::prepare_source(mesh, &source, &tol);
     if json {
-        writeln!(out, "{}", serde_json::to_string(&rep)?)?;
+        let mut v = serde_json::to_value(&rep)?;
+        if let (Some(o), Ok((_, after, fixes))) = (v.as_object_mut(), &prepared) {
+            o.insert("repair".into(), serde_json::to_value(&fixes.fixes)?);
+            o.insert("repaired".into(), serde_json::to_value(after)?);
+        }
+        writeln!(out, "{v}")?;
     } else {
         let b = rep.bbox_mm;
         let size = b.size();
@@ -364,16 +463,22 @@ fn info(
             "bounding box         {:.2} × {:.2} × {:.2} mm, from ({:.2}, {:.2}, {:.2}) to ({:.2}, {:.2}, {:.2})",
             size.x, size.y, size.z, b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
         )?;
+        if let Ok((_, after, fixes)) = &prepared {
+            writeln!(out, "repair on load       {fixes}")?;
+            if !fixes.is_empty() {
+                writeln!(
+                    out,
+                    "after repair         {} triangles, genus {}, volume {:.3} mm³",
+                    after.triangles,
+                    after.genus.map_or("n/a".to_string(), |g| g.to_string()),
+                    after.signed_volume_mm3
+                )?;
+            }
+        }
     }
-    for w in rep.warnings() {
+    let (_, after, _) = prepared?;
+    for w in after.warnings() {
         writeln!(err, "screwsplit: warning: {w}")?;
-    }
-    rep.require_solid()?;
-    if rep.self_intersecting_pairs > 0 {
-        bail!(
-            "the model intersects itself ({} triangle pairs); `cut --repair` resolves that before cutting",
-            rep.self_intersecting_pairs
-        );
     }
     Ok(())
 }
@@ -392,14 +497,61 @@ struct CutSettings {
     optimize: bool,
 }
 
+/// Where a command writes: the parts folder, the project file, and `--force`.
+struct Outputs {
+    dir: PathBuf,
+    save: Option<PathBuf>,
+    force: bool,
+}
+
+impl Outputs {
+    /// The export's guard: it must not replace or delete `inputs` (the model, the
+    /// project being run) or the project being saved.
+    fn guard(&self, inputs: &[PathBuf]) -> export::ExportGuard {
+        export::ExportGuard {
+            protect: inputs.iter().chain(self.save.as_ref()).cloned().collect(),
+            force: self.force,
+        }
+    }
+    /// Refuses, before anything is computed or written, outputs that would overwrite or
+    /// delete an input, each other, or a file screwsplit did not write.
+    fn check(&self, inputs: &[PathBuf]) -> Result<()> {
+        export::check_folder(&self.dir, &self.guard(inputs))?;
+        let Some(save) = &self.save else {
+            return Ok(());
+        };
+        let shown = screwsplit_core::error::short_path(save);
+        let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => a == b,
+        };
+        for i in inputs {
+            if same(save, i) {
+                bail!("--save {shown} is the model or project being read; save the project to another file");
+            }
+        }
+        if save.is_dir() {
+            bail!("--save {shown} is a folder; give a file name such as bear.screwsplit");
+        }
+        if save.exists() && Project::load(save).is_err() {
+            bail!("--save {shown} exists and is not a screwsplit project, so it is not overwritten; choose another file");
+        }
+        Ok(())
+    }
+}
+
+/// The file behind a model argument (none for `@demo`).
+fn model_file(model: &str) -> Vec<PathBuf> {
+    model_path(model).into_iter().collect()
+}
+
 #[allow(clippy::too_many_arguments)]
 fn cut(
     model: &str,
     sections: &[String],
     s: &ScaleArgs,
     settings: &CutSettings,
-    dir: &Path,
-    save: Option<&Path>,
+    outputs: &Outputs,
     json: bool,
     out: &mut dyn Write,
     err: &mut dyn Write,
@@ -408,10 +560,16 @@ fn cut(
         .iter()
         .map(|s| parse_section(s))
         .collect::<Result<_>>()?;
+    let inputs = model_file(model);
+    outputs.check(&inputs)?;
     let (mesh, source) = load_model(model, s)?;
     let tol = Tolerances::default();
-    let (mesh, _rep) = document::prepare_source(mesh, &source, &tol)?;
-    let mut session = Session::new(Project::new(source), mesh, Evaluator::default())?;
+    let (mesh, _rep, fixes) = document::prepare_source(mesh, &source, &tol)?;
+    if !fixes.is_empty() {
+        writeln!(err, "screwsplit: repaired the model: {fixes}")?;
+    }
+    let mut session =
+        Session::new(Project::new(source), mesh, Evaluator::default())?.with_repair_report(fixes);
     let mut optimized = BTreeMap::new();
     for (i, section) in sections.iter().enumerate() {
         let mut params = CutParams {
@@ -458,18 +616,11 @@ fn cut(
             })
             .with_context(|| format!("section {}", i + 1))?;
     }
-    if let Some(p) = save {
+    finish(&session, outputs, &inputs, json, &optimized, out, err)?;
+    if let Some(p) = &outputs.save {
         session.project().save(p)?;
     }
-    finish(
-        &session,
-        dir,
-        model_path(model).as_deref(),
-        json,
-        &optimized,
-        out,
-        err,
-    )
+    Ok(())
 }
 
 /// A benchmark model: `@demo`, `@demo:N` or a file (with `section`).
@@ -478,7 +629,7 @@ fn bench_mesh(name: &str, section: Option<&str>) -> Result<(screwsplit_core::Mes
     let tol = Tolerances::default();
     let is_demo = open::demo_subdivisions(name)?.is_some();
     let (m, src) = open::load_model(name, None, false)?;
-    let (m, _) = document::prepare_source(m, &src, &tol)?;
+    let (m, _, _) = document::prepare_source(m, &src, &tol)?;
     let sec = match (section, is_demo) {
         (Some(s), _) => parse_section(s)?,
         (None, true) => bench::demo_section(),
@@ -677,39 +828,48 @@ fn model_path(model: &str) -> Option<PathBuf> {
 
 fn run_project(
     path: &Path,
-    dir: &Path,
+    outputs: &Outputs,
     json: bool,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
     let project = Project::load(path)?;
-    let builtin = project.source.builtin.is_some();
-    let model = project.source.path.clone();
-    let session = open::open_project(project, path.parent().unwrap_or(Path::new(".")))?;
     let base = path.parent().unwrap_or(Path::new("."));
-    let protect = model.map(|p| if p.is_absolute() { p } else { base.join(p) });
-    finish(
-        &session,
-        dir,
-        protect.filter(|_| !builtin).as_deref(),
-        json,
-        &BTreeMap::new(),
-        out,
-        err,
-    )
+    let mut inputs = vec![path.to_path_buf()];
+    if project.source.builtin.is_none() {
+        if let Some(p) = &project.source.path {
+            inputs.push(if p.is_absolute() {
+                p.clone()
+            } else {
+                base.join(p)
+            });
+        }
+    }
+    outputs.check(&inputs)?;
+    let session = open::open_project(project, base)?;
+    let fixes = session.repair_report();
+    if !fixes.is_empty() {
+        writeln!(err, "screwsplit: repaired the model: {fixes}")?;
+    }
+    finish(&session, outputs, &inputs, json, &BTreeMap::new(), out, err)
 }
 
 fn finish(
     session: &Session,
-    dir: &Path,
-    protect: Option<&Path>,
+    outputs: &Outputs,
+    inputs: &[PathBuf],
     json: bool,
     optimized: &BTreeMap<CutId, Optimized>,
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
     let tree = session.tree();
-    let summary = export::export_folder(session.project(), tree, dir, protect)?;
+    let summary = export::export_folder(
+        session.project(),
+        tree,
+        &outputs.dir,
+        &outputs.guard(inputs),
+    )?;
     for (id, o) in &tree.cuts {
         for w in &o.info.connector.warnings {
             writeln!(err, "screwsplit: cut {id}: {w}")?;

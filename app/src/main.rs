@@ -17,6 +17,14 @@ fn main() {
         Some(a) if a.starts_with('-') || screwsplit_app::cli::is_subcommand(a) => None,
         Some(a) => Some(Some(a.to_string())),
     };
+    if let Some(why) = editor_arg
+        .as_ref()
+        .and_then(|a| a.as_deref())
+        .and_then(screwsplit_app::cli::unknown_word)
+    {
+        eprintln!("screwsplit: {why}");
+        std::process::exit(2);
+    }
     if let Some(model) = editor_arg {
         if let Err(e) = screwsplit_app::editor::run(model) {
             eprintln!("screwsplit: {e:#}");

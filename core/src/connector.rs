@@ -43,7 +43,7 @@ pub enum BoltSide {
 pub struct ConnectorSpec {
     /// Kind asked for.
     pub kind: ConnectorKind,
-    /// Bolt radius over inscribed radius, k (clamped to [1/5, 4/5]).
+    /// Bolt radius over inscribed radius, k, in [`crate::limits::BOLT_RATIO`] (0.2–0.8).
     pub bolt_ratio: f64,
     /// Pitch, mm; `None` for the ISO coarse pitch (at least `min_pitch_mm`).
     pub pitch_mm: Option<f64>,

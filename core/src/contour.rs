@@ -84,11 +84,12 @@ impl Section {
                 "section {shown:?}: the brush radius must be a positive number of mm"
             )));
         }
-        Section::new(
+        crate::limits::section(Section::new(
             DVec3::new(v[0], v[1], v[2]),
             DVec3::new(v[3], v[4], v[5]),
             r,
-        )
+        )?)
+        .map_err(|e| Error::Section(format!("section {shown:?}: {e}")))
     }
 }
 

@@ -19,10 +19,12 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
 pub use crate::ids::{CutId, PartId, PartRole};
+use crate::limits;
 use crate::mesh::report::MeshReport;
 use crate::mesh::{Mesh, MeshKey};
 use crate::pipeline::CutParams;
 use crate::progress::Progress;
+use crate::repair::{RepairOptions, RepairReport};
 use crate::tolerance::Tolerances;
 pub use crate::tree::{
     resolve_target, CutFace, Evaluator, FaceFeature, Part, PartKind, PartsTree, DEFAULT_CACHE_BYTES,
@@ -46,37 +48,69 @@ pub struct SourceModel {
     pub units: String,
     /// Uniform scale about the origin applied on load (file units → mm).
     pub scale: f64,
-    /// Resolve self-intersections on load (the user asked for the repair).
+    /// Run the repairs that change the shape on load: fill holes and resolve
+    /// self-intersections (the user asked for them: `--repair`).
     #[serde(default)]
     pub repair: bool,
+    /// Replace the mesh by its winding-number solid at this many voxels along the longest
+    /// side (`--solidify`), after the other repairs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solidify_voxels: Option<usize>,
 }
 
-/// Checks a loaded, scaled source mesh and applies the repair the project asks for.
+/// Repairs a loaded, scaled source mesh as its project asks ([`crate::repair::repair`]:
+/// the lossless fixes always, hole filling and self-intersection resolution with
+/// `source.repair`, solidify with `source.solidify_voxels`) and checks it can be cut.
 ///
-/// Open, non-manifold, inconsistently oriented or inside-out meshes are refused. A closed
-/// mesh that intersects itself is refused unless `source.repair` is set, in which case the
-/// self-intersections are resolved. Returns the mesh and its report (after repair).
+/// What no repair that ran could fix is refused, and the message names the option that
+/// would: `--repair` for holes and self-intersections, `--solidify` for the rest. Returns
+/// the mesh, its report (after repair) and what the repair did.
 pub fn prepare_source(
     mesh: Mesh,
     source: &SourceModel,
     tol: &Tolerances,
-) -> Result<(Mesh, MeshReport)> {
+) -> Result<(Mesh, MeshReport, RepairReport)> {
+    let opts = RepairOptions {
+        repair: source.repair,
+        solidify_voxels: source.solidify_voxels,
+    };
+    let (mesh, fixes) = crate::repair::repair(&mesh, opts, tol)?;
     let rep = MeshReport::of(&mesh, true, tol);
-    rep.require_solid()?;
-    if rep.self_intersecting_pairs == 0 {
-        return Ok((mesh, rep));
-    }
-    if !source.repair {
+    let done = if fixes.is_empty() {
+        String::new()
+    } else {
+        format!(" (after the repair: {fixes})")
+    };
+    if let Err(e) = rep.require_solid() {
+        let hint = if !source.repair && rep.boundary_edges > 0 && rep.non_manifold_edges == 0 {
+            "; rerun with --repair to fill the holes, or --solidify to rebuild it as a solid"
+        } else if source.solidify_voxels.is_none() {
+            "; rerun with --solidify to rebuild it as a solid"
+        } else {
+            ""
+        };
         return Err(Error::BadMesh(format!(
-            "it intersects itself ({}{} triangle pairs), so its parts would too; rerun with --repair to resolve the self-intersections first",
-            rep.self_intersecting_pairs,
-            if rep.self_intersecting_pairs >= crate::mesh::report::SELF_X_LIMIT { "+" } else { "" }
+            "{}{done}{hint}",
+            e.to_string().trim_start_matches("the mesh cannot be cut: ")
         )));
     }
-    let fixed = crate::boolean::resolve_self_intersections(&mesh)?;
-    let rep = MeshReport::of(&fixed, true, tol);
-    rep.require_solid()?;
-    Ok((fixed, rep))
+    if rep.self_intersecting_pairs > 0 {
+        let more = if rep.self_intersecting_pairs >= crate::mesh::report::SELF_X_LIMIT {
+            "+"
+        } else {
+            ""
+        };
+        let hint = if source.repair {
+            "; --solidify rebuilds it as one solid"
+        } else {
+            "; rerun with --repair to resolve the self-intersections first"
+        };
+        return Err(Error::BadMesh(format!(
+            "it intersects itself ({}{more} triangle pairs), so its parts would too{done}{hint}",
+            rep.self_intersecting_pairs
+        )));
+    }
+    Ok((mesh, rep, fixes))
 }
 
 fn default_units() -> String {
@@ -168,7 +202,36 @@ impl Project {
                 p.version
             )));
         }
-        Ok(p)
+        p.validated()
+    }
+    /// The project with every parameter checked by [`crate::limits`] (normals made unit
+    /// length): the project loader's validation, the same as the CLI's and the editor's.
+    pub fn validated(mut self) -> Result<Project> {
+        if self.version == 0 {
+            return Err(Error::Project(
+                "the file says format version 0, which no screwsplit wrote; the file is damaged"
+                    .into(),
+            ));
+        }
+        limits::SCALE.check(self.source.scale)?;
+        if let Some(v) = self.source.solidify_voxels {
+            limits::voxels(v, limits::SOLIDIFY_VOXELS, "solidify voxels")?;
+        }
+        self.printer = limits::printer(self.printer)?;
+        let mut seen = std::collections::BTreeSet::new();
+        for c in &mut self.cuts {
+            if c.id.0 == 0 || !seen.insert(c.id) {
+                return Err(Error::Project(format!(
+                    "cut id {} is used twice or is 0; the file is damaged",
+                    c.id
+                )));
+            }
+            c.params = limits::cut_params(c.params)
+                .map_err(|e| Error::Project(format!("cut {}: {e}", c.id)))?;
+        }
+        let top = self.cuts.iter().map(|c| c.id.0).max().unwrap_or(0);
+        self.next_cut_id = self.next_cut_id.max(top + 1);
+        Ok(self)
     }
     /// Writes the project to `path`: serialized in memory first, then written atomically
     /// ([`write_atomic`]), so a failure of either leaves an existing file byte-identical.
@@ -217,8 +280,9 @@ pub fn source_from_bytes(
         crate::mesh::io::load_bytes(bytes, crate::mesh::io::Format::from_path(name), name)?;
     let factor = match scaling {
         Scaling::None => 1.0,
-        Scaling::Factor(f) => f,
+        Scaling::Factor(f) => limits::SCALE.check(f)?,
         Scaling::MaxExtent(mm) => {
+            limits::SCALE_TO_MM.check(mm)?;
             let e = mesh.bbox().size().max_element();
             if e <= 0.0 {
                 return Err(Error::BadMesh(
@@ -229,8 +293,8 @@ pub fn source_from_bytes(
         }
     };
     if !(factor.is_finite() && factor > 0.0) {
-        return Err(Error::Project(format!(
-            "scale factor {factor} is not a positive number"
+        return Err(Error::Invalid(format!(
+            "the scale factor that size needs ({factor:e}) is not a usable number; scale by a factor instead"
         )));
     }
     if factor != 1.0 {
@@ -244,6 +308,7 @@ pub fn source_from_bytes(
         units: "mm".into(),
         scale: factor,
         repair: false,
+        solidify_voxels: None,
     };
     Ok((mesh, source))
 }
@@ -431,6 +496,7 @@ pub struct Session {
     history: History,
     evaluator: Evaluator,
     tree: PartsTree,
+    repair: Arc<RepairReport>,
 }
 
 impl Session {
@@ -449,7 +515,18 @@ impl Session {
             history: History::default(),
             evaluator,
             tree,
+            repair: Arc::default(),
         })
+    }
+    /// The session with `report` recorded as what the repair on load did (shown in the
+    /// model's facts; the project's `source` records which repairs to run again).
+    pub fn with_repair_report(mut self, report: RepairReport) -> Session {
+        self.repair = Arc::new(report);
+        self
+    }
+    /// What the repair on load did.
+    pub fn repair_report(&self) -> &Arc<RepairReport> {
+        &self.repair
     }
     /// The project.
     pub fn project(&self) -> &Project {
@@ -492,6 +569,7 @@ impl Session {
         let mut next = self.project.clone();
         match cmd {
             Command::AddCut { params, target } => {
+                let params = &limits::cut_params(*params)?;
                 let target = match target {
                     Some(t) => *t,
                     None => {
@@ -512,7 +590,7 @@ impl Session {
                     .iter_mut()
                     .find(|c| c.id == *id)
                     .ok_or_else(|| Error::Project(format!("there is no cut {id}")))?;
-                c.params = *params;
+                c.params = limits::cut_params(*params)?;
             }
             Command::RemoveCut { id } => {
                 if !next.cuts.iter().any(|c| c.id == *id) {
@@ -542,7 +620,7 @@ impl Session {
                 }
                 next.names.insert(*part, name.to_string());
             }
-            Command::SetPrinter(p) => next.printer = *p,
+            Command::SetPrinter(p) => next.printer = limits::printer(*p)?,
         }
         Ok(next)
     }

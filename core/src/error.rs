@@ -9,16 +9,17 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 /// where there is one, the fix.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
-    /// Reading or writing a file failed at the OS level.
-    #[error("{path}: {source}")]
+    /// Reading or writing a file failed at the OS level. (The OS error is part of the
+    /// message, not a `source()`, so a printed error chain says it once.)
+    #[error("{}: {err}", short_path(path))]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        err: std::io::Error,
     },
     /// The file is not a mesh we can read.
-    #[error("{path}: {reason}")]
+    #[error("{}: {reason}", short_path(path))]
     Format {
         /// The file.
         path: PathBuf,
@@ -42,6 +43,10 @@ pub enum Error {
     /// A project file or command is invalid.
     #[error("project: {0}")]
     Project(String),
+    /// A parameter is out of its range (`crate::limits`): the message names it, the value
+    /// and the range.
+    #[error("{0}")]
+    Invalid(String),
     /// The operation was cancelled by the user.
     #[error("cancelled")]
     Cancelled,
@@ -49,10 +54,10 @@ pub enum Error {
 
 impl Error {
     /// An I/O error on `path`.
-    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+    pub fn io(path: impl Into<PathBuf>, err: std::io::Error) -> Self {
         Error::Io {
             path: path.into(),
-            source,
+            err,
         }
     }
     /// A format error on `path`.
@@ -62,4 +67,51 @@ impl Error {
             reason: reason.into(),
         }
     }
+}
+
+/// Input quoted in a message is cut to this many characters.
+pub const MAX_QUOTED_CHARS: usize = 60;
+
+/// `text` as a message quotes it: in double quotes, control characters escaped, at most
+/// [`MAX_QUOTED_CHARS`] characters (then `…`), so a message stays one short line whatever
+/// the input.
+pub fn quote(text: &str) -> String {
+    let mut out = String::from("\"");
+    for (i, c) in text.chars().enumerate() {
+        if i == MAX_QUOTED_CHARS {
+            out.push('…');
+            break;
+        }
+        match c {
+            '"' => out.push_str("\\\""),
+            c if c.is_control() => out.extend(c.escape_default()),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// A path as a message shows it: whole when short, else `…` and its last
+/// [`MAX_QUOTED_CHARS`] characters (the file name is the telling part); control
+/// characters escaped.
+pub fn short_path(path: &std::path::Path) -> String {
+    let s = path.display().to_string();
+    let n = s.chars().count();
+    let tail: String = if n > MAX_QUOTED_CHARS {
+        std::iter::once('…')
+            .chain(s.chars().skip(n - MAX_QUOTED_CHARS))
+            .collect()
+    } else {
+        s
+    };
+    tail.chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
 }

@@ -366,67 +366,148 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     Ok((files, parts))
 }
 
-/// True for the names an export writes: `NN-name.stl`, `assembly.3mf`, `assembly.json`,
-/// `ASSEMBLY.md`.
-fn written_by_export(name: &str) -> bool {
-    let b = name.as_bytes();
-    matches!(name, "assembly.3mf" | "assembly.json" | "ASSEMBLY.md")
-        || (name.ends_with(".stl")
-            && b.len() > 7
-            && b[0].is_ascii_digit()
-            && b[1].is_ascii_digit()
-            && b[2] == b'-')
+/// The file every export folder holds: the names of the files that export wrote (JSON),
+/// so a later export knows which files it may replace.
+pub const MARKER: &str = ".screwsplit-export";
+
+/// What an export must not touch, and whether it may write beside files it did not write.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct ExportGuard {
+    /// Files the folder must not be or hold (the source model, the project being run,
+    /// the project being saved): the export is refused.
+    pub protect: Vec<PathBuf>,
+    /// Write into a folder that holds files an export did not write: they are kept, and
+    /// files with the export's names are replaced (`--force`). Without it such a folder
+    /// is refused and nothing in it is touched.
+    pub force: bool,
 }
 
-/// An existing folder is replaced only when everything in it is what an export writes:
-/// a folder with anything else (a project file, the user's own files) is refused, so an
-/// export never deletes a file it did not write.
-fn refuse_foreign_files(out: &Path) -> Result<()> {
+#[derive(Serialize, serde::Deserialize, Default)]
+struct Marker {
+    files: Vec<String>,
+}
+
+/// The files the marker in `out` says an export wrote (empty without a marker).
+fn marked_files(out: &Path) -> Vec<String> {
+    std::fs::read(out.join(MARKER))
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Marker>(&b).ok())
+        .map(|m| m.files)
+        .unwrap_or_default()
+}
+
+/// The entries of `out` an earlier export did not write (by its marker); none when `out`
+/// does not exist.
+fn foreign_entries(out: &Path) -> Result<Vec<String>> {
     let Ok(entries) = std::fs::read_dir(out) else {
-        return Ok(());
+        return Ok(Vec::new());
     };
+    let ours = marked_files(out);
+    let mut foreign = Vec::new();
     for e in entries {
         let e = e.map_err(|err| Error::io(out, err))?;
         let name = e.file_name().to_string_lossy().into_owned();
         let is_file = e.file_type().map(|t| t.is_file()).unwrap_or(false);
-        if !is_file || !written_by_export(&name) {
-            let shown: String = name.chars().take(60).collect();
+        if !is_file || (name != MARKER && !ours.contains(&name)) {
+            foreign.push(name);
+        }
+    }
+    foreign.sort();
+    Ok(foreign)
+}
+
+/// `p` made absolute and canonical as far as it exists (a file about to be written, or a
+/// folder about to be made, has no canonical path of its own).
+fn resolved(p: &Path) -> Option<PathBuf> {
+    let abs = std::path::absolute(p).ok()?;
+    let mut existing = abs.as_path();
+    let mut rest = Vec::new();
+    loop {
+        if let Ok(c) = existing.canonicalize() {
+            return Some(rest.iter().rev().fold(c, |acc, part| acc.join(part)));
+        }
+        rest.push(existing.file_name()?.to_os_string());
+        existing = existing.parent()?;
+    }
+}
+
+/// Refuses an output folder that is, or holds, a protected file.
+fn refuse_protected(out: &Path, protect: &[PathBuf]) -> Result<()> {
+    let Some(dir) = resolved(out) else {
+        return Ok(());
+    };
+    for p in protect {
+        if resolved(p).is_some_and(|c| c.starts_with(&dir)) {
             return Err(Error::Project(format!(
-                "the output folder {} holds {shown:?}, which an export did not write; export to a new or empty folder, or one an earlier export wrote",
-                out.display()
+                "the output folder {} holds {}, which the export would replace or delete; choose another folder",
+                crate::error::short_path(out),
+                crate::error::short_path(p)
             )));
         }
     }
     Ok(())
 }
 
-/// Writes the export folder `out` atomically: everything goes to a sibling temp folder
-/// that then replaces `out`. Refuses a folder that holds `protect` (the source model) or
-/// anything an export does not write.
+/// Checks that `out` may receive an export under `guard` (see [`export_folder`]) without
+/// writing anything: the CLI asks before it computes. Returns the entries of `out` an
+/// export did not write (non-empty only with `guard.force`).
+pub fn check_folder(out: &Path, guard: &ExportGuard) -> Result<Vec<String>> {
+    if out.exists() && !out.is_dir() {
+        return Err(Error::Project(format!(
+            "{} exists and is not a folder; give a folder for the parts",
+            crate::error::short_path(out)
+        )));
+    }
+    refuse_protected(out, &guard.protect)?;
+    let foreign = foreign_entries(out)?;
+    if !foreign.is_empty() && !guard.force {
+        return Err(Error::Project(format!(
+            "the output folder {} holds {}{}, which screwsplit did not write; export to a new or empty folder, or add --force to write the parts beside them (nothing there is deleted)",
+            crate::error::short_path(out),
+            crate::error::quote(&foreign[0]),
+            if foreign.len() > 1 {
+                format!(" and {} more", foreign.len() - 1)
+            } else {
+                String::new()
+            }
+        )));
+    }
+    Ok(foreign)
+}
+
+/// Writes the export folder `out`. A new or empty folder, or one only an earlier export
+/// wrote (by its [`MARKER`]), is written atomically: everything goes to a sibling temp
+/// folder that then replaces `out`. A folder holding anything else is refused unless
+/// `guard.force`, which writes the export's files into it one by one (each atomically),
+/// keeping everything else. A folder that is or holds a protected file is always refused.
 pub fn export_folder(
     project: &Project,
     tree: &PartsTree,
     out: &Path,
-    protect: Option<&Path>,
+    guard: &ExportGuard,
 ) -> Result<ExportSummary> {
-    if let Some(src) = protect {
-        if let (Ok(src), Ok(dir)) = (src.canonicalize(), out.canonicalize()) {
-            if src.starts_with(&dir) {
-                return Err(Error::Project(format!(
-                    "the output folder {} holds the source model; choose another folder",
-                    out.display()
-                )));
-            }
-        }
+    let foreign = check_folder(out, guard)?;
+    let (mut files, parts) = render(project, tree)?;
+    let marker = Marker {
+        files: files.iter().map(|(f, _)| f.clone()).collect(),
+    };
+    let marker = serde_json::to_vec_pretty(&marker)
+        .map_err(|e| Error::Project(format!("cannot write {MARKER}: {e}")))?;
+    files.push((MARKER.into(), marker));
+    if foreign.is_empty() {
+        replace_folder(out, &files)?;
+    } else {
+        write_beside(out, &files)?;
     }
-    if out.exists() && !out.is_dir() {
-        return Err(Error::Project(format!(
-            "{} exists and is not a folder",
-            out.display()
-        )));
-    }
-    refuse_foreign_files(out)?;
-    let (files, parts) = render(project, tree)?;
+    Ok(ExportSummary {
+        folder: out.to_path_buf(),
+        parts,
+    })
+}
+
+/// Writes `files` into a sibling temp folder that then replaces `out` (which holds only
+/// an earlier export's files, if it exists).
+fn replace_folder(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
     let parent = out
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -441,7 +522,7 @@ pub fn export_folder(
     let _ = std::fs::remove_dir_all(&tmp);
     std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
     let write_all = || -> Result<()> {
-        for (f, bytes) in &files {
+        for (f, bytes) in files {
             let p = tmp.join(f);
             std::fs::write(&p, bytes).map_err(|e| Error::io(&p, e))?;
         }
@@ -463,8 +544,23 @@ pub fn export_folder(
     } else {
         std::fs::rename(&tmp, out).map_err(|e| Error::io(out, e))?;
     }
-    Ok(ExportSummary {
-        folder: out.to_path_buf(),
-        parts,
-    })
+    Ok(())
+}
+
+/// Writes `files` into `out` beside what is there (`--force`): each file atomically, then
+/// the files the previous marker lists that this export no longer writes (an earlier
+/// export's parts) are removed. Nothing else is deleted.
+fn write_beside(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
+    let before = marked_files(out);
+    for (f, bytes) in files {
+        crate::document::write_atomic(&out.join(f), bytes)?;
+    }
+    for old in before {
+        let still = files.iter().any(|(f, _)| *f == old);
+        // Only plain names an export writes (never a path out of the folder).
+        if !still && !old.contains(['/', '\\']) && old != ".." {
+            let _ = std::fs::remove_file(out.join(&old));
+        }
+    }
+    Ok(())
 }

@@ -40,12 +40,13 @@ use crate::progress::Progress;
 /// What to open as the new document.
 #[derive(Clone, Debug, PartialEq)]
 pub enum OpenSource {
-    /// A model file, or [`open::DEMO_ARG`]; `repair` resolves self-intersections.
+    /// A model file, or [`open::DEMO_ARG`], repaired on load as `repair` says (the
+    /// lossless fixes always).
     Model {
         /// The path or `@demo`.
         model: String,
-        /// Repair self-intersections on load.
-        repair: bool,
+        /// The shape-changing repairs to run on load.
+        repair: crate::repair::RepairOptions,
     },
     /// A `.screwsplit` project file.
     ProjectFile(PathBuf),
@@ -247,6 +248,8 @@ pub struct Snapshot {
     pub model_size_mm: f64,
     /// The source model's bounding box, mm (so a frame need not walk the mesh).
     pub model_box: Aabb,
+    /// What the repair on load did to the model (empty: nothing was needed).
+    pub repair: Arc<crate::repair::RepairReport>,
 }
 
 impl Snapshot {
@@ -580,6 +583,7 @@ fn placeholder_snapshot() -> Snapshot {
             units: "mm".into(),
             scale: 1.0,
             repair: false,
+            solidify_voxels: None,
         })),
         tree: Arc::new(PartsTree::default()),
         facts: Arc::new(BTreeMap::new()),
@@ -592,6 +596,7 @@ fn placeholder_snapshot() -> Snapshot {
         recovery_error: None,
         model_size_mm: 0.0,
         model_box: Aabb::EMPTY,
+        repair: Arc::default(),
     }
 }
 
@@ -791,9 +796,11 @@ impl Worker {
                 Ok(Outcome::Opened)
             }
             Request::Export { folder } => {
-                let protect = s.project().source.path.clone();
-                let summary =
-                    export::export_folder(s.project(), s.tree(), &folder, protect.as_deref())?;
+                let guard = export::ExportGuard {
+                    protect: s.project().source.path.iter().cloned().collect(),
+                    force: false,
+                };
+                let summary = export::export_folder(s.project(), s.tree(), &folder, &guard)?;
                 Ok(Outcome::Exported(summary))
             }
             Request::Optimize { part, params } => {
@@ -948,6 +955,7 @@ impl Worker {
             recovery_error: self.recovery_error.clone(),
             model_size_mm: doc.model_size_mm,
             model_box: doc.model_box,
+            repair: self.session.repair_report().clone(),
         };
         st.latest = Arc::new(snap);
         drop(st);

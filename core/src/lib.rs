@@ -28,6 +28,7 @@ pub mod export;
 pub mod geom;
 pub mod host;
 pub mod ids;
+pub mod limits;
 pub mod mesh;
 pub mod open;
 pub mod optimize;

@@ -8,6 +8,7 @@ use crate::demo;
 use crate::document::{self, Evaluator, Project, Scaling, Session, SourceModel};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
+use crate::repair::RepairOptions;
 use crate::tolerance::Tolerances;
 
 /// The name that stands for the embedded demo model on the command line.
@@ -81,12 +82,14 @@ pub fn load_model(
     Ok((mesh, source))
 }
 
-/// A new session (no cuts) on `model`: loaded, checked (and repaired if asked) and evaluated.
-pub fn open_model(model: &str, scaling: Option<Scaling>, repair: bool) -> Result<Session> {
-    let (mesh, source) = load_model(model, scaling, repair)?;
+/// A new session (no cuts) on `model`: loaded, repaired (the lossless fixes always, the
+/// others as `repair` asks), checked and evaluated.
+pub fn open_model(model: &str, scaling: Option<Scaling>, repair: RepairOptions) -> Result<Session> {
+    let (mesh, mut source) = load_model(model, scaling, repair.repair)?;
+    source.solidify_voxels = repair.solidify_voxels;
     let tol = Tolerances::default();
-    let (mesh, _rep) = document::prepare_source(mesh, &source, &tol)?;
-    Session::new(Project::new(source), mesh, Evaluator::default())
+    let (mesh, _rep, fixes) = document::prepare_source(mesh, &source, &tol)?;
+    Ok(Session::new(Project::new(source), mesh, Evaluator::default())?.with_repair_report(fixes))
 }
 
 /// Opens `project` whose relative model path is relative to `base`: reads its model, checks
@@ -140,9 +143,10 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
         )));
     }
     source.repair = project.source.repair;
+    source.solidify_voxels = project.source.solidify_voxels;
     let tol = Tolerances::default();
-    let (mesh, _) = document::prepare_source(mesh, &source, &tol)?;
-    Session::new(project, mesh, Evaluator::default())
+    let (mesh, _, fixes) = document::prepare_source(mesh, &source, &tol)?;
+    Ok(Session::new(project, mesh, Evaluator::default())?.with_repair_report(fixes))
 }
 
 /// Opens the project file at `path` (see [`open_project`]).

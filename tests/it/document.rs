@@ -339,7 +339,7 @@ fn the_cut_cache_is_bounded_by_bytes_and_keeps_what_the_tree_uses() {
 #[test]
 fn the_subdivided_demo_opens_and_its_project_reopens_at_the_same_size() {
     use screwsplit_core::open;
-    let s = open::open_model("@demo:1", None, false).unwrap();
+    let s = open::open_model("@demo:1", None, Default::default()).unwrap();
     let n = s.source().triangle_count();
     assert_eq!(n, 27_648 * 4);
     assert_eq!(open::model_arg(&s), "@demo:1");
@@ -347,7 +347,7 @@ fn the_subdivided_demo_opens_and_its_project_reopens_at_the_same_size() {
     assert_eq!(again.source().triangle_count(), n);
     assert_eq!(again.source().key(), s.source().key());
     for bad in ["@demo:9", "@demo:x"] {
-        let e = open::open_model(bad, None, false)
+        let e = open::open_model(bad, None, Default::default())
             .err()
             .unwrap()
             .to_string();

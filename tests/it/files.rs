@@ -117,15 +117,16 @@ fn the_editor_reports_a_failed_save_and_keeps_the_old_file() {
 
 #[test]
 fn an_export_replaces_only_a_folder_of_its_own() {
-    use screwsplit_core::export::export_folder;
+    use screwsplit_core::export::{export_folder, ExportGuard, MARKER};
     let dir = tmp("export");
-    let s = screwsplit_core::open::open_model("@demo", None, false).unwrap();
+    let s = screwsplit_core::open::open_model("@demo", None, Default::default()).unwrap();
     let out = dir.join("parts");
-    export_folder(s.project(), s.tree(), &out, None).unwrap();
+    export_folder(s.project(), s.tree(), &out, &ExportGuard::default()).unwrap();
     let first = names(&out);
     assert_eq!(
         first,
         vec![
+            MARKER,
             "01-demo-bear.stl",
             "ASSEMBLY.md",
             "assembly.3mf",
@@ -133,12 +134,12 @@ fn an_export_replaces_only_a_folder_of_its_own() {
         ]
     );
     // An earlier export's folder is replaced.
-    export_folder(s.project(), s.tree(), &out, None).unwrap();
+    export_folder(s.project(), s.tree(), &out, &ExportGuard::default()).unwrap();
     assert_eq!(names(&out), first);
     // A folder holding anything else — a project file, the user's notes — is refused,
     // and nothing in it is touched.
     std::fs::write(out.join("bear.screwsplit"), b"the user's project").unwrap();
-    let e = export_folder(s.project(), s.tree(), &out, None)
+    let e = export_folder(s.project(), s.tree(), &out, &ExportGuard::default())
         .unwrap_err()
         .to_string();
     assert!(
@@ -152,8 +153,39 @@ fn an_export_replaces_only_a_folder_of_its_own() {
     let mine = dir.join("mine");
     std::fs::create_dir(&mine).unwrap();
     std::fs::write(mine.join("notes.txt"), b"keep").unwrap();
-    assert!(export_folder(s.project(), s.tree(), &mine, None).is_err());
+    assert!(export_folder(s.project(), s.tree(), &mine, &ExportGuard::default()).is_err());
     assert_eq!(names(&mine), vec!["notes.txt"]);
+    // A folder of files that look like an export's but that no export marked is refused
+    // too (screwsplit did not write them).
+    let look = dir.join("lookalike");
+    std::fs::create_dir(&look).unwrap();
+    std::fs::write(look.join("01-demo-bear.stl"), b"someone else's").unwrap();
+    assert!(export_folder(s.project(), s.tree(), &look, &ExportGuard::default()).is_err());
+    assert_eq!(
+        std::fs::read(look.join("01-demo-bear.stl")).unwrap(),
+        b"someone else's"
+    );
+    std::fs::remove_dir_all(&look).unwrap();
+    // With force, the parts go beside the user's files, which are kept byte for byte.
+    let force = ExportGuard {
+        force: true,
+        ..ExportGuard::default()
+    };
+    export_folder(s.project(), s.tree(), &mine, &force).unwrap();
+    assert_eq!(std::fs::read(mine.join("notes.txt")).unwrap(), b"keep");
+    assert!(names(&mine).contains(&"01-demo-bear.stl".to_string()));
+    // A folder holding a protected file (the model, the project) is refused even so.
+    let guard = ExportGuard {
+        protect: vec![mine.join("notes.txt")],
+        force: true,
+    };
+    let e = export_folder(s.project(), s.tree(), &mine, &guard)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("notes.txt") && e.contains("choose another folder"),
+        "{e}"
+    );
     // No temporary folder is left beside them.
     assert_eq!(names(&dir), vec!["mine", "parts"]);
     let _ = std::fs::remove_dir_all(&dir);

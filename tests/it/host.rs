@@ -40,7 +40,7 @@ fn rename(part: &str, name: &str) -> Command {
 }
 
 fn demo_host(config: HostConfig) -> Host {
-    let s = open::open_model(open::DEMO_ARG, None, false).unwrap();
+    let s = open::open_model(open::DEMO_ARG, None, Default::default()).unwrap();
     Host::spawn(
         s,
         Origin {
@@ -298,7 +298,7 @@ fn the_editor_is_not_stuck_after_a_panicking_command() {
             panic!("redo exploded");
         }
     });
-    let s = open::open_model(open::DEMO_ARG, None, false).unwrap();
+    let s = open::open_model(open::DEMO_ARG, None, Default::default()).unwrap();
     let origin = Origin {
         model: open::DEMO_ARG.into(),
         ..Origin::default()

@@ -44,7 +44,7 @@ pub fn load_300(name: &str, repair: bool) -> (Mesh, document::SourceModel) {
     let (m, mut s) =
         document::load_source(&model_path(name), Scaling::MaxExtent(300.0)).expect("load");
     s.repair = repair;
-    let (m, _) = document::prepare_source(m, &s, &Tolerances::default()).expect("prepare");
+    let (m, _, _) = document::prepare_source(m, &s, &Tolerances::default()).expect("prepare");
     (m, s)
 }
 

@@ -28,7 +28,7 @@ use crate::support::*;
 const WAIT: Duration = Duration::from_secs(120);
 
 fn demo() -> Mesh {
-    open::open_model(open::DEMO_ARG, None, false)
+    open::open_model(open::DEMO_ARG, None, Default::default())
         .unwrap()
         .source()
         .as_ref()
@@ -414,7 +414,7 @@ fn a_non_dominant_grab_moves_the_disc_in_one_undo_step() {
     );
     // Through a real host: every edit sent with its key is one undo step.
     let host = Host::spawn(
-        open::open_model(open::DEMO_ARG, None, false).unwrap(),
+        open::open_model(open::DEMO_ARG, None, Default::default()).unwrap(),
         Origin::default(),
         HostConfig::default(),
     );

@@ -341,7 +341,7 @@ impl EditorApp {
         });
         ui.checkbox(
             &mut self.ed.settings.repair_on_open,
-            "Repair self-intersections on open",
+            "Repair on open: fill holes, resolve self-intersections",
         );
         ui.separator();
         if ui.button("Save  (Ctrl+S)").clicked() {

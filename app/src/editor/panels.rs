@@ -10,8 +10,10 @@ use screwsplit_core::collision::{CollisionMethod, CollisionReport};
 use screwsplit_core::connector::{BoltSide, ConnectorKind};
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{CutId, PartId, PartKind, PrinterSettings};
+use screwsplit_core::limits;
 use screwsplit_core::paper;
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
+use screwsplit_core::repair::RepairOptions;
 
 use super::edit::{EditTarget, SectionEdit, Selection};
 use super::state::{Editor, ScrewPreview};
@@ -145,6 +147,7 @@ fn part_node(ui: &mut egui::Ui, ed: &mut Editor, id: PartId, depth: usize) {
 pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     ui.heading("Inspector");
     let busy = ed.busy();
+    failed_open_ui(ui, ed, busy);
     if ed.edit.is_none()
         && ui
             .add_enabled(!busy, egui::Button::new("New section"))
@@ -177,7 +180,106 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
         part_ui(ui, ed, id);
     }
     ui.separator();
+    model_ui(ui, ed, busy);
     printer_ui(ui, ed, busy);
+}
+
+/// A model that could not be opened as it is: open it with the repairs that change the
+/// shape, or rebuilt as a solid.
+fn failed_open_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
+    let Some(model) = ed.prompts.failed_open.clone() else {
+        return;
+    };
+    let name = std::path::Path::new(&model)
+        .file_name()
+        .map_or(model.clone(), |n| n.to_string_lossy().into_owned());
+    ui.group(|ui| {
+        ui.label(RichText::new(format!("{name} could not be opened as it is.")).strong());
+        ui.horizontal_wrapped(|ui| {
+            if ui
+                .add_enabled(!busy, egui::Button::new("Repair and open"))
+                .on_hover_text("fill holes and resolve self-intersections (changes the shape a little)")
+                .clicked()
+            {
+                ed.open_model_with(
+                    model.clone(),
+                    RepairOptions {
+                        repair: true,
+                        solidify_voxels: None,
+                    },
+                );
+            }
+            if ui
+                .add_enabled(!busy, egui::Button::new("Solidify and open"))
+                .on_hover_text(format!(
+                    "rebuild it as the solid its surface encloses ({SOLIDIFY_DEFAULT_VOXELS} voxels along the longest side)"
+                ))
+                .clicked()
+            {
+                ed.open_model_with(
+                    model.clone(),
+                    RepairOptions {
+                        repair: true,
+                        solidify_voxels: Some(SOLIDIFY_DEFAULT_VOXELS),
+                    },
+                );
+            }
+            if ui.button("Dismiss").clicked() {
+                ed.prompts.failed_open = None;
+            }
+        });
+    });
+}
+
+/// Voxels the editor's "Solidify and open" uses (the CLI's `--solidify` default).
+const SOLIDIFY_DEFAULT_VOXELS: usize = 128;
+
+/// The model's facts: what it is and what the repair on load did.
+fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
+    let snap = ed.doc.snap().clone();
+    egui::CollapsingHeader::new("Model")
+        .default_open(!snap.repair.is_empty())
+        .show(ui, |ui| {
+            let src = &snap.project.source;
+            ui.label(format!(
+                "{} · {} triangles · {:.0} mm across",
+                snap.origin.model,
+                ed.doc.snap().tree.parts.get(&PartId::Root).map_or(0, |p| p.mesh.triangles.len()),
+                snap.model_size_mm
+            ));
+            let repaired = if snap.repair.is_empty() {
+                "nothing to repair".to_string()
+            } else {
+                snap.repair.to_string()
+            };
+            ui.label(format!("Repair on load: {repaired}"))
+                .on_hover_text("merging, degenerate faces, orientation and shells are fixed on every open; holes, self-intersections and solidify only when asked");
+            if src.repair || src.solidify_voxels.is_some() {
+                ui.label(
+                    RichText::new(match src.solidify_voxels {
+                        Some(v) => format!("opened with repair and solidify ({v} voxels)"),
+                        None => "opened with repair (holes, self-intersections)".into(),
+                    })
+                    .weak(),
+                );
+            }
+            let model = snap.origin.model.clone();
+            if ed.project().cuts.is_empty() && snap.origin.project_file.is_none() && !src.repair {
+                if ui
+                    .add_enabled(!busy, egui::Button::new("Reopen with repair"))
+                    .on_hover_text("fill holes and resolve self-intersections")
+                    .clicked()
+                {
+                    ed.open_model_with(
+                        model,
+                        RepairOptions {
+                            repair: true,
+                            solidify_voxels: None,
+                        },
+                    );
+                }
+            }
+        });
 }
 
 /// The edited section: its text, numbers, connector, preview and buttons.
@@ -416,7 +518,7 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
         let l = ui.label("Bolt ratio");
         ui.add(
             egui::DragValue::new(&mut c.bolt_ratio)
-                .range(0.2..=0.8)
+                .range(limits::BOLT_RATIO.inclusive())
                 .speed(0.005),
         )
         .labelled_by(l.id);
@@ -425,12 +527,26 @@ fn connector_fields(ui: &mut egui::Ui, p: &mut CutParams) {
         ui.label("Clearance mm");
         ui.add(
             egui::DragValue::new(&mut c.clearance_mm)
-                .range(0.0..=1.5)
+                .range(limits::CLEARANCE_MM.inclusive())
                 .speed(0.01),
         );
     });
-    optional_mm(ui, "ISO pitch", &mut c.pitch_mm, 2.0, 0.5..=6.0, 0.05);
-    optional_mm(ui, "Auto length", &mut c.length_mm, 20.0, 2.0..=200.0, 0.2);
+    optional_mm(
+        ui,
+        "ISO pitch",
+        &mut c.pitch_mm,
+        2.0,
+        limits::PITCH_MM.inclusive(),
+        0.05,
+    );
+    optional_mm(
+        ui,
+        "Auto length",
+        &mut c.length_mm,
+        20.0,
+        limits::LENGTH_MM.inclusive(),
+        0.2,
+    );
 }
 
 /// A value that is automatic (checked) or a number of mm.
@@ -490,7 +606,11 @@ fn method_fields(ui: &mut egui::Ui, p: &mut CutParams) {
             let mut v = p.voxel_resolution.unwrap_or(paper::DEFAULT_RESOLUTION);
             let l = ui.label("Voxels");
             if ui
-                .add(egui::DragValue::new(&mut v).range(16..=256).speed(1.0))
+                .add(
+                    egui::DragValue::new(&mut v)
+                        .range(limits::VOXELS)
+                        .speed(1.0),
+                )
                 .labelled_by(l.id)
                 .changed()
             {
@@ -633,7 +753,7 @@ fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 for (k, axis) in ["x", "y", "z"].iter().enumerate() {
                     let r = ui.add(
                         egui::DragValue::new(&mut p.build_volume_mm[k])
-                            .range(20.0..=2000.0)
+                            .range(limits::BUILD_VOLUME_MM.inclusive())
                             .prefix(format!("{axis} ")),
                     );
                     dragging |= r.dragged();
@@ -643,7 +763,7 @@ fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 ui.label("Default clearance");
                 let r = ui.add(
                     egui::DragValue::new(&mut p.default_clearance_mm)
-                        .range(0.0..=1.5)
+                        .range(limits::CLEARANCE_MM.inclusive())
                         .speed(0.01)
                         .suffix(" mm"),
                 );

@@ -24,6 +24,7 @@ use screwsplit_core::pipeline::CutParams;
 use screwsplit_core::preview::{
     Answer, PickIntent, PickJob, PickPart, Picked, PreviewJob, Previewer,
 };
+use screwsplit_core::repair::RepairOptions;
 use screwsplit_render::RenderMeshes;
 
 use super::doc::{Doc, Purpose};
@@ -47,7 +48,8 @@ pub struct Message {
 pub struct Settings {
     /// Connector settings for new sections.
     pub new_connector: ConnectorSpec,
-    /// Repair self-intersecting models when opening them.
+    /// Open models with the shape-changing repairs (fill holes, resolve
+    /// self-intersections); the lossless fixes always run.
     pub repair_on_open: bool,
     /// In VR, the left hand aims and cuts (the right one by default).
     pub vr_left_handed: bool,
@@ -62,6 +64,11 @@ pub struct Prompts {
     pub quit_prompt: bool,
     /// Quit was confirmed.
     pub quit_confirmed: bool,
+    /// The model being opened (to offer a repair if it fails).
+    pub opening_model: Option<(String, RepairOptions)>,
+    /// A model that could not be opened as it is: the inspector offers to open it with
+    /// the shape-changing repairs or solidified.
+    pub failed_open: Option<String>,
 }
 
 /// The screwing check as the view draws it.
@@ -151,7 +158,7 @@ impl Editor {
 
     /// The editor on the embedded demo model.
     pub fn demo(data_dir: Option<PathBuf>) -> anyhow::Result<Editor> {
-        let s = open::open_model(open::DEMO_ARG, None, false)?;
+        let s = open::open_model(open::DEMO_ARG, None, RepairOptions::default())?;
         let origin = Origin {
             model: open::DEMO_ARG.into(),
             ..Origin::default()
@@ -171,7 +178,7 @@ impl Editor {
             };
             Ok(Editor::new(s, origin, data_dir))
         } else {
-            let s = open::open_model(arg, None, false)?;
+            let s = open::open_model(arg, None, RepairOptions::default())?;
             let origin = Origin {
                 model: arg.to_string(),
                 ..Origin::default()
@@ -320,7 +327,21 @@ impl Editor {
             Err(HostError::Cancelled { label }) => {
                 self.info(format!("\"{label}\" cancelled; nothing changed"))
             }
-            Err(e) => self.error(e.to_string()),
+            Err(e) => {
+                if purpose == Purpose::Open {
+                    // Offer the repairs that were not tried yet.
+                    self.prompts.failed_open = self
+                        .prompts
+                        .opening_model
+                        .take()
+                        .filter(|(_, r)| r.solidify_voxels.is_none())
+                        .map(|(m, _)| m);
+                }
+                self.error(e.to_string())
+            }
+        }
+        if purpose == Purpose::Open {
+            self.prompts.opening_model = None;
         }
     }
 
@@ -437,9 +458,19 @@ impl Editor {
     pub fn redo(&mut self) {
         self.send(Request::Redo, Purpose::Edit);
     }
-    /// Opens a model file (or `@demo`), repaired if the settings say so.
+    /// Opens a model file (or `@demo`), repaired as the settings say (the lossless fixes
+    /// always).
     pub fn open_model(&mut self, model: String) {
-        let repair = self.settings.repair_on_open;
+        let repair = RepairOptions {
+            repair: self.settings.repair_on_open,
+            solidify_voxels: None,
+        };
+        self.open_model_with(model, repair);
+    }
+    /// Opens a model file (or `@demo`) with these repairs.
+    pub fn open_model_with(&mut self, model: String, repair: RepairOptions) {
+        self.prompts.failed_open = None;
+        self.prompts.opening_model = Some((model.clone(), repair));
         self.send(
             Request::Open(OpenSource::Model { model, repair }),
             Purpose::Open,

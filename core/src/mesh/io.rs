@@ -9,6 +9,10 @@ use glam::DVec3;
 use super::Mesh;
 use crate::error::{Error, Result};
 
+/// The most triangles a file may hold (or a 3MF build expand to): 20 million, about
+/// 2 GB of mesh and its structures in memory.
+pub const MAX_TRIANGLES: usize = 20_000_000;
+
 /// File formats we read or write.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -63,6 +67,15 @@ pub fn load_bytes(bytes: &[u8], format: Option<Format>, path: &Path) -> Result<M
         Format::Ply => read_ply(bytes, path)?,
         Format::ThreeMf => super::threemf::read_3mf(bytes, path)?,
     };
+    if mesh.triangles.len() > MAX_TRIANGLES {
+        return Err(Error::format(
+            path,
+            format!(
+                "the file holds {} triangles; at most {MAX_TRIANGLES} are read (decimate it first)",
+                mesh.triangles.len()
+            ),
+        ));
+    }
     check_loaded(&mesh, path)?;
     mesh.weld_exact();
     if mesh.triangles.is_empty() {
@@ -123,6 +136,31 @@ fn check_loaded(mesh: &Mesh, path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// The UTF-8 byte-order mark some editors put before text.
+const BOM: &[u8] = b"\xEF\xBB\xBF";
+
+fn strip_bom(bytes: &[u8]) -> &[u8] {
+    bytes.strip_prefix(BOM).unwrap_or(bytes)
+}
+
+/// `bytes` with every line ending made `\n` (old Mac files end lines with a lone `\r`).
+fn unix_lines(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    if !bytes.contains(&b'\r') {
+        return std::borrow::Cow::Borrowed(bytes);
+    }
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'\r' if bytes.get(i + 1) == Some(&b'\n') => {}
+            b'\r' => out.push(b'\n'),
+            b => out.push(b),
+        }
+        i += 1;
+    }
+    std::borrow::Cow::Owned(out)
+}
+
 fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let opts = tobj::LoadOptions {
         triangulate: true,
@@ -130,7 +168,8 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let mut reader = std::io::BufReader::new(Cursor::new(bytes));
+    let text = unix_lines(strip_bom(bytes));
+    let mut reader = std::io::BufReader::new(Cursor::new(&text[..]));
     let (models, _) =
         tobj::load_obj_buf(&mut reader, &opts, |_| Ok((Vec::new(), Default::default())))
             .map_err(|e| Error::format(path, format!("not a valid OBJ file ({e})")))?;
@@ -147,10 +186,22 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
         if idx.len() % 3 != 0 {
             return Err(Error::format(path, "OBJ face list is truncated"));
         }
-        mesh.triangles.extend(
-            idx.chunks_exact(3)
-                .map(|c| [c[0] + off, c[1] + off, c[2] + off]),
-        );
+        for c in idx.chunks_exact(3) {
+            let tri = [
+                c[0].checked_add(off),
+                c[1].checked_add(off),
+                c[2].checked_add(off),
+            ];
+            match tri {
+                [Some(a), Some(b), Some(d)] => mesh.triangles.push([a, b, d]),
+                _ => {
+                    return Err(Error::format(
+                        path,
+                        "an OBJ face index is out of range; the file is damaged",
+                    ))
+                }
+            }
+        }
     }
     if mesh.positions.is_empty() {
         return Err(Error::format(path, "the OBJ file has no vertices"));
@@ -158,22 +209,36 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// True when `bytes` (after a BOM and leading blanks) starts with `solid`, as an ASCII STL
+/// does (and as some binary STL headers do too).
+fn starts_with_solid(bytes: &[u8]) -> bool {
+    let b = strip_bom(bytes);
+    let i = b
+        .iter()
+        .position(|c| !c.is_ascii_whitespace())
+        .unwrap_or(b.len());
+    b.get(i..i + 5)
+        .is_some_and(|w| w.eq_ignore_ascii_case(b"solid"))
+}
+
 fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
-    let binary_len_ok = bytes.len() >= 84 && {
-        let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
-        84 + 50 * n == bytes.len() as u64
-    };
-    let looks_ascii = bytes.starts_with(b"solid")
-        && std::str::from_utf8(&bytes[..bytes.len().min(1024)])
-            .map(|s| s.contains("facet") || s.contains("endsolid"))
-            .unwrap_or(false);
-    if binary_len_ok && !looks_ascii {
-        return read_stl_binary(bytes);
+    let declared = (bytes.len() >= 84)
+        .then(|| u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
+    let binary_len_ok = declared.is_some_and(|n| 84 + 50 * n == bytes.len() as u64);
+    // Text has no NUL bytes; a binary STL nearly always has some (the attribute words).
+    let solid = starts_with_solid(bytes);
+    let textual = solid && !bytes[..bytes.len().min(4096)].contains(&0);
+    if binary_len_ok && !textual {
+        return read_stl_binary(bytes, path);
     }
-    if looks_ascii || bytes.starts_with(b"solid") {
-        return read_stl_ascii(bytes, path);
+    if solid {
+        return match read_stl_ascii(bytes, path) {
+            // A binary file whose header says "solid" and whose first records have no NUL.
+            Err(_) if binary_len_ok => read_stl_binary(bytes, path),
+            r => r,
+        };
     }
-    if bytes.len() < 84 {
+    let Some(n) = declared else {
         return Err(Error::format(
             path,
             format!(
@@ -181,8 +246,7 @@ fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
                 bytes.len()
             ),
         ));
-    }
-    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
+    };
     Err(Error::format(
         path,
         format!(
@@ -193,15 +257,23 @@ fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
     ))
 }
 
-fn read_stl_binary(bytes: &[u8]) -> Result<Mesh> {
-    let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
+/// Precondition: `bytes.len() == 84 + 50 · count` (checked by the caller), so the count is
+/// backed by the bytes before anything is allocated.
+fn read_stl_binary(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let records = bytes.get(84..).unwrap_or_default().chunks_exact(50);
+    let n = records.len();
+    if n > MAX_TRIANGLES {
+        return Err(Error::format(
+            path,
+            format!("the file holds {n} triangles; at most {MAX_TRIANGLES} are read (decimate it first)"),
+        ));
+    }
     let mut mesh = Mesh {
         positions: Vec::with_capacity(3 * n),
         triangles: Vec::with_capacity(n),
     };
     let f = |b: &[u8], o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as f64;
-    for t in 0..n {
-        let rec = &bytes[84 + 50 * t..84 + 50 * t + 50];
+    for rec in records {
         let base = mesh.positions.len() as u32;
         for k in 0..3 {
             let o = 12 + 12 * k;
@@ -213,44 +285,51 @@ fn read_stl_binary(bytes: &[u8]) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// Reads an ASCII STL. The solid's name may hold any bytes (Latin-1 names are common): only
+/// the keywords and numbers must be ASCII. Lines may end in `\n`, `\r\n` or `\r`.
 fn read_stl_ascii(bytes: &[u8], path: &Path) -> Result<Mesh> {
-    let text = std::str::from_utf8(bytes)
-        .map_err(|_| Error::format(path, "the ASCII STL is not valid text; export it again"))?;
     let mut mesh = Mesh::default();
     let mut pending: Vec<DVec3> = Vec::new();
-    for (line_no, line) in text.lines().enumerate() {
-        let mut w = line.split_whitespace();
-        match w.next() {
-            Some("vertex") => {
-                let mut c = [0.0; 3];
-                for x in &mut c {
-                    *x = w
-                        .next()
-                        .and_then(|s| s.parse::<f64>().ok())
-                        .ok_or_else(|| {
-                            Error::format(
-                                path,
-                                format!("line {}: a vertex needs three numbers", line_no + 1),
-                            )
-                        })?;
-                }
-                pending.push(DVec3::from_array(c));
+    let flush = |pending: &mut Vec<DVec3>, mesh: &mut Mesh, line_no: usize| -> Result<()> {
+        if pending.len() < 3 {
+            return Err(Error::format(
+                path,
+                format!("line {}: a facet has fewer than 3 vertices", line_no + 1),
+            ));
+        }
+        let base = mesh.positions.len() as u32;
+        mesh.positions.extend_from_slice(pending);
+        for k in 1..pending.len() as u32 - 1 {
+            mesh.triangles.push([base, base + k, base + k + 1]);
+        }
+        pending.clear();
+        Ok(())
+    };
+    let text = strip_bom(bytes);
+    for (line_no, line) in text.split(|&c| c == b'\n' || c == b'\r').enumerate() {
+        let mut w = line
+            .split(|c| c.is_ascii_whitespace())
+            .filter(|w| !w.is_empty());
+        let Some(key) = w.next() else { continue };
+        if key.eq_ignore_ascii_case(b"vertex") {
+            let mut c = [0.0; 3];
+            for x in &mut c {
+                *x = w
+                    .next()
+                    .and_then(|s| std::str::from_utf8(s).ok())
+                    .and_then(|s| s.parse::<f64>().ok())
+                    .ok_or_else(|| {
+                        Error::format(
+                            path,
+                            format!("line {}: a vertex needs three numbers", line_no + 1),
+                        )
+                    })?;
             }
-            Some("endloop") => {
-                if pending.len() < 3 {
-                    return Err(Error::format(
-                        path,
-                        format!("line {}: a facet has fewer than 3 vertices", line_no + 1),
-                    ));
-                }
-                let base = mesh.positions.len() as u32;
-                mesh.positions.extend_from_slice(&pending);
-                for k in 1..pending.len() as u32 - 1 {
-                    mesh.triangles.push([base, base + k, base + k + 1]);
-                }
-                pending.clear();
-            }
-            _ => {}
+            pending.push(DVec3::from_array(c));
+        } else if key.eq_ignore_ascii_case(b"endloop")
+            || (key.eq_ignore_ascii_case(b"endfacet") && !pending.is_empty())
+        {
+            flush(&mut pending, &mut mesh, line_no)?;
         }
     }
     if !pending.is_empty() {
@@ -352,14 +431,36 @@ impl PlyReader<'_> {
     }
 }
 
+/// The longest PLY face (vertices) we read.
+const MAX_PLY_FACE: usize = 1 << 20;
+
+impl PlyElement {
+    /// The fewest bytes (binary) or whitespace-separated words (ASCII) one record takes:
+    /// every scalar and every list's count, with empty lists.
+    fn min_record(&self, enc: PlyEncoding) -> usize {
+        self.props
+            .iter()
+            .map(|p| match (p, enc) {
+                (_, PlyEncoding::Ascii) => 1,
+                (PlyProp::Scalar(_, t), _) => t.size(),
+                (PlyProp::List(_, ct, _), _) => ct.size(),
+            })
+            .sum()
+    }
+    fn has(&self, name: &str) -> bool {
+        self.props.iter().any(|p| match p {
+            PlyProp::Scalar(n, _) | PlyProp::List(n, _, _) => n == name,
+        })
+    }
+}
+
 fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let bad = |m: &str| Error::format(path, m.to_string());
     let end = bytes
         .windows(10)
         .position(|w| w == b"end_header")
         .ok_or_else(|| bad("the PLY header has no end_header line; the file is damaged"))?;
-    let header = std::str::from_utf8(&bytes[..end])
-        .map_err(|_| bad("the PLY header is not text; the file is damaged"))?;
+    let header = String::from_utf8_lossy(&bytes[..end]);
     let mut body = end + 10;
     while body < bytes.len() && (bytes[body] == b'\r' || bytes[body] == b'\n') {
         body += 1;
@@ -369,7 +470,7 @@ fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
     }
     let mut enc = None;
     let mut elements: Vec<PlyElement> = Vec::new();
-    for line in header.lines() {
+    for line in header.split(['\n', '\r']) {
         let w: Vec<&str> = line.split_whitespace().collect();
         match w.as_slice() {
             ["format", "ascii", ..] => enc = Some(PlyEncoding::Ascii),
@@ -379,7 +480,7 @@ fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
                 name: name.to_string(),
                 count: count
                     .parse()
-                    .map_err(|_| bad("a PLY element count is not a number"))?,
+                    .map_err(|_| bad("a PLY element count is not a whole number"))?,
                 props: Vec::new(),
             }),
             ["property", "list", ct, it, name] => {
@@ -401,16 +502,11 @@ fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
         }
     }
     let enc = enc.ok_or_else(|| bad("the PLY header has no format line"))?;
+    let body_bytes = bytes.get(body..).unwrap_or_default();
     let text_body = if enc == PlyEncoding::Ascii {
-        std::str::from_utf8(&bytes[body..]).map_err(|_| bad("the ASCII PLY body is not text"))?
+        std::str::from_utf8(body_bytes).map_err(|_| bad("the ASCII PLY body is not text"))?
     } else {
         ""
-    };
-    let mut r = PlyReader {
-        data: bytes,
-        pos: body,
-        enc,
-        words: text_body.split_ascii_whitespace(),
     };
     let truncated = || {
         Error::format(
@@ -418,8 +514,46 @@ fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
             "the PLY file ends before all its elements are read: it is truncated; export it again",
         )
     };
+    // Every count is checked against what the body can hold before anything is read or
+    // allocated: a record takes at least `min_record` bytes (binary) or words (ASCII, and a
+    // word takes at least two bytes with its separator).
+    let capacity = match enc {
+        PlyEncoding::Ascii => body_bytes.len() / 2 + 1,
+        _ => body_bytes.len(),
+    };
+    let mut need = 0usize;
+    for e in &elements {
+        if e.name == "vertex" && e.count > 0 && !(e.has("x") && e.has("y") && e.has("z")) {
+            return Err(bad(
+                "the PLY vertex element has no x, y and z properties; export the mesh again",
+            ));
+        }
+        if e.name == "face" && e.count > 0 && !(e.has("vertex_indices") || e.has("vertex_index")) {
+            return Err(bad(
+                "the PLY face element has no vertex_indices list; export the mesh again",
+            ));
+        }
+        need = e
+            .count
+            .checked_mul(e.min_record(enc))
+            .and_then(|n| n.checked_add(need))
+            .filter(|&n| n <= capacity)
+            .ok_or_else(truncated)?;
+    }
+    let mut r = PlyReader {
+        data: bytes,
+        pos: body,
+        enc,
+        words: text_body.split_ascii_whitespace(),
+    };
     let mut mesh = Mesh::default();
     for e in &elements {
+        if e.props.is_empty() {
+            continue;
+        }
+        if e.name == "vertex" {
+            mesh.positions.reserve(e.count);
+        }
         for _ in 0..e.count {
             let mut xyz = [0.0f64; 3];
             let mut face: Vec<u32> = Vec::new();
@@ -436,16 +570,30 @@ fn read_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
                     }
                     PlyProp::List(name, ct, it) => {
                         let n = r.value(*ct).ok_or_else(truncated)?;
-                        if !(0.0..=1e6).contains(&n) {
+                        if !(0.0..=MAX_PLY_FACE as f64).contains(&n) || n.fract() != 0.0 {
                             return Err(bad(
                                 "a PLY list has an impossible length; the file is damaged",
                             ));
                         }
-                        for _ in 0..n as usize {
+                        let n = n as usize;
+                        let left = match enc {
+                            PlyEncoding::Ascii => capacity,
+                            _ => bytes.len().saturating_sub(r.pos) / it.size(),
+                        };
+                        if n > left {
+                            return Err(truncated());
+                        }
+                        let is_index = name == "vertex_indices" || name == "vertex_index";
+                        if is_index {
+                            face.reserve(n);
+                        }
+                        for _ in 0..n {
                             let v = r.value(*it).ok_or_else(truncated)?;
-                            if name == "vertex_indices" || name == "vertex_index" {
-                                if v < 0.0 || v > u32::MAX as f64 {
-                                    return Err(bad("a PLY face has a negative vertex index"));
+                            if is_index {
+                                if !(0.0..=u32::MAX as f64).contains(&v) || v.fract() != 0.0 {
+                                    return Err(bad(
+                                        "a PLY face has a vertex index that is not a whole number from 0; the file is damaged",
+                                    ));
                                 }
                                 face.push(v as u32);
                             }

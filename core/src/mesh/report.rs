@@ -103,28 +103,28 @@ impl MeshReport {
         };
         if self.boundary_edges > 0 {
             return Err(Error::BadMesh(format!(
-                "it is open: {} boundary edges (first: {}); close the holes in a mesh repair tool first",
+                "it is open: {} boundary edges (first: {})",
                 self.boundary_edges,
                 edges()
             )));
         }
         if self.non_manifold_edges > 0 {
             return Err(Error::BadMesh(format!(
-                "{} edges have more than two faces (first: {}); repair the mesh first",
+                "{} edges have more than two faces (first: {})",
                 self.non_manifold_edges,
                 edges()
             )));
         }
         if self.inconsistent_edges > 0 {
             return Err(Error::BadMesh(format!(
-                "{} edges join faces of opposite orientation (first: {}); make normals consistent first",
+                "{} edges join faces of opposite orientation (first: {})",
                 self.inconsistent_edges,
                 edges()
             )));
         }
         if self.signed_volume_mm3 <= 0.0 {
             return Err(Error::BadMesh(format!(
-                "its volume is {:.3} mm³, so it is inside out or flat; flip its normals first",
+                "its volume is {:.3} mm³, so it is flat or inside out",
                 self.signed_volume_mm3
             )));
         }

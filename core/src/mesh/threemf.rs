@@ -82,6 +82,84 @@ fn local_name(tag: &str) -> &str {
     name.rsplit(':').next().unwrap_or(name)
 }
 
+/// The model part may unpack to at most this many bytes (a 3MF is a zip: a small file can
+/// unpack to gigabytes).
+pub const MAX_MODEL_XML_BYTES: u64 = 1 << 30;
+/// Components may nest at most this deep (the spec sets no limit; real files use a few).
+pub const MAX_DEPTH: usize = 64;
+
+/// The transform attribute of `tag`: none is the identity; one that is not twelve finite
+/// numbers is an error (never silently the identity).
+fn transform(tag: &str) -> std::result::Result<Affine, String> {
+    match attr(tag, "transform") {
+        None => Ok(Affine::ID),
+        Some(v) => Affine::parse(v).ok_or_else(|| {
+            format!(
+                "a 3MF transform {} is not twelve finite numbers; the file is damaged",
+                crate::error::quote(v)
+            )
+        }),
+    }
+}
+
+/// The triangles the build expands to, with every component resolved, checked before
+/// anything is copied: a cycle, nesting deeper than [`MAX_DEPTH`], a missing object, or
+/// more than [`super::io::MAX_TRIANGLES`] triangles in all (components that repeat an
+/// object multiply its triangles) is an error.
+fn expanded_triangles(
+    objects: &HashMap<String, Object>,
+    items: &[(String, Affine)],
+) -> std::result::Result<usize, String> {
+    /// Triangles under `id`, memoized; `None` in `memo` marks an object being visited.
+    fn count(
+        objects: &HashMap<String, Object>,
+        id: &str,
+        depth: usize,
+        memo: &mut HashMap<String, Option<u64>>,
+    ) -> std::result::Result<u64, String> {
+        match memo.get(id) {
+            Some(Some(n)) => return Ok(*n),
+            Some(None) => {
+                return Err(format!(
+                    "3MF object {} contains itself through its components; the file is damaged",
+                    crate::error::quote(id)
+                ))
+            }
+            None => {}
+        }
+        if depth > MAX_DEPTH {
+            return Err(format!(
+                "3MF components nest more than {MAX_DEPTH} levels deep; flatten the model in its editor"
+            ));
+        }
+        let o = objects.get(id).ok_or_else(|| {
+            format!(
+                "the 3MF file names object {}, which is not there",
+                crate::error::quote(id)
+            )
+        })?;
+        memo.insert(id.to_string(), None);
+        let mut n = o.mesh.triangles.len() as u64;
+        for (cid, _) in &o.components {
+            n = n.saturating_add(count(objects, cid, depth + 1, memo)?);
+        }
+        memo.insert(id.to_string(), Some(n));
+        Ok(n)
+    }
+    let mut memo = HashMap::new();
+    let mut total = 0u64;
+    for (id, _) in items {
+        total = total.saturating_add(count(objects, id, 0, &mut memo)?);
+    }
+    if total > super::io::MAX_TRIANGLES as u64 {
+        return Err(format!(
+            "the 3MF build expands to {total} triangles (its components repeat objects); at most {} are read",
+            super::io::MAX_TRIANGLES
+        ));
+    }
+    Ok(total as usize)
+}
+
 /// Reads the 3MF package in `bytes` (`path` for messages) into one mesh in mm: every build
 /// item, with components resolved and transforms applied.
 pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
@@ -95,11 +173,20 @@ pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
         .filter_map(|i| zip.by_index(i).ok().map(|f| f.name().to_string()))
         .find(|n| n.to_ascii_lowercase().ends_with(".model"))
         .ok_or_else(|| bad("the 3MF package has no 3D model part (3D/3dmodel.model)".into()))?;
-    let mut xml = String::new();
+    let shown = crate::error::quote(&name);
+    let mut raw = Vec::new();
     zip.by_name(&name)
-        .map_err(|e| bad(format!("cannot read {name}: {e}")))?
-        .read_to_string(&mut xml)
-        .map_err(|e| bad(format!("{name} is not UTF-8 XML: {e}")))?;
+        .map_err(|e| bad(format!("cannot read {shown}: {e}")))?
+        .take(MAX_MODEL_XML_BYTES + 1)
+        .read_to_end(&mut raw)
+        .map_err(|e| bad(format!("cannot read {shown}: {e}")))?;
+    if raw.len() as u64 > MAX_MODEL_XML_BYTES {
+        return Err(bad(format!(
+            "the 3MF model part {shown} unpacks to more than {} MiB; split the model into smaller files",
+            MAX_MODEL_XML_BYTES >> 20
+        )));
+    }
+    let xml = String::from_utf8(raw).map_err(|e| bad(format!("{shown} is not UTF-8 XML: {e}")))?;
 
     let mut unit = 1.0;
     let mut objects: HashMap<String, Object> = HashMap::new();
@@ -128,7 +215,12 @@ pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
                     "inch" => 25.4,
                     "foot" => 304.8,
                     "meter" => 1000.0,
-                    u => return Err(bad(format!("unknown 3MF unit {u:?}"))),
+                    u => {
+                        return Err(bad(format!(
+                    "unknown 3MF unit {}; use micron, millimeter, centimeter, inch, foot or meter",
+                    crate::error::quote(u)
+                )))
+                    }
                 }
             }
             ("object", false) => {
@@ -164,17 +256,13 @@ pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
             ("component", false) => {
                 let Some((_, o)) = &mut cur else { continue };
                 let id = attr(t, "objectid").unwrap_or("").to_string();
-                let tr = attr(t, "transform")
-                    .and_then(Affine::parse)
-                    .unwrap_or(Affine::ID);
+                let tr = transform(t).map_err(bad)?;
                 o.components.push((id, tr));
             }
             ("build", c) => in_build = !c,
             ("item", false) if in_build => {
                 let id = attr(t, "objectid").unwrap_or("").to_string();
-                let tr = attr(t, "transform")
-                    .and_then(Affine::parse)
-                    .unwrap_or(Affine::ID);
+                let tr = transform(t).map_err(bad)?;
                 items.push((id, tr));
             }
             _ => {}
@@ -190,20 +278,19 @@ pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
         ids.sort();
         items = ids.into_iter().map(|k| (k.clone(), Affine::ID)).collect();
     }
+    let total = expanded_triangles(&objects, &items).map_err(bad)?;
     let mut out = Mesh::default();
+    out.triangles.reserve(total);
     fn emit(
         objects: &HashMap<String, Object>,
         id: &str,
         tr: Affine,
-        depth: usize,
         out: &mut Mesh,
     ) -> std::result::Result<(), String> {
-        if depth > 16 {
-            return Err("3MF components nest too deep (a cycle?)".into());
-        }
-        let o = objects
-            .get(id)
-            .ok_or_else(|| format!("the 3MF build names object {id:?}, which is not there"))?;
+        // Acyclic and at most MAX_DEPTH deep: `expanded_triangles` checked it.
+        let Some(o) = objects.get(id) else {
+            return Ok(());
+        };
         let base = out.positions.len() as u32;
         let n = o.mesh.positions.len() as u32;
         for p in &o.mesh.positions {
@@ -212,18 +299,19 @@ pub fn read_3mf(bytes: &[u8], path: &Path) -> Result<Mesh> {
         for t in &o.mesh.triangles {
             if t.iter().any(|&i| i >= n) {
                 return Err(format!(
-                    "a triangle of 3MF object {id:?} indexes a missing vertex"
+                    "a triangle of 3MF object {} indexes a missing vertex",
+                    crate::error::quote(id)
                 ));
             }
             out.triangles.push([t[0] + base, t[1] + base, t[2] + base]);
         }
         for (cid, ctr) in &o.components {
-            emit(objects, cid, tr.then(ctr), depth + 1, out)?;
+            emit(objects, cid, tr.then(ctr), out)?;
         }
         Ok(())
     }
     for (id, tr) in &items {
-        emit(&objects, id, *tr, 0, &mut out).map_err(bad)?;
+        emit(&objects, id, *tr, &mut out).map_err(bad)?;
     }
     if unit != 1.0 {
         out.scale(unit);

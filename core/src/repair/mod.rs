@@ -13,6 +13,9 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::boolean;
+use crate::error::Result;
+use crate::mesh::report::MeshReport;
 use crate::mesh::Mesh;
 use crate::tolerance::Tolerances;
 
@@ -243,7 +246,42 @@ pub struct RepairOptions {
     pub solidify_voxels: Option<usize>,
 }
 
-/// Cleans `mesh` losslessly; see [`clean::clean`].
-pub fn clean(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
-    clean::clean(mesh, tol)
+/// Repairs `mesh`: the lossless [`clean::clean`] always; with `opts.repair`,
+/// [`holes::fill_holes`] and then, for a closed mesh that intersects itself, the robust
+/// Boolean rebuild; with `opts.solidify_voxels`, [`solidify::solidify`] last. Each step's
+/// fixes are reported in order. A mesh that needs nothing comes back bit-identical with an
+/// empty report.
+///
+/// Errors only when a shape-changing step fails (the Boolean rebuild, an out-of-range
+/// voxel count); what is still wrong after the repair is for the caller's
+/// [`MeshReport::require_solid`] to say.
+pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mesh, RepairReport)> {
+    let (mut m, mut report) = clean::clean(mesh, tol);
+    if opts.repair {
+        let (filled, r) = holes::fill_holes(&m, tol);
+        if !r.is_empty() {
+            report.extend(r);
+            let (c, r) = clean::clean(&filled, tol);
+            m = c;
+            report.extend(r);
+        }
+        let rep = MeshReport::of(&m, true, tol);
+        if rep.self_intersecting_pairs > 0 && rep.require_solid().is_ok() {
+            let fixed = boolean::resolve_self_intersections(&m)?;
+            report.push(Fix::ResolvedSelfIntersections {
+                pairs: rep.self_intersecting_pairs,
+            });
+            let (c, r) = clean::clean(&fixed, tol);
+            m = c;
+            report.extend(r);
+        }
+    }
+    if let Some(v) = opts.solidify_voxels {
+        let (s, r) = solidify::solidify(&m, v)?;
+        report.extend(r);
+        let (c, r) = clean::clean(&s, tol);
+        m = c;
+        report.extend(r);
+    }
+    Ok((m, report))
 }

@@ -1,0 +1,227 @@
+//! The one validation of every user parameter: the ranges, and a function per parameter
+//! that the CLI (its argument parsers), the project loader ([`crate::document::Project::from_json`]),
+//! the document ([`crate::document::Session::apply`]) and the editor (its fields' ranges)
+//! all use, so a value refused in one place is refused in all, with the same words.
+//!
+//! Ranges are what a desktop FDM printer can make and what keeps memory bounded: a pitch
+//! of 1e-6 mm would ask for a thread of billions of triangles; 10⁵ voxels for 10¹⁵ cells.
+
+use glam::DVec3;
+
+use crate::connector::ConnectorSpec;
+use crate::contour::Section;
+use crate::document::PrinterSettings;
+use crate::error::{Error, Result};
+use crate::pipeline::CutParams;
+
+/// A closed range of a parameter, with its name and unit for messages.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Range {
+    /// What the user calls it ("thread pitch").
+    pub name: &'static str,
+    /// Smallest allowed value.
+    pub min: f64,
+    /// Largest allowed value.
+    pub max: f64,
+    /// Unit shown after the value ("mm", or "" for a ratio).
+    pub unit: &'static str,
+}
+
+impl Range {
+    /// `v` when it is a finite number in the range, else an error that names the
+    /// parameter, the value and the range.
+    pub fn check(&self, v: f64) -> Result<f64> {
+        if v.is_finite() && v >= self.min && v <= self.max {
+            return Ok(v);
+        }
+        let u = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        Err(Error::Invalid(format!(
+            "{} {}{u} is out of range; give {} to {}{u}",
+            self.name,
+            shown(v),
+            shown(self.min),
+            shown(self.max)
+        )))
+    }
+    /// The range as egui's `DragValue::range` takes it.
+    pub fn inclusive(&self) -> std::ops::RangeInclusive<f64> {
+        self.min..=self.max
+    }
+}
+
+fn shown(v: f64) -> String {
+    if v.is_nan() {
+        "NaN".into()
+    } else if v.abs() >= 1e7 || (v != 0.0 && v.abs() < 1e-3) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// Thread pitch, mm (ISO coarse M5 is 0.8, M48 is 5).
+pub const PITCH_MM: Range = Range {
+    name: "thread pitch",
+    min: 0.5,
+    max: 10.0,
+    unit: "mm",
+};
+/// Smallest pitch the printer can print, mm.
+pub const MIN_PITCH_MM: Range = Range {
+    name: "smallest printable pitch",
+    min: 0.2,
+    max: 10.0,
+    unit: "mm",
+};
+/// Thread engagement length, mm.
+pub const LENGTH_MM: Range = Range {
+    name: "thread length",
+    min: 2.0,
+    max: 200.0,
+    unit: "mm",
+};
+/// Radial clearance between bolt and hole, mm.
+pub const CLEARANCE_MM: Range = Range {
+    name: "clearance",
+    min: 0.0,
+    max: 2.0,
+    unit: "mm",
+};
+/// Bolt radius over the section's inscribed radius.
+pub const BOLT_RATIO: Range = Range {
+    name: "bolt ratio",
+    min: 0.2,
+    max: 0.8,
+    unit: "",
+};
+/// Least wall around a hole, mm.
+pub const MIN_WALL_MM: Range = Range {
+    name: "minimum wall",
+    min: 0.0,
+    max: 20.0,
+    unit: "mm",
+};
+/// Each side of the printer's build volume, mm.
+pub const BUILD_VOLUME_MM: Range = Range {
+    name: "build volume side",
+    min: 10.0,
+    max: 10_000.0,
+    unit: "mm",
+};
+/// Nozzle diameter, mm.
+pub const NOZZLE_MM: Range = Range {
+    name: "nozzle diameter",
+    min: 0.1,
+    max: 2.0,
+    unit: "mm",
+};
+/// A section's brush radius, mm.
+pub const BRUSH_RADIUS_MM: Range = Range {
+    name: "brush radius",
+    min: 1e-3,
+    max: 1e6,
+    unit: "mm",
+};
+/// Any coordinate of a section's centre, mm.
+pub const COORDINATE_MM: Range = Range {
+    name: "section centre coordinate",
+    min: -1e7,
+    max: 1e7,
+    unit: "mm",
+};
+/// A uniform scale factor applied on load.
+pub const SCALE: Range = Range {
+    name: "scale factor",
+    min: 1e-6,
+    max: 1e6,
+    unit: "",
+};
+/// The size `--scale-to` scales the largest extent to, mm.
+pub const SCALE_TO_MM: Range = Range {
+    name: "scaled size",
+    min: 0.1,
+    max: 1e5,
+    unit: "mm",
+};
+
+/// Voxels along the longest side for the paper's bounding volume (its default is 96).
+pub const VOXELS: std::ops::RangeInclusive<usize> = 8..=256;
+/// Voxels along the longest side for solidify.
+pub const SOLIDIFY_VOXELS: std::ops::RangeInclusive<usize> = 16..=384;
+
+/// Checks a voxel count against `range`, naming `what`.
+pub fn voxels(v: usize, range: std::ops::RangeInclusive<usize>, what: &str) -> Result<usize> {
+    if range.contains(&v) {
+        return Ok(v);
+    }
+    Err(Error::Invalid(format!(
+        "{what} {v} is out of range; give {} to {} voxels along the longest side",
+        range.start(),
+        range.end()
+    )))
+}
+
+/// A direction made unit length; refuses a zero, tiny or non-finite one.
+pub fn normal(n: DVec3) -> Result<DVec3> {
+    let len = n.length();
+    if !n.is_finite() || !(len > 1e-12) || !len.is_finite() {
+        return Err(Error::Invalid(
+            "the section normal must be a non-zero direction of finite numbers, such as 0,0,1"
+                .into(),
+        ));
+    }
+    Ok(n / len)
+}
+
+/// A section with its normal made unit length, its centre and brush radius checked.
+pub fn section(s: Section) -> Result<Section> {
+    for c in s.center_mm.to_array() {
+        COORDINATE_MM.check(c)?;
+    }
+    Ok(Section {
+        center_mm: s.center_mm,
+        normal: normal(s.normal)?,
+        radius_mm: BRUSH_RADIUS_MM.check(s.radius_mm)?,
+    })
+}
+
+/// A connector's settings, each checked.
+pub fn connector(c: ConnectorSpec) -> Result<ConnectorSpec> {
+    BOLT_RATIO.check(c.bolt_ratio)?;
+    if let Some(p) = c.pitch_mm {
+        PITCH_MM.check(p)?;
+    }
+    MIN_PITCH_MM.check(c.min_pitch_mm)?;
+    if let Some(l) = c.length_mm {
+        LENGTH_MM.check(l)?;
+    }
+    CLEARANCE_MM.check(c.clearance_mm)?;
+    MIN_WALL_MM.check(c.min_wall_mm)?;
+    Ok(c)
+}
+
+/// A cut's parameters: section, connector and voxel count checked (normal normalized).
+pub fn cut_params(p: CutParams) -> Result<CutParams> {
+    if let Some(v) = p.voxel_resolution {
+        voxels(v, VOXELS, "--voxels")?;
+    }
+    Ok(CutParams {
+        section: section(p.section)?,
+        connector: connector(p.connector)?,
+        ..p
+    })
+}
+
+/// The printer's settings, each checked.
+pub fn printer(p: PrinterSettings) -> Result<PrinterSettings> {
+    for s in p.build_volume_mm {
+        BUILD_VOLUME_MM.check(s)?;
+    }
+    NOZZLE_MM.check(p.nozzle_mm)?;
+    CLEARANCE_MM.check(p.default_clearance_mm)?;
+    Ok(p)
+}
