@@ -48,3 +48,9 @@ pub const SAMPLE_REL: f64 = 1e-9;
 /// The swept-volume check reports a collision only when I holds more than this many
 /// voxels' volume (less is the rounding of the iso-surface at a contact).
 pub const MIN_COLLISION_VOXELS: f64 = 1e-3;
+
+/// Solidify: every grid corner's value is kept at least this times the voxel size away
+/// from the iso-level (on its own side), so marching-tetrahedra vertices stay that far
+/// from grid corners, no two of them coincide, and welding at [`SAMPLE_REL`] times the
+/// voxel size merges only exact duplicates (no output triangle collapses).
+pub const SOLIDIFY_OFFSET_REL: f64 = 1e-6;
