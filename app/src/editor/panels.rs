@@ -232,7 +232,7 @@ fn failed_open_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
 }
 
 /// Voxels the editor's "Solidify and open" uses (the CLI's `--solidify` default).
-const SOLIDIFY_DEFAULT_VOXELS: usize = 128;
+const SOLIDIFY_DEFAULT_VOXELS: usize = screwsplit_core::repair::solidify::DEFAULT_VOXELS;
 
 /// The model's facts: what it is and what the repair on load did.
 fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {

@@ -82,10 +82,10 @@ use crate::sdf::GridFrame;
 use crate::tolerance::{Tolerances, SAMPLE_REL, SOLIDIFY_OFFSET_REL};
 
 /// Fewest voxels along the longest side that [`solidify`] accepts.
-pub const MIN_VOXELS: usize = 16;
+pub const MIN_VOXELS: usize = *crate::limits::SOLIDIFY_VOXELS.start();
 /// Most voxels along the longest side that [`solidify`] accepts (bounds memory: about
 /// 530 MB of grid at this setting).
-pub const MAX_VOXELS: usize = 384;
+pub const MAX_VOXELS: usize = *crate::limits::SOLIDIFY_VOXELS.end();
 /// The voxels along the longest side when the user gives none.
 pub const DEFAULT_VOXELS: usize = 128;
 
@@ -113,16 +113,11 @@ const SMOOTH_MARGIN: f64 = 0.25;
 /// overlapping shells, where "the volume it encloses" is not defined),
 /// `volume_after_mm3` the output's volume.
 ///
-/// Errors: `voxels` outside [`MIN_VOXELS`]`..=`[`MAX_VOXELS`] (`Error::Project`); a
+/// Errors: `voxels` outside [`MIN_VOXELS`]`..=`[`MAX_VOXELS`] (`Error::Invalid`); a
 /// triangle index out of range, a non-finite vertex, no triangle with area, or nothing
 /// with `w > 1/2` at this resolution (`Error::BadMesh`). Never panics.
 pub fn solidify(mesh: &Mesh, voxels: usize) -> Result<(Mesh, RepairReport)> {
-    if !(MIN_VOXELS..=MAX_VOXELS).contains(&voxels) {
-        return Err(Error::Project(format!(
-            "solidify needs {MIN_VOXELS} to {MAX_VOXELS} voxels along the longest side \
-             (default {DEFAULT_VOXELS}), got {voxels}"
-        )));
-    }
+    crate::limits::voxels(voxels, crate::limits::SOLIDIFY_VOXELS, "solidify voxels")?;
     let input = Input::new(mesh)?;
     let tree = WindingTree::build(&input.tris);
     let orient = if input.signed_volume < 0.0 { -1.0 } else { 1.0 };
