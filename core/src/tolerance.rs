@@ -24,6 +24,14 @@ pub struct Tolerances {
     pub k3m_resolution_px: usize,
     /// Precision of the inscribed-circle search, relative to the section's size.
     pub inscribed_precision_rel: f64,
+    /// Repair (`repair::clean`): vertices closer than this times the bounding-box diagonal
+    /// are merged, and a face whose height over its longest edge is at most this times the
+    /// diagonal is zero-area. Larger than `weld_rel`: it closes the gaps exporters leave
+    /// by rounding, still far below any printable feature (1e-7 of a 300 mm model is 30 nm).
+    pub repair_merge_rel: f64,
+    /// Repair: a closed shell whose |volume| is at most this times diagonal³ is too small
+    /// to print and is dropped (1e-12: a cube of 1e-4 of the diagonal on a side).
+    pub repair_tiny_shell_rel: f64,
 }
 
 impl Default for Tolerances {
@@ -35,6 +43,8 @@ impl Default for Tolerances {
             min_part_volume_rel: 1e-9,
             k3m_resolution_px: 256,
             inscribed_precision_rel: 1e-4,
+            repair_merge_rel: 1e-7,
+            repair_tiny_shell_rel: 1e-12,
         }
     }
 }
