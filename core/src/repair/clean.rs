@@ -1,11 +1,1629 @@
-//! The lossless repairs: merge, drop degenerate and duplicate faces, split non-manifold
-//! edges and vertices, orient shells, drop tiny and inner shells.
+//! The lossless repairs: merge near-coincident vertices, drop degenerate and duplicate
+//! faces, split non-manifold edges and vertices, orient shells, turn inside-out shells,
+//! drop tiny shells and shells inside another.
+//!
+//! The steps, in order (n faces; every step is O(n log n) or better):
+//!
+//! - **a. merge**: vertices within `repair_merge_rel`·diagonal of an earlier kept vertex
+//!   (grid-hashed, index order) become that vertex.
+//! - **b. degenerate**: faces with a repeated vertex are dropped. A zero-area face (area
+//!   ≤ `degenerate_area_rel`·diag², or height over its longest edge `ab` ≤ the merge
+//!   tolerance) is a cap whose third vertex `c` lies on `ab`: it is dropped and the face
+//!   across `ab` is split at `c` into two, so no hole or T-junction is left (a worklist,
+//!   with a budget of 2n + 64 splits).
+//! - **c. duplicates**: faces on the same three vertices: same orientation, one is kept;
+//!   opposite orientations cancel in pairs (a zero-thickness fin).
+//! - **d. non-manifold edges**: the faces around an edge with more than two are sorted by
+//!   angle around the edge axis and paired so each pair bounds one solid wedge (a face
+//!   using `b→a` pairs with the next one, rotating toward its inside, that uses `a→b`;
+//!   angular neighbours when orientations disagree).
+//! - **e. non-manifold vertices**: the corners around a vertex, joined through the edge
+//!   pairing, form fans; each fan after the first gets its own copy of the vertex.
+//! - **f. orientation**: per shell (faces joined through the pairing) a BFS gives every
+//!   face the orientation that makes paired edges run opposite ways; the minority is
+//!   turned. Non-orientable shells are left as they are.
+//! - **g. shells**: closed shells are nested by a box tree and `Bvh::contains` (majority
+//!   of a few face centroids). With the generalized winding number w (+1 per enclosing
+//!   outward shell, −1 per inward one; a shell whose outermost container is inside out
+//!   counts with its sign turned), a shell is kept when it separates w ≤ 0 from w > 0:
+//!   outward with w = 0 outside it, or inward (a cavity) with w = 1 outside it. Kept
+//!   shells are turned to that orientation (`InvertedShells`); the rest add nothing to
+//!   the solid (`RemovedInnerShells`). An open shell inside no closed one is turned
+//!   when its volume (about its box centre) is clearly negative.
+//! - **h. tiny shells**: closed shells with |volume| ≤ `repair_tiny_shell_rel`·diag³ or
+//!   fewer than 4 faces, and open shells with fewer than 3 faces (nothing a hole filler
+//!   could make a solid of), are dropped. They are found before g so they take no part
+//!   in the nesting.
+//!
+//! Counts are reported net of what the steps undid: vertices merged in a and split again
+//! in e into the same fans count as neither (so `clean` is idempotent: its output has
+//! coincident but separate vertices where two solids touch, and cleaning it again
+//! reports nothing). A mesh that needs nothing comes back identical (positions and
+//! triangles in the same order) less the vertices no triangle uses.
 
-use super::RepairReport;
+use std::collections::VecDeque;
+
+use glam::DVec3;
+use rustc_hash::FxHashMap;
+
+use super::{Fix, RepairReport};
+use crate::geom::Aabb;
+use crate::mesh::bvh::Bvh;
 use crate::mesh::Mesh;
 use crate::tolerance::Tolerances;
 
-/// Cleans `mesh` without changing its shape. (Being written: returns the mesh as is.)
-pub fn clean(mesh: &Mesh, _tol: &Tolerances) -> (Mesh, RepairReport) {
-    (mesh.clone(), RepairReport::default())
+/// No index (no partner half-edge, no vertex yet).
+const NONE: u32 = u32::MAX;
+
+/// Cleans `mesh` without changing its shape: see the module docs for the steps. Returns
+/// the cleaned mesh (vertices in the order of the input vertex each came from, faces in
+/// input order with split halves appended) and what was done. Never panics; faces with
+/// out-of-range indices are dropped.
+///
+/// The steps run again on their own output until it needs nothing (at most
+/// [`MAX_PASSES`] times; one pass suffices but for knotted garbage, where say an edge with
+/// three faces pairs differently once the faces are oriented), so cleaning the result
+/// reports nothing. The counts are the passes' sums.
+pub fn clean(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
+    let (mut out, mut total) = clean_once(mesh, tol);
+    let mut passes = 1;
+    while !total.is_zero() && passes < MAX_PASSES {
+        let (next, c) = clean_once(&out, tol);
+        passes += 1;
+        if c.is_zero() {
+            break;
+        }
+        total.add(&c);
+        out = next;
+    }
+    (out, total.report())
+}
+
+/// At most this many passes of the steps (see [`clean`]).
+pub const MAX_PASSES: usize = 4;
+
+/// The counts of one pass.
+#[derive(Clone, Copy, Default)]
+struct Counts {
+    merged: usize,
+    degenerate: usize,
+    duplicate: usize,
+    split_edges: usize,
+    split_vertices: usize,
+    flipped: usize,
+    inverted: usize,
+    inner: (usize, usize),
+    tiny: (usize, usize),
+}
+
+impl Counts {
+    fn add(&mut self, o: &Counts) {
+        self.merged += o.merged;
+        self.degenerate += o.degenerate;
+        self.duplicate += o.duplicate;
+        self.split_edges += o.split_edges;
+        self.split_vertices += o.split_vertices;
+        self.flipped += o.flipped;
+        self.inverted += o.inverted;
+        self.inner.0 += o.inner.0;
+        self.inner.1 += o.inner.1;
+        self.tiny.0 += o.tiny.0;
+        self.tiny.1 += o.tiny.1;
+    }
+    fn is_zero(&self) -> bool {
+        self.report().is_empty()
+    }
+    fn report(&self) -> RepairReport {
+        let mut r = RepairReport::default();
+        r.push(Fix::MergedVertices {
+            vertices: self.merged,
+        });
+        r.push(Fix::DroppedDegenerateFaces {
+            faces: self.degenerate,
+        });
+        r.push(Fix::DroppedDuplicateFaces {
+            faces: self.duplicate,
+        });
+        r.push(Fix::SplitNonManifoldEdges {
+            edges: self.split_edges,
+        });
+        r.push(Fix::SplitNonManifoldVertices {
+            vertices: self.split_vertices,
+        });
+        r.push(Fix::FlippedFaces {
+            faces: self.flipped,
+        });
+        r.push(Fix::InvertedShells {
+            shells: self.inverted,
+        });
+        r.push(Fix::RemovedInnerShells {
+            shells: self.inner.0,
+            triangles: self.inner.1,
+        });
+        r.push(Fix::RemovedTinyShells {
+            shells: self.tiny.0,
+            triangles: self.tiny.1,
+        });
+        r
+    }
+}
+
+/// One pass of the steps a–h.
+fn clean_once(mesh: &Mesh, tol: &Tolerances) -> (Mesh, Counts) {
+    let input = &mesh.positions;
+    let n_in = input.len();
+    let tris: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .copied()
+        .filter(|t| t.iter().all(|&i| (i as usize) < n_in))
+        .collect();
+    let diag = used_bbox(input, &tris).diagonal();
+    let diag = if diag.is_finite() { diag } else { 0.0 };
+    let len_tol = tol.repair_merge_rel * diag;
+    let area_tol = tol.degenerate_area_rel * diag * diag;
+    let tiny_vol = tol.repair_tiny_shell_rel * diag * diag * diag;
+
+    // a. Merge.
+    let (pos, rep) = merge(input, &tris, len_tol);
+    let mut w = Work {
+        pos,
+        faces: tris
+            .iter()
+            .map(|t| [rep[t[0] as usize], rep[t[1] as usize], rep[t[2] as usize]])
+            .collect(),
+        orig: tris.clone(),
+        alive: vec![true; tris.len()],
+    };
+
+    // b. Degenerate faces.
+    let degenerate = drop_degenerate(&mut w, area_tol, len_tol);
+    // c. Duplicate faces.
+    let duplicate = drop_duplicates(&mut w);
+    // d. Non-manifold edges: pair the half-edges.
+    let (partner, non_manifold) = pair_half_edges(&w);
+    // e. Non-manifold vertices: one vertex per fan.
+    split_fans(&mut w, &partner);
+    // An edge counts as split when the faces of a crowded input edge now lie on more than
+    // one edge (an odd face out whose corners stay in the others' fans stays on it).
+    let spread = |g: &Vec<u32>| {
+        let mut keys: Vec<u64> = g
+            .iter()
+            .map(|&h| {
+                let (f, k) = ((h / 3) as usize, (h % 3) as usize);
+                edge_key(w.faces[f][k], w.faces[f][(k + 1) % 3])
+            })
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys.len() > 1
+    };
+    let split_edges = non_manifold
+        .iter()
+        .filter(|crowded| crowded.iter().any(spread))
+        .count();
+    // f. Orientation.
+    let (shell_of, shells, flipped) = orient(&mut w, &partner);
+    // g, h. Nesting, inside-out and tiny shells.
+    let verdict = judge_shells(&mut w, &shells, tiny_vol);
+
+    // The output, and the net vertex counts.
+    let (out, merged, split_vertices) = assemble(input, &w, &shell_of, &verdict.drop);
+
+    let counts = Counts {
+        merged,
+        degenerate,
+        duplicate,
+        split_edges,
+        split_vertices,
+        flipped,
+        inverted: verdict.inverted,
+        inner: verdict.inner,
+        tiny: verdict.tiny,
+    };
+    (out, counts)
+}
+
+/// The mesh being cleaned: working vertices and faces, and for every face corner the
+/// input vertex it came from (for the net counts and the output positions).
+struct Work {
+    /// Working vertex positions, mm (merged; copies appended by the fan split).
+    pos: Vec<DVec3>,
+    /// Faces as working vertex indices.
+    faces: Vec<[u32; 3]>,
+    /// Per face corner, the input vertex it came from.
+    orig: Vec<[u32; 3]>,
+    /// False for dropped faces.
+    alive: Vec<bool>,
+}
+
+impl Work {
+    fn corners(&self, f: usize) -> [DVec3; 3] {
+        let t = self.faces[f];
+        [
+            self.pos[t[0] as usize],
+            self.pos[t[1] as usize],
+            self.pos[t[2] as usize],
+        ]
+    }
+    fn flip(&mut self, f: usize) {
+        self.faces[f].swap(1, 2);
+        self.orig[f].swap(1, 2);
+    }
+}
+
+/// Box of the vertices that `tris` use.
+fn used_bbox(pos: &[DVec3], tris: &[[u32; 3]]) -> Aabb {
+    let mut b = Aabb::EMPTY;
+    for t in tris {
+        for &i in t {
+            b.grow(pos[i as usize]);
+        }
+    }
+    b
+}
+
+/// Union–find root with path halving.
+fn find(p: &mut [u32], mut x: u32) -> u32 {
+    while p[x as usize] != x {
+        let g = p[p[x as usize] as usize];
+        p[x as usize] = g;
+        x = g;
+    }
+    x
+}
+
+/// Joins the sets of `a` and `b` (the smaller root becomes the root: deterministic).
+fn union(p: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(p, a), find(p, b));
+    if ra != rb {
+        let (lo, hi) = (ra.min(rb), ra.max(rb));
+        p[hi as usize] = lo;
+    }
+}
+
+/// Step a: merges every used vertex into the first earlier kept vertex within `tol_mm`
+/// (exact bit equality when `tol_mm` is not positive). Returns the kept positions and,
+/// per input vertex, its merged index (`NONE` for unused vertices).
+fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u32>) {
+    let mut used = vec![false; input.len()];
+    for t in tris {
+        for &i in t {
+            used[i as usize] = true;
+        }
+    }
+    let mut rep = vec![NONE; input.len()];
+    let mut pos: Vec<DVec3> = Vec::new();
+    if !(tol_mm > 0.0 && tol_mm.is_finite()) {
+        let mut map: FxHashMap<[u64; 3], u32> = FxHashMap::default();
+        for (i, &p) in input.iter().enumerate() {
+            if !used[i] {
+                continue;
+            }
+            let k = [
+                (p.x + 0.0).to_bits(),
+                (p.y + 0.0).to_bits(),
+                (p.z + 0.0).to_bits(),
+            ];
+            rep[i] = *map.entry(k).or_insert_with(|| {
+                pos.push(p);
+                (pos.len() - 1) as u32
+            });
+        }
+        return (pos, rep);
+    }
+    // Cells of 4·tol: a ball of radius tol meets at most two cells per axis.
+    let cell = 4.0 * tol_mm;
+    let key = |x: f64| (x / cell).floor() as i64;
+    let mut head: FxHashMap<[i64; 3], u32> = FxHashMap::default();
+    let mut next: Vec<u32> = Vec::new();
+    for (i, &p) in input.iter().enumerate() {
+        if !used[i] {
+            continue;
+        }
+        let lo = [key(p.x - tol_mm), key(p.y - tol_mm), key(p.z - tol_mm)];
+        let hi = [key(p.x + tol_mm), key(p.y + tol_mm), key(p.z + tol_mm)];
+        let mut best = NONE;
+        for x in lo[0]..=hi[0].min(lo[0].saturating_add(1)) {
+            for y in lo[1]..=hi[1].min(lo[1].saturating_add(1)) {
+                for z in lo[2]..=hi[2].min(lo[2].saturating_add(1)) {
+                    let mut j = head.get(&[x, y, z]).copied().unwrap_or(NONE);
+                    while j != NONE {
+                        if j < best && (pos[j as usize] - p).length() <= tol_mm {
+                            best = j;
+                        }
+                        j = next[j as usize];
+                    }
+                }
+            }
+        }
+        if best == NONE {
+            best = pos.len() as u32;
+            pos.push(p);
+            let c = [key(p.x), key(p.y), key(p.z)];
+            let h = head.entry(c).or_insert(NONE);
+            next.push(*h);
+            *h = best;
+        }
+        rep[i] = best;
+    }
+    (pos, rep)
+}
+
+/// If the triangle `p` has zero area (area ≤ `area_tol`, or height over its longest edge
+/// ≤ `len_tol`), the index `k` of its longest edge (corners `k`, `k + 1`).
+fn flat_edge(p: &[DVec3; 3], area_tol: f64, len_tol: f64) -> Option<usize> {
+    let l = [
+        (p[1] - p[0]).length_squared(),
+        (p[2] - p[1]).length_squared(),
+        (p[0] - p[2]).length_squared(),
+    ];
+    let mut k = 0;
+    for i in 1..3 {
+        if l[i] > l[k] {
+            k = i;
+        }
+    }
+    let twice_area = (p[1] - p[0]).cross(p[2] - p[0]).length();
+    let flat = 0.5 * twice_area <= area_tol || twice_area <= len_tol * l[k].sqrt();
+    flat.then_some(k)
+}
+
+fn edge_key(a: u32, b: u32) -> u64 {
+    ((a.min(b) as u64) << 32) | a.max(b) as u64
+}
+
+/// Faces per undirected edge: a sorted table built once, and the edges changed since in
+/// a map (looked up only, never iterated).
+struct EdgeFaces {
+    table: Vec<(u64, u32)>,
+    changed: FxHashMap<u64, Vec<u32>>,
+}
+
+impl EdgeFaces {
+    fn new(w: &Work) -> EdgeFaces {
+        let mut table = Vec::with_capacity(w.faces.len() * 3);
+        for (f, t) in w.faces.iter().enumerate() {
+            if w.alive[f] {
+                for k in 0..3 {
+                    table.push((edge_key(t[k], t[(k + 1) % 3]), f as u32));
+                }
+            }
+        }
+        table.sort_unstable();
+        EdgeFaces {
+            table,
+            changed: FxHashMap::default(),
+        }
+    }
+    fn in_table(&self, key: u64) -> Vec<u32> {
+        let lo = self.table.partition_point(|e| e.0 < key);
+        self.table[lo..]
+            .iter()
+            .take_while(|e| e.0 == key)
+            .map(|e| e.1)
+            .collect()
+    }
+    /// The faces on edge `key`, sorted.
+    fn get(&self, key: u64) -> Vec<u32> {
+        let mut v = match self.changed.get(&key) {
+            Some(v) => v.clone(),
+            None => self.in_table(key),
+        };
+        v.sort_unstable();
+        v
+    }
+    fn entry(&mut self, key: u64) -> &mut Vec<u32> {
+        if !self.changed.contains_key(&key) {
+            let v = self.in_table(key);
+            self.changed.insert(key, v);
+        }
+        self.changed.entry(key).or_default()
+    }
+    fn add_face(&mut self, t: [u32; 3], f: u32) {
+        for k in 0..3 {
+            self.entry(edge_key(t[k], t[(k + 1) % 3])).push(f);
+        }
+    }
+    fn remove_face(&mut self, t: [u32; 3], f: u32) {
+        for k in 0..3 {
+            self.entry(edge_key(t[k], t[(k + 1) % 3]))
+                .retain(|&g| g != f);
+        }
+    }
+}
+
+/// Step b: drops faces with a repeated vertex, and zero-area caps (splitting the face
+/// across the cap's long edge at its third vertex). Returns the faces dropped.
+fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
+    let mut dropped = 0;
+    for f in 0..w.faces.len() {
+        let t = w.faces[f];
+        if w.alive[f] && (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) {
+            w.alive[f] = false;
+            dropped += 1;
+        }
+    }
+    let mut work: VecDeque<u32> = (0..w.faces.len() as u32)
+        .filter(|&f| {
+            w.alive[f as usize] && flat_edge(&w.corners(f as usize), area_tol, len_tol).is_some()
+        })
+        .collect();
+    if work.is_empty() {
+        return dropped;
+    }
+    let mut edges = EdgeFaces::new(w);
+    let mut budget = 2 * w.faces.len() + 64;
+    while let Some(d) = work.pop_front() {
+        let d = d as usize;
+        if !w.alive[d] {
+            continue;
+        }
+        let Some(k) = flat_edge(&w.corners(d), area_tol, len_tol) else {
+            continue;
+        };
+        if budget == 0 {
+            break;
+        }
+        budget -= 1;
+        let t = w.faces[d];
+        let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+        let oc = w.orig[d][(k + 2) % 3];
+        let nbrs: Vec<u32> = edges
+            .get(edge_key(a, b))
+            .into_iter()
+            .filter(|&g| g as usize != d && w.alive[g as usize])
+            .collect();
+        edges.remove_face(t, d as u32);
+        w.alive[d] = false;
+        dropped += 1;
+        // Prefer the neighbour that runs b→a (the consistent one).
+        let runs = |g: u32, from: u32, to: u32| {
+            let s = w.faces[g as usize];
+            (0..3).find(|&j| s[j] == from && s[(j + 1) % 3] == to)
+        };
+        // The reverse twin of the cap: the two cancel.
+        if let Some(&twin) = nbrs
+            .iter()
+            .find(|&&g| runs(g, b, a).is_some() && w.faces[g as usize].contains(&c))
+        {
+            let g = twin as usize;
+            edges.remove_face(w.faces[g], twin);
+            w.alive[g] = false;
+            dropped += 1;
+            continue;
+        }
+        let pick = nbrs
+            .iter()
+            .find_map(|&g| runs(g, b, a).map(|j| (g, j)))
+            .or_else(|| nbrs.iter().find_map(|&g| runs(g, a, b).map(|j| (g, j))));
+        let Some((g, j)) = pick else {
+            continue;
+        };
+        let gi = g as usize;
+        let s = w.faces[gi];
+        let so = w.orig[gi];
+        let (p, q, x) = (s[j], s[(j + 1) % 3], s[(j + 2) % 3]);
+        let (op, oq, ox) = (so[j], so[(j + 1) % 3], so[(j + 2) % 3]);
+        edges.remove_face(s, g);
+        // p→q becomes p→c→q.
+        w.faces[gi] = [p, c, x];
+        w.orig[gi] = [op, oc, ox];
+        let h = w.faces.len() as u32;
+        w.faces.push([c, q, x]);
+        w.orig.push([oc, oq, ox]);
+        w.alive.push(true);
+        edges.add_face(w.faces[gi], g);
+        edges.add_face([c, q, x], h);
+        for f in [g, h] {
+            if flat_edge(&w.corners(f as usize), area_tol, len_tol).is_some() {
+                work.push_back(f);
+            }
+        }
+    }
+    dropped
+}
+
+/// Step c: drops faces on the same vertices as another (opposite ones cancel in pairs, of
+/// the same orientation one is kept). Returns the faces dropped.
+fn drop_duplicates(w: &mut Work) -> usize {
+    // (sorted vertices, forward?, face)
+    let mut keys: Vec<([u32; 3], bool, u32)> = Vec::with_capacity(w.faces.len());
+    for (f, t) in w.faces.iter().enumerate() {
+        if !w.alive[f] {
+            continue;
+        }
+        let m = (0..3).min_by_key(|&i| t[i]).unwrap_or(0);
+        let (p, q) = (t[(m + 1) % 3], t[(m + 2) % 3]);
+        keys.push(([t[m], p.min(q), p.max(q)], p < q, f as u32));
+    }
+    keys.sort_unstable();
+    let mut dropped = 0;
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i;
+        while j < keys.len() && keys[j].0 == keys[i].0 {
+            j += 1;
+        }
+        if j - i > 1 {
+            let group = &keys[i..j];
+            let fwd: Vec<u32> = group.iter().filter(|k| k.1).map(|k| k.2).collect();
+            let bwd: Vec<u32> = group.iter().filter(|k| !k.1).map(|k| k.2).collect();
+            let keep = match fwd.len().cmp(&bwd.len()) {
+                std::cmp::Ordering::Greater => fwd.first().copied(),
+                std::cmp::Ordering::Less => bwd.first().copied(),
+                std::cmp::Ordering::Equal => None,
+            };
+            for k in group {
+                if Some(k.2) != keep {
+                    w.alive[k.2 as usize] = false;
+                    dropped += 1;
+                }
+            }
+        }
+        i = j;
+    }
+    dropped
+}
+
+/// Step d: the partner of every half-edge `3·f + k` (corner `k` to `k + 1` of face `f`),
+/// `NONE` on the boundary; edges with more than two faces are paired by angle. Returns
+/// the partners and, per such edge that was non-manifold in the input too, the
+/// half-edges of each input edge with more than two.
+fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
+    let mut he: Vec<(u64, u32)> = Vec::with_capacity(w.faces.len() * 3);
+    for (f, t) in w.faces.iter().enumerate() {
+        if w.alive[f] {
+            for k in 0..3 {
+                he.push((edge_key(t[k], t[(k + 1) % 3]), (3 * f + k) as u32));
+            }
+        }
+    }
+    he.sort_unstable();
+    let mut partner = vec![NONE; w.faces.len() * 3];
+    let mut split = Vec::new();
+    let mut i = 0;
+    while i < he.len() {
+        let mut j = i;
+        while j < he.len() && he[j].0 == he[i].0 {
+            j += 1;
+        }
+        match j - i {
+            1 => {}
+            2 => {
+                partner[he[i].1 as usize] = he[i + 1].1;
+                partner[he[i + 1].1 as usize] = he[i].1;
+            }
+            _ => {
+                let group: Vec<u32> = he[i..j].iter().map(|e| e.1).collect();
+                let (rest, crowded) = pair_by_input_edge(w, &group, &mut partner);
+                if !crowded.is_empty() {
+                    split.push(crowded);
+                }
+                if rest.len() >= 2 {
+                    pair_radially(w, he[i].0, &rest, &mut partner);
+                }
+            }
+        }
+        i = j;
+    }
+    (partner, split)
+}
+
+/// Pairs the half-edges of `group` that are alone with one other on their input edge
+/// (by input vertices): merging made the edge non-manifold, the input had it paired, and
+/// that pairing stays (so cleaning a clean mesh's touching solids changes nothing).
+/// Returns the rest, and the half-edges of each input edge that had more than two of
+/// them (the non-manifold edge was there before merging).
+fn pair_by_input_edge(w: &Work, group: &[u32], partner: &mut [u32]) -> (Vec<u32>, Vec<Vec<u32>>) {
+    let mut keys: Vec<(u64, u32)> = group
+        .iter()
+        .map(|&h| {
+            let (f, k) = ((h / 3) as usize, (h % 3) as usize);
+            (edge_key(w.orig[f][k], w.orig[f][(k + 1) % 3]), h)
+        })
+        .collect();
+    keys.sort_unstable();
+    let mut rest = Vec::new();
+    let mut crowded = Vec::new();
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i;
+        while j < keys.len() && keys[j].0 == keys[i].0 {
+            j += 1;
+        }
+        if j - i == 2 {
+            partner[keys[i].1 as usize] = keys[i + 1].1;
+            partner[keys[i + 1].1 as usize] = keys[i].1;
+        } else {
+            if j - i > 2 {
+                crowded.push(keys[i..j].iter().map(|k| k.1).collect());
+            }
+            rest.extend(keys[i..j].iter().map(|k| k.1));
+        }
+        i = j;
+    }
+    rest.sort_unstable();
+    (rest, crowded)
+}
+
+/// Pairs the half-edges `group` of edge `key` (more than two) by their faces' angle
+/// around the edge axis. A face running `b→a` (with `a < b`) has its inside toward
+/// increasing angle, so the pairs (backward, next forward) bound solid wedges; of the
+/// ways to pair angular neighbours, the one with the most such pairs wins (the first on
+/// a tie). An odd face out stays unpaired.
+fn pair_radially(w: &Work, key: u64, group: &[u32], partner: &mut [u32]) {
+    let (a, b) = ((key >> 32) as u32, key as u32);
+    let (pa, pb) = (w.pos[a as usize], w.pos[b as usize]);
+    let d = (pb - pa).normalize_or_zero();
+    let u = if d == DVec3::ZERO {
+        DVec3::X
+    } else {
+        d.any_orthonormal_vector()
+    };
+    let v = d.cross(u);
+    // (angle, forward?, half-edge)
+    let mut ring: Vec<(f64, bool, u32)> = group
+        .iter()
+        .map(|&h| {
+            let (f, k) = ((h / 3) as usize, (h % 3) as usize);
+            let t = w.faces[f];
+            let r = w.pos[t[(k + 2) % 3] as usize] - pa;
+            let ang = r.dot(v).atan2(r.dot(u));
+            (if ang.is_nan() { 0.0 } else { ang }, t[k] == a, h)
+        })
+        .collect();
+    ring.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
+    let n = ring.len();
+    let offsets = if n <= 16 { n } else { 2 };
+    let mut best = (0, 0usize);
+    for s in 0..offsets {
+        let good = (0..n / 2)
+            .filter(|&p| {
+                let (x, y) = (ring[(s + 2 * p) % n], ring[(s + 2 * p + 1) % n]);
+                !x.1 && y.1
+            })
+            .count();
+        if good > best.0 {
+            best = (good, s);
+        }
+    }
+    let s = best.1;
+    for p in 0..n / 2 {
+        let (x, y) = (ring[(s + 2 * p) % n].2, ring[(s + 2 * p + 1) % n].2);
+        partner[x as usize] = y;
+        partner[y as usize] = x;
+    }
+}
+
+/// Step e: gives every fan of faces around a vertex (corners joined through the pairing)
+/// its own vertex: the first fan (by first corner) keeps the index, others get copies.
+fn split_fans(w: &mut Work, partner: &[u32]) {
+    let nc = w.faces.len() * 3;
+    let mut uf: Vec<u32> = (0..nc as u32).collect();
+    for h in 0..nc {
+        let g = partner[h];
+        if g == NONE || (g as usize) < h {
+            continue;
+        }
+        let (f, k) = (h / 3, h % 3);
+        let (gf, gk) = (g as usize / 3, g as usize % 3);
+        let (t, s) = (w.faces[f], w.faces[gf]);
+        for c in [k, (k + 1) % 3] {
+            for e in [gk, (gk + 1) % 3] {
+                if t[c] == s[e] {
+                    union(&mut uf, (3 * f + c) as u32, (3 * gf + e) as u32);
+                }
+            }
+        }
+    }
+    let mut new_id = vec![NONE; nc];
+    let mut taken = vec![false; w.pos.len()];
+    for f in 0..w.faces.len() {
+        if !w.alive[f] {
+            continue;
+        }
+        for k in 0..3 {
+            let r = find(&mut uf, (3 * f + k) as u32) as usize;
+            if new_id[r] == NONE {
+                let v = w.faces[f][k];
+                new_id[r] = if taken[v as usize] {
+                    w.pos.push(w.pos[v as usize]);
+                    (w.pos.len() - 1) as u32
+                } else {
+                    taken[v as usize] = true;
+                    v
+                };
+            }
+            w.faces[f][k] = new_id[r];
+        }
+    }
+}
+
+/// One shell: faces joined through the edge pairing.
+struct Shell {
+    /// Its faces, in index order.
+    faces: Vec<u32>,
+    /// Every half-edge paired.
+    closed: bool,
+    /// The BFS found a consistent orientation.
+    orientable: bool,
+}
+
+/// Step f: orients every orientable shell consistently, turning the minority (on a tie,
+/// the side without the shell's first face). Returns each face's shell (`NONE` for dead
+/// faces), the shells, and the faces turned.
+fn orient(w: &mut Work, partner: &[u32]) -> (Vec<u32>, Vec<Shell>, usize) {
+    let nf = w.faces.len();
+    let mut shell_of = vec![NONE; nf];
+    let mut turn = vec![false; nf];
+    let mut shells = Vec::new();
+    let mut flipped = 0;
+    let mut queue = VecDeque::new();
+    for start in 0..nf {
+        if !w.alive[start] || shell_of[start] != NONE {
+            continue;
+        }
+        let id = shells.len() as u32;
+        let mut faces = vec![start as u32];
+        let (mut closed, mut orientable) = (true, true);
+        shell_of[start] = id;
+        queue.push_back(start);
+        while let Some(f) = queue.pop_front() {
+            for k in 0..3 {
+                let g = partner[3 * f + k];
+                if g == NONE {
+                    closed = false;
+                    continue;
+                }
+                let (gf, gk) = (g as usize / 3, g as usize % 3);
+                let same = w.faces[gf][gk] == w.faces[f][k];
+                let want = turn[f] ^ same;
+                if shell_of[gf] == NONE {
+                    shell_of[gf] = id;
+                    turn[gf] = want;
+                    faces.push(gf as u32);
+                    queue.push_back(gf);
+                } else if turn[gf] != want {
+                    orientable = false;
+                }
+            }
+        }
+        faces.sort_unstable();
+        if orientable {
+            let n_turn = faces.iter().filter(|&&f| turn[f as usize]).count();
+            let invert = 2 * n_turn > faces.len();
+            for &f in &faces {
+                if turn[f as usize] != invert {
+                    w.flip(f as usize);
+                    flipped += 1;
+                }
+            }
+        }
+        shells.push(Shell {
+            faces,
+            closed,
+            orientable,
+        });
+    }
+    (shell_of, shells, flipped)
+}
+
+/// What steps g and h decided.
+struct Verdict {
+    /// Per shell, dropped.
+    drop: Vec<bool>,
+    /// Shells turned.
+    inverted: usize,
+    /// Inner shells dropped and their triangles.
+    inner: (usize, usize),
+    /// Tiny shells dropped and their triangles.
+    tiny: (usize, usize),
+}
+
+/// Signed volume of faces `faces` about `c`, mm³.
+fn volume(w: &Work, faces: &[u32], c: DVec3) -> f64 {
+    faces
+        .iter()
+        .map(|&f| {
+            let [a, b, d] = w.corners(f as usize);
+            (a - c).dot((b - c).cross(d - c))
+        })
+        .sum::<f64>()
+        / 6.0
+}
+
+/// Steps g and h: drops tiny shells, nests the closed ones, turns inside-out shells and
+/// drops shells that add nothing to the solid (see the module docs).
+fn judge_shells(w: &mut Work, shells: &[Shell], tiny_vol: f64) -> Verdict {
+    let ns = shells.len();
+    let mut v = Verdict {
+        drop: vec![false; ns],
+        inverted: 0,
+        inner: (0, 0),
+        tiny: (0, 0),
+    };
+    let boxes: Vec<Aabb> = shells
+        .iter()
+        .map(|s| {
+            let mut b = Aabb::EMPTY;
+            for &f in &s.faces {
+                for p in w.corners(f as usize) {
+                    b.grow(p);
+                }
+            }
+            b
+        })
+        .collect();
+    let vols: Vec<f64> = (0..ns)
+        .map(|i| volume(w, &shells[i].faces, boxes[i].center()))
+        .collect();
+    let closed = |i: usize| shells[i].closed && shells[i].orientable;
+    for i in 0..ns {
+        let n = shells[i].faces.len();
+        let tiny = if closed(i) {
+            vols[i].abs().is_nan() || vols[i].abs() <= tiny_vol || n < 4
+        } else {
+            n < 3
+        };
+        if tiny {
+            v.drop[i] = true;
+            v.tiny.0 += 1;
+            v.tiny.1 += n;
+        }
+    }
+    // Nesting: containers are closed, kept shells; items are orientable kept shells.
+    let containers: Vec<u32> = (0..ns as u32)
+        .filter(|&i| closed(i as usize) && !v.drop[i as usize])
+        .collect();
+    let tree = BoxTree::build(&boxes, containers);
+    let mut bvhs: FxHashMap<u32, (Mesh, Bvh)> = FxHashMap::default();
+    // rank(a) < rank(b): b may hold a.
+    let ranks_below = |a: usize, b: usize| {
+        let (va, vb) = (vols[a].abs(), vols[b].abs());
+        va < vb || (va == vb && b < a)
+    };
+    let mut inside: Vec<Vec<u32>> = vec![Vec::new(); ns];
+    for a in 0..ns {
+        if v.drop[a] || !shells[a].orientable {
+            continue;
+        }
+        let ba = boxes[a];
+        let mut cands = tree.stab(&boxes, ba.center());
+        cands.retain(|&b| {
+            let (b, bb) = (b as usize, &boxes[b as usize]);
+            b != a
+                && bb.min.cmple(ba.min).all()
+                && bb.max.cmpge(ba.max).all()
+                && (!closed(a) || ranks_below(a, b))
+        });
+        cands.sort_unstable();
+        let samples = sample_points(w, &shells[a].faces);
+        for b in cands {
+            let (m, bvh) = bvhs.entry(b).or_insert_with(|| {
+                let m = sub_mesh(w, &shells[b as usize].faces);
+                let bvh = Bvh::build(&m);
+                (m, bvh)
+            });
+            let votes = samples.iter().filter(|&&p| bvh.contains(m, p)).count();
+            if 2 * votes > samples.len() {
+                inside[a].push(b);
+            }
+        }
+    }
+    let sign = |i: usize| if vols[i] > 0.0 { 1i64 } else { -1 };
+    // Effective sign: turned when the outermost container is inside out.
+    let outermost = |i: usize| {
+        inside[i]
+            .iter()
+            .map(|&b| b as usize)
+            .fold(i, |o, b| if ranks_below(o, b) { b } else { o })
+    };
+    let eff: Vec<i64> = (0..ns).map(|i| sign(i) * sign(outermost(i))).collect();
+    let mut turn = vec![false; ns];
+    for i in 0..ns {
+        if v.drop[i] || !shells[i].orientable {
+            continue;
+        }
+        if closed(i) {
+            let w_out: i64 = inside[i].iter().map(|&b| eff[b as usize]).sum();
+            let keep = (eff[i] == 1 && w_out == 0) || (eff[i] == -1 && w_out == 1);
+            if !keep {
+                v.drop[i] = true;
+                v.inner.0 += 1;
+                v.inner.1 += shells[i].faces.len();
+            } else if eff[i] != sign(i) {
+                turn[i] = true;
+            }
+        } else if inside[i].is_empty() && vols[i] < -tiny_vol {
+            turn[i] = true;
+        }
+    }
+    for i in 0..ns {
+        if turn[i] {
+            v.inverted += 1;
+            for &f in &shells[i].faces {
+                w.flip(f as usize);
+            }
+        }
+    }
+    v
+}
+
+/// Up to five face centroids of `faces`, spread over the list.
+fn sample_points(w: &Work, faces: &[u32]) -> Vec<DVec3> {
+    let n = faces.len();
+    let k = n.min(5);
+    (0..k)
+        .map(|i| {
+            let [a, b, c] = w.corners(faces[i * n / k] as usize);
+            (a + b + c) / 3.0
+        })
+        .collect()
+}
+
+/// A compact mesh of `faces`.
+fn sub_mesh(w: &Work, faces: &[u32]) -> Mesh {
+    let mut map: FxHashMap<u32, u32> = FxHashMap::default();
+    let mut m = Mesh::default();
+    for &f in faces {
+        let t = w.faces[f as usize];
+        let mut nt = [0u32; 3];
+        for k in 0..3 {
+            nt[k] = *map.entry(t[k]).or_insert_with(|| {
+                m.positions.push(w.pos[t[k] as usize]);
+                (m.positions.len() - 1) as u32
+            });
+        }
+        m.triangles.push(nt);
+    }
+    m
+}
+
+/// A static box tree over some shells' boxes, for "which boxes hold this point".
+struct BoxTree {
+    nodes: Vec<BoxNode>,
+    items: Vec<u32>,
+}
+
+struct BoxNode {
+    bbox: Aabb,
+    /// Leaf: `items[start..start + count]`; inner (count 0): children `left`, `right`.
+    start: u32,
+    count: u32,
+    left: u32,
+    right: u32,
+}
+
+impl BoxTree {
+    fn build(boxes: &[Aabb], mut items: Vec<u32>) -> BoxTree {
+        let mut t = BoxTree {
+            nodes: Vec::new(),
+            items: Vec::new(),
+        };
+        if !items.is_empty() {
+            let n = items.len();
+            t.node(boxes, &mut items, 0, n);
+        }
+        t.items = items;
+        t
+    }
+    fn node(&mut self, boxes: &[Aabb], items: &mut [u32], start: usize, end: usize) -> u32 {
+        let mut bbox = Aabb::EMPTY;
+        for &i in &items[start..end] {
+            bbox = bbox.union(&boxes[i as usize]);
+        }
+        let id = self.nodes.len() as u32;
+        self.nodes.push(BoxNode {
+            bbox,
+            start: start as u32,
+            count: (end - start) as u32,
+            left: 0,
+            right: 0,
+        });
+        if end - start > 4 {
+            let s = bbox.size();
+            let axis = if s.x >= s.y && s.x >= s.z {
+                0
+            } else if s.y >= s.z {
+                1
+            } else {
+                2
+            };
+            let c = |i: &u32| boxes[*i as usize].center()[axis];
+            items[start..end].sort_by(|x, y| c(x).total_cmp(&c(y)).then(x.cmp(y)));
+            let mid = (start + end) / 2;
+            let left = self.node(boxes, items, start, mid);
+            let right = self.node(boxes, items, mid, end);
+            let nd = &mut self.nodes[id as usize];
+            nd.count = 0;
+            nd.left = left;
+            nd.right = right;
+        }
+        id
+    }
+    /// The items whose box holds `p` (in tree order).
+    fn stab(&self, boxes: &[Aabb], p: DVec3) -> Vec<u32> {
+        let mut out = Vec::new();
+        if self.nodes.is_empty() {
+            return out;
+        }
+        let holds = |b: &Aabb| b.min.cmple(p).all() && b.max.cmpge(p).all();
+        let mut stack = vec![0u32];
+        while let Some(n) = stack.pop() {
+            let nd = &self.nodes[n as usize];
+            if !holds(&nd.bbox) {
+                continue;
+            }
+            if nd.count > 0 {
+                let r = nd.start as usize..(nd.start + nd.count) as usize;
+                out.extend(
+                    self.items[r]
+                        .iter()
+                        .copied()
+                        .filter(|&i| holds(&boxes[i as usize])),
+                );
+            } else {
+                stack.push(nd.left);
+                stack.push(nd.right);
+            }
+        }
+        out
+    }
+}
+
+/// Builds the output mesh from the surviving faces and counts, net, the vertices merged
+/// and the vertices split: input vertices and output vertices joined by face corners
+/// form groups; a group of m input and k output vertices merged m − 1 and split one
+/// vertex when k > 1. Each output vertex takes the position of the lowest input vertex
+/// at its corners, and output vertices are ordered by that input vertex.
+fn assemble(input: &[DVec3], w: &Work, shell_of: &[u32], drop: &[bool]) -> (Mesh, usize, usize) {
+    let keep: Vec<usize> = (0..w.faces.len())
+        .filter(|&f| w.alive[f] && shell_of[f] != NONE && !drop[shell_of[f] as usize])
+        .collect();
+    let n_in = input.len();
+    let nw = w.pos.len();
+    let mut uf: Vec<u32> = (0..(n_in + nw) as u32).collect();
+    let mut used = vec![false; n_in + nw];
+    let mut low = vec![NONE; nw];
+    for &f in &keep {
+        for k in 0..3 {
+            let (o, u) = (w.faces[f][k] as usize, w.orig[f][k]);
+            union(&mut uf, u, (n_in + o) as u32);
+            used[u as usize] = true;
+            used[n_in + o] = true;
+            low[o] = low[o].min(u);
+        }
+    }
+    let mut m_count = vec![0u32; n_in + nw];
+    let mut k_count = vec![0u32; n_in + nw];
+    for i in 0..n_in + nw {
+        if used[i] {
+            let r = find(&mut uf, i as u32) as usize;
+            if i < n_in {
+                m_count[r] += 1;
+            } else {
+                k_count[r] += 1;
+            }
+        }
+    }
+    let merged = m_count.iter().map(|&m| m.saturating_sub(1) as usize).sum();
+    let split = k_count.iter().filter(|&&k| k > 1).count();
+    let mut order: Vec<u32> = (0..nw as u32)
+        .filter(|&o| used[n_in + o as usize])
+        .collect();
+    order.sort_unstable_by_key(|&o| (low[o as usize], o));
+    let mut remap = vec![NONE; nw];
+    let mut positions = Vec::with_capacity(order.len());
+    for (i, &o) in order.iter().enumerate() {
+        remap[o as usize] = i as u32;
+        positions.push(input[low[o as usize] as usize]);
+    }
+    let triangles = keep
+        .iter()
+        .map(|&f| {
+            let t = w.faces[f];
+            [
+                remap[t[0] as usize],
+                remap[t[1] as usize],
+                remap[t[2] as usize],
+            ]
+        })
+        .collect();
+    (Mesh::new(positions, triangles), merged, split)
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use std::path::Path;
+
+    use proptest::prelude::*;
+
+    use super::*;
+    use crate::mesh::io::{load_bytes, Format};
+    use crate::mesh::report::MeshReport;
+
+    /// Axis-aligned cube of side `s` at `min`, outward.
+    pub(crate) fn cube(min: DVec3, s: f64) -> Mesh {
+        let positions = (0..8)
+            .map(|i| min + s * DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, (i >> 2) as f64))
+            .collect();
+        let triangles = vec![
+            [0, 2, 3],
+            [0, 3, 1],
+            [4, 5, 7],
+            [4, 7, 6],
+            [0, 1, 5],
+            [0, 5, 4],
+            [2, 6, 7],
+            [2, 7, 3],
+            [0, 4, 6],
+            [0, 6, 2],
+            [1, 3, 7],
+            [1, 7, 5],
+        ];
+        Mesh::new(positions, triangles)
+    }
+
+    /// The octahedron subdivided `level` times, on the unit sphere (8·4^level faces).
+    pub(crate) fn sphere(level: usize) -> Mesh {
+        let positions = vec![
+            DVec3::X,
+            DVec3::Y,
+            DVec3::Z,
+            -DVec3::X,
+            -DVec3::Y,
+            -DVec3::Z,
+        ];
+        let triangles = vec![
+            [0, 1, 2],
+            [1, 3, 2],
+            [3, 4, 2],
+            [4, 0, 2],
+            [1, 0, 5],
+            [3, 1, 5],
+            [4, 3, 5],
+            [0, 4, 5],
+        ];
+        let mut m = Mesh::new(positions, triangles);
+        for _ in 0..level {
+            m = m.subdivided();
+        }
+        for p in &mut m.positions {
+            *p = p.normalize();
+        }
+        m
+    }
+
+    /// Every undirected edge used by exactly two faces, in opposite directions.
+    pub(crate) fn is_closed(m: &Mesh) -> bool {
+        let mut he: Vec<(u32, u32)> = Vec::new();
+        for t in &m.triangles {
+            for k in 0..3 {
+                he.push((t[k], t[(k + 1) % 3]));
+            }
+        }
+        he.sort_unstable();
+        let unique = he.windows(2).all(|w| w[0] != w[1]);
+        unique
+            && he
+                .iter()
+                .all(|&(a, b)| a != b && he.binary_search(&(b, a)).is_ok())
+    }
+
+    pub(crate) fn bear() -> Mesh {
+        load_bytes(
+            crate::demo::BEAR_OBJ,
+            Some(Format::Obj),
+            Path::new("bear.obj"),
+        )
+        .expect("the demo bear loads")
+    }
+
+    fn tol() -> Tolerances {
+        Tolerances::default()
+    }
+
+    fn fixes(r: &RepairReport) -> Vec<Fix> {
+        r.fixes.clone()
+    }
+
+    /// Cleans, checks idempotence (a second clean reports nothing and changes nothing).
+    fn clean_twice(m: &Mesh) -> (Mesh, RepairReport) {
+        let (a, r) = clean(m, &tol());
+        let (b, r2) = clean(&a, &tol());
+        assert!(r2.is_empty(), "second clean reported {r2} (first: {r})");
+        assert_eq!(a, b, "second clean changed the mesh");
+        (a, r)
+    }
+
+    fn flipped(mut m: Mesh) -> Mesh {
+        for t in &mut m.triangles {
+            t.swap(1, 2);
+        }
+        m
+    }
+
+    fn joined(parts: &[Mesh]) -> Mesh {
+        let mut m = Mesh::default();
+        for p in parts {
+            m.append(p);
+        }
+        m
+    }
+
+    #[test]
+    fn bear_comes_back_bit_identical() {
+        let m = bear();
+        let (c, r) = clean(&m, &tol());
+        assert!(r.is_empty(), "{r}");
+        assert_eq!(c.positions.len(), m.positions.len());
+        assert!(c
+            .positions
+            .iter()
+            .zip(&m.positions)
+            .all(|(a, b)| a.to_array().map(f64::to_bits) == b.to_array().map(f64::to_bits)));
+        assert_eq!(c.triangles, m.triangles);
+        assert_eq!(c.key(), m.key());
+    }
+
+    #[test]
+    fn unused_vertices_are_dropped_silently() {
+        let mut m = cube(DVec3::ZERO, 1.0);
+        m.positions.push(DVec3::splat(5.0));
+        let (c, r) = clean(&m, &tol());
+        assert!(r.is_empty());
+        assert_eq!(c.positions.len(), 8);
+        assert_eq!(c.triangles, m.triangles);
+    }
+
+    /// 54 edge collapses on the bear, each leaving two faces `[a, a, b]`.
+    #[test]
+    fn collapsed_edges_leave_108_index_degenerate_faces_and_a_closed_mesh() {
+        let mut m = bear();
+        let nv = m.positions.len();
+        let mut nbrs: Vec<Vec<u32>> = vec![Vec::new(); nv];
+        for t in &m.triangles {
+            for k in 0..3 {
+                nbrs[t[k] as usize].push(t[(k + 1) % 3]);
+                nbrs[t[k] as usize].push(t[(k + 2) % 3]);
+            }
+        }
+        for n in &mut nbrs {
+            n.sort_unstable();
+            n.dedup();
+        }
+        let mut locked = vec![false; nv];
+        let mut map: Vec<u32> = (0..nv as u32).collect();
+        let mut collapsed = 0;
+        'outer: for t in m.triangles.clone() {
+            let (p, q) = (t[0], t[1]);
+            if [p, q].iter().any(|&v| locked[v as usize]) {
+                continue;
+            }
+            for &v in nbrs[p as usize].iter().chain(&nbrs[q as usize]) {
+                if locked[v as usize] {
+                    continue 'outer;
+                }
+            }
+            let common = nbrs[p as usize]
+                .iter()
+                .filter(|v| nbrs[q as usize].binary_search(v).is_ok())
+                .count();
+            if common != 2 {
+                continue;
+            }
+            for &v in nbrs[p as usize].iter().chain(&nbrs[q as usize]) {
+                locked[v as usize] = true;
+            }
+            map[q as usize] = p;
+            collapsed += 1;
+            if collapsed == 54 {
+                break;
+            }
+        }
+        assert_eq!(collapsed, 54);
+        for t in &mut m.triangles {
+            for i in t.iter_mut() {
+                *i = map[*i as usize];
+            }
+        }
+        let bad = MeshReport::of(&m, false, &tol()).degenerate_faces;
+        assert_eq!(bad, 108);
+        let (c, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::DroppedDegenerateFaces { faces: 108 }]);
+        assert!(is_closed(&c));
+        assert_eq!(c.triangles.len(), m.triangles.len() - 108);
+        assert!(MeshReport::of(&c, false, &tol()).require_solid().is_ok());
+    }
+
+    /// A zero-area cap [a, b, c] with c the midpoint of a→b: the face across ab is split at
+    /// c, so no T-junction is left.
+    #[test]
+    fn zero_area_cap_splits_its_neighbour() {
+        let mut m = cube(DVec3::ZERO, 1.0);
+        let [a, b, x] = m.triangles[0];
+        let c = m.positions.len() as u32;
+        m.positions
+            .push((m.positions[a as usize] + m.positions[b as usize]) * 0.5);
+        m.triangles[0] = [a, c, x];
+        m.triangles.push([c, b, x]);
+        m.triangles.push([a, b, c]);
+        assert!(!is_closed(&m) || MeshReport::of(&m, false, &tol()).degenerate_faces == 1);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::DroppedDegenerateFaces { faces: 1 }]);
+        assert!(is_closed(&out));
+        assert_eq!(out.triangles.len(), 14);
+        assert_eq!(MeshReport::of(&out, false, &tol()).degenerate_faces, 0);
+        assert!((out.signed_volume() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn near_coincident_vertices_merge() {
+        let c = cube(DVec3::ZERO, 1.0);
+        let mut m = Mesh::default();
+        for (i, t) in c.triangles.iter().enumerate() {
+            let base = m.positions.len() as u32;
+            for (k, &v) in t.iter().enumerate() {
+                let jitter = 1e-9 * ((i * 3 + k) % 7) as f64;
+                m.positions
+                    .push(c.positions[v as usize] + DVec3::splat(jitter));
+            }
+            m.triangles.push([base, base + 1, base + 2]);
+        }
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::MergedVertices { vertices: 28 }]);
+        assert!(is_closed(&out));
+        assert_eq!(out.positions.len(), 8);
+        assert!((out.signed_volume() - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn duplicates_and_fins_are_dropped() {
+        let mut m = cube(DVec3::ZERO, 1.0);
+        m.triangles.push(m.triangles[3]);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::DroppedDuplicateFaces { faces: 1 }]);
+        assert!(is_closed(&out));
+
+        let mut m = cube(DVec3::ZERO, 1.0);
+        let tip = m.positions.len() as u32;
+        m.positions.push(DVec3::new(0.5, -1.0, 0.5));
+        m.triangles.push([0, 1, tip]);
+        m.triangles.push([1, 0, tip]);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::DroppedDuplicateFaces { faces: 2 }]);
+        assert!(is_closed(&out));
+        assert_eq!(out.positions.len(), 8);
+    }
+
+    #[test]
+    fn two_cubes_sharing_an_edge_become_two_closed_cubes() {
+        let mut m = joined(&[cube(DVec3::ZERO, 1.0), cube(DVec3::new(1.0, 1.0, 0.0), 1.0)]);
+        m.weld_exact();
+        assert_eq!(m.positions.len(), 14);
+        assert_eq!(MeshReport::of(&m, false, &tol()).non_manifold_edges, 1);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(
+            fixes(&r),
+            vec![
+                Fix::SplitNonManifoldEdges { edges: 1 },
+                Fix::SplitNonManifoldVertices { vertices: 2 }
+            ]
+        );
+        assert!(is_closed(&out));
+        assert_eq!(out.positions.len(), 16);
+        assert_eq!(crate::mesh::report::components(&out), 2);
+        assert!((out.signed_volume() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn two_cubes_touching_at_a_corner_get_a_vertex_each() {
+        let mut m = joined(&[cube(DVec3::ZERO, 1.0), cube(DVec3::ONE, 1.0)]);
+        m.weld_exact();
+        assert_eq!(m.positions.len(), 15);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(
+            fixes(&r),
+            vec![Fix::SplitNonManifoldVertices { vertices: 1 }]
+        );
+        assert!(is_closed(&out));
+        assert_eq!(out.positions.len(), 16);
+    }
+
+    /// Four cubes around one edge (every other quadrant filled twice over): the radial
+    /// pairing keeps each cube's wedge.
+    #[test]
+    fn four_faces_pairs_around_an_edge_by_angle() {
+        let mut m = joined(&[
+            cube(DVec3::ZERO, 1.0),
+            cube(DVec3::new(-1.0, -1.0, 0.0), 1.0),
+        ]);
+        m.weld_exact();
+        let (out, _) = clean_twice(&m);
+        assert!(is_closed(&out));
+        assert_eq!(crate::mesh::report::components(&out), 2);
+        assert!((out.signed_volume() - 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn flipped_faces_turn_back() {
+        let mut m = sphere(2);
+        for f in [0, 5, 17, 40, 41] {
+            m.triangles[f].swap(1, 2);
+        }
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::FlippedFaces { faces: 5 }]);
+        assert!(is_closed(&out));
+        assert_eq!(out.triangles, sphere(2).triangles);
+    }
+
+    #[test]
+    fn inside_out_shell_is_turned() {
+        let m = flipped(cube(DVec3::ZERO, 2.0));
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::InvertedShells { shells: 1 }]);
+        assert!((out.signed_volume() - 8.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cavities_stay_and_inner_solids_go() {
+        let big = cube(DVec3::ZERO, 3.0);
+        let small = cube(DVec3::ONE, 1.0);
+        // A cavity: nothing to do.
+        let m = joined(&[big.clone(), flipped(small.clone())]);
+        let (out, r) = clean_twice(&m);
+        assert!(r.is_empty(), "{r}");
+        assert_eq!(out, m);
+        assert!((out.signed_volume() - 26.0).abs() < 1e-9);
+        // An outward shell inside: dropped.
+        let m = joined(&[big.clone(), small.clone()]);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(
+            fixes(&r),
+            vec![Fix::RemovedInnerShells {
+                shells: 1,
+                triangles: 12
+            }]
+        );
+        assert!((out.signed_volume() - 27.0).abs() < 1e-9);
+        // The whole model inside out (its cavity facing out): both turned.
+        let m = joined(&[flipped(big.clone()), small.clone()]);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(fixes(&r), vec![Fix::InvertedShells { shells: 2 }]);
+        assert!((out.signed_volume() - 26.0).abs() < 1e-9);
+        // An island in the cavity stays.
+        let island = cube(DVec3::splat(1.25), 0.5);
+        let m = joined(&[big, flipped(small), island]);
+        let (_, r) = clean_twice(&m);
+        assert!(r.is_empty(), "{r}");
+    }
+
+    #[test]
+    fn tiny_shells_are_dropped() {
+        let tet = Mesh::new(
+            vec![
+                DVec3::new(5.0, 5.0, 5.0),
+                DVec3::new(5.00001, 5.0, 5.0),
+                DVec3::new(5.0, 5.00001, 5.0),
+                DVec3::new(5.0, 5.0, 5.00001),
+            ],
+            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        );
+        let lone = Mesh::new(
+            vec![
+                DVec3::new(-3.0, 0.0, 0.0),
+                DVec3::new(-3.0, 1.0, 0.0),
+                DVec3::new(-3.0, 0.0, 1.0),
+            ],
+            vec![[0, 1, 2]],
+        );
+        let m = joined(&[cube(DVec3::ZERO, 1.0), tet, lone]);
+        let (out, r) = clean_twice(&m);
+        assert_eq!(
+            fixes(&r),
+            vec![Fix::RemovedTinyShells {
+                shells: 2,
+                triangles: 5
+            }]
+        );
+        assert_eq!(out, cube(DVec3::ZERO, 1.0));
+    }
+
+    #[test]
+    fn empty_and_garbage_inputs_do_not_panic() {
+        let (out, r) = clean(&Mesh::default(), &tol());
+        assert!(out.is_empty() && r.is_empty());
+        let m = Mesh::new(vec![DVec3::ZERO; 3], vec![[0, 1, 2], [0, 0, 0], [0, 1, 7]]);
+        let (out, _) = clean(&m, &tol());
+        assert!(out.is_empty());
+    }
+
+    /// Grid points for the garbage tests.
+    fn grid12() -> Vec<DVec3> {
+        (0..12)
+            .map(|i| DVec3::new((i % 3) as f64, ((i / 3) % 2) as f64, (i / 6) as f64 * 0.7))
+            .collect()
+    }
+
+    /// Soups found by the property below where one pass was not a fixed point (an edge
+    /// with three faces pairs differently once they are oriented; merged copies split
+    /// again): `clean` runs more passes.
+    #[test]
+    fn knotted_garbage_is_a_fixed_point() {
+        let cases: [&[[u32; 3]]; 3] = [
+            &[[8, 7, 11], [0, 7, 8], [8, 7, 9], [8, 11, 9], [0, 0, 0]],
+            &[
+                [4, 2, 8],
+                [8, 2, 3],
+                [3, 0, 6],
+                [4, 5, 8],
+                [3, 10, 4],
+                [11, 4, 0],
+                [10, 4, 2],
+                [0, 0, 0],
+                [10, 0, 2],
+                [6, 2, 0],
+                [3, 3, 0],
+                [3, 4, 8],
+                [0, 3, 3],
+            ],
+            &[
+                [0, 0, 0],
+                [9, 1, 2],
+                [1, 0, 2],
+                [2, 4, 8],
+                [2, 5, 7],
+                [1, 2, 7],
+                [2, 1, 4],
+                [0, 5, 0],
+                [2, 1, 5],
+                [2, 0, 8],
+                [0, 2, 6],
+                [4, 1, 0],
+            ],
+        ];
+        for tris in cases {
+            let m = Mesh::new(grid12(), tris.to_vec());
+            let (_, r) = clean_twice(&m);
+            assert!(!r.is_empty());
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(std::env::var("GARBAGE_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(64)))]
+        /// Any soup of triangles on a few grid points: no panic, indices in range, and a
+        /// second clean changes nothing.
+        #[test]
+        fn garbage_cleans_to_a_fixed_point(
+            tris in prop::collection::vec((0u32..12, 0u32..12, 0u32..12), 0..40),
+        ) {
+            let m = Mesh::new(grid12(), tris.iter().map(|&(a, b, c)| [a, b, c]).collect());
+            let (a, _) = clean(&m, &tol());
+            prop_assert!(a.triangles.iter().flatten().all(|&i| (i as usize) < a.positions.len()));
+            let (b, r2) = clean(&a, &tol());
+            prop_assert!(r2.is_empty(), "second clean: {}", r2);
+            prop_assert_eq!(a, b);
+        }
+    }
+
+    /// Release timing: `cargo test --release -p screwsplit-core --lib clean_time -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn clean_time_on_the_bear_subdivided_twice() {
+        let m = bear().subdivided().subdivided();
+        let t = std::time::Instant::now();
+        let (out, r) = clean(&m, &tol());
+        let dt = t.elapsed();
+        println!("clean of {} triangles: {dt:?} ({r})", m.triangles.len());
+        assert!(r.is_empty());
+        assert_eq!(out, m);
+        let mut broken = m.clone();
+        for t in broken.triangles.iter_mut().step_by(97) {
+            t.swap(1, 2);
+        }
+        let t = std::time::Instant::now();
+        let (_, r) = clean(&broken, &tol());
+        println!("clean with flipped faces: {:?} ({r})", t.elapsed());
+    }
 }
