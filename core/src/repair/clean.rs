@@ -1607,23 +1607,50 @@ pub(crate) mod tests {
         }
     }
 
-    /// Release timing: `cargo test --release -p screwsplit-core --lib clean_time -- --ignored --nocapture`.
+    /// Release timing: `cargo test --release -p screwsplit-core --lib clean_time --
+    /// --ignored --nocapture`.
     #[test]
     #[ignore]
-    fn clean_time_on_the_bear_subdivided_twice() {
+    fn clean_time_on_the_bear_subdivided() {
         let m = bear().subdivided().subdivided();
         let t = std::time::Instant::now();
         let (out, r) = clean(&m, &tol());
-        let dt = t.elapsed();
-        println!("clean of {} triangles: {dt:?} ({r})", m.triangles.len());
+        println!(
+            "clean of {} triangles: {:?} ({r})",
+            m.triangles.len(),
+            t.elapsed()
+        );
         assert!(r.is_empty());
         assert_eq!(out, m);
+        // Broken: every 97th face flipped, every 101st duplicated, every 89th vertex split.
         let mut broken = m.clone();
         for t in broken.triangles.iter_mut().step_by(97) {
             t.swap(1, 2);
         }
+        let dups: Vec<[u32; 3]> = broken.triangles.iter().step_by(101).copied().collect();
+        broken.triangles.extend(dups);
+        let n = broken.positions.len() as u32;
+        for t in broken.triangles.iter_mut().step_by(89) {
+            if t[0] < n {
+                broken.positions.push(broken.positions[t[0] as usize]);
+                t[0] = (broken.positions.len() - 1) as u32;
+            }
+        }
         let t = std::time::Instant::now();
-        let (_, r) = clean(&broken, &tol());
-        println!("clean with flipped faces: {:?} ({r})", t.elapsed());
+        let (out, r) = clean(&broken, &tol());
+        println!(
+            "clean of the broken {} triangles: {:?} ({r})",
+            broken.triangles.len(),
+            t.elapsed()
+        );
+        assert!(is_closed(&out));
+        let big = m.subdivided();
+        let t = std::time::Instant::now();
+        let (_, r) = clean(&big, &tol());
+        println!(
+            "clean of {} triangles: {:?} ({r})",
+            big.triangles.len(),
+            t.elapsed()
+        );
     }
 }

@@ -1,10 +1,14 @@
 //! Hole filling: boundary loops closed with a fair triangulation.
 //!
 //! A boundary half-edge is one with no opposite half-edge (per undirected edge, the
-//! majority direction's surplus). They are chained into loops at their vertices
-//! (deterministically: sorted, the lowest unused continuation that does not turn straight
-//! back); a walk that comes back to a vertex of its own path cuts that cycle off as a
-//! loop, and one that gets stuck is left open.
+//! majority direction's surplus). They are chained into loops by the *position* of their
+//! ends (deterministically: sorted; from the same vertex if possible, else a coincident
+//! copy; not straight back if possible); a walk that comes back to a point of its own
+//! path cuts that cycle off as a loop, and one that gets stuck is left open. Where a loop
+//! steps between coincident copies — two holes touching at a vertex, which `clean` split
+//! into one copy per fan, give one boundary through both copies — the copies are welded
+//! again, so each hole gets its own patch (and the point is pinched, as in the input)
+//! instead of one patch across both holes.
 //!
 //! Each loop of up to [`DP_MAX`] vertices is triangulated by Liepa's dynamic programme
 //! (*Filling holes in meshes*, 2003), O(n³): minimise first the largest dihedral angle
@@ -31,9 +35,13 @@ pub const DP_MAX: usize = 100;
 const NONE: u32 = u32::MAX;
 
 /// Fills every boundary loop of `mesh` (see the module docs). Returns the mesh with the
-/// new triangles (and centroid vertices, if any) appended after the existing ones, which
-/// are unchanged, and `FilledHoles` with the loops closed and triangles added. Faces with
-/// out-of-range or repeated indices are kept but ignored. Never panics.
+/// new triangles (and centroid vertices, if any) appended after the existing ones, and
+/// `FilledHoles` with the loops closed and triangles added. Existing triangles keep their
+/// order and vertices, except that coincident copies a loop steps between are welded
+/// into the lowest-numbered one (the other stays in `positions`, unused). Faces with
+/// out-of-range or repeated indices are kept but ignored. Never panics. On a mesh that
+/// `clean` left consistently oriented, the result is too; on one with no boundary, it is
+/// `mesh` unchanged.
 pub fn fill_holes(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
     let mut out = mesh.clone();
     let nv = mesh.positions.len();
