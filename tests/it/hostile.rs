@@ -834,3 +834,79 @@ fn damaged_files_give_an_error_or_a_mesh() {
     // Some damage (a changed digit) still reads: the loop did reach the readers' end.
     assert!(meshes > 0);
 }
+
+/// The demo with `n` of its edges split at one end (a new vertex on top of the end): after
+/// the loader merges coincident vertices, each split leaves two faces with a repeated
+/// vertex — what scanners and some exporters write.
+fn with_degenerate_faces(n: usize) -> Vec<u8> {
+    let m = screwsplit_core::mesh::io::load(&demo_path()).unwrap();
+    let mut tris = m.triangles.clone();
+    let mut pos: Vec<[f64; 3]> = m.positions.iter().map(|p| p.to_array()).collect();
+    let mut used = std::collections::HashSet::new();
+    let mut done = 0;
+    let mut t = 0;
+    while done < n / 2 && t < tris.len() {
+        let [a, b, c] = tris[t];
+        // The other face on edge (a, b) uses it as (b, a).
+        let other = (0..tris.len()).find(|&u| {
+            u != t && {
+                let [x, y, z] = tris[u];
+                [(x, y), (y, z), (z, x)].contains(&(b, a))
+            }
+        });
+        let fresh = [a, b, c].iter().all(|v| !used.contains(v));
+        if let (Some(u), true) = (other, fresh) {
+            let d = *tris[u].iter().find(|&&v| v != a && v != b).unwrap();
+            if !used.contains(&d) {
+                let mid = pos.len() as u32;
+                pos.push(pos[a as usize]);
+                tris[t] = [a, mid, c];
+                tris.push([mid, b, c]);
+                tris[u] = [b, mid, d];
+                tris.push([mid, a, d]);
+                used.extend([a, b, c, d]);
+                done += 1;
+            }
+        }
+        t += 7;
+    }
+    assert_eq!(done * 2, n);
+    stl_binary(&pos, &tris, b"degenerate")
+}
+
+#[test]
+fn a_model_with_108_index_degenerate_faces_cuts_without_repair() {
+    let d = dir("degenerate");
+    let p = write(&d, "scan.stl", &with_degenerate_faces(108));
+    let e = accepted(&["info", s(&p), "--json"]);
+    assert!(e.seconds < 30.0);
+    let mut out = Vec::new();
+    let mut err = Vec::new();
+    let args: Vec<String> = ["screwsplit", "info", s(&p), "--json"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    assert_eq!(screwsplit_app::cli::run(&args, &mut out, &mut err), 0);
+    let j: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(j["degenerate_faces"], 108, "{j}");
+    assert_eq!(
+        j["repair"],
+        serde_json::json!([{"fix": "dropped_degenerate_faces", "faces": 108}]),
+        "{j}"
+    );
+    assert_eq!(j["repaired"]["boundary_edges"], 0);
+    assert_eq!(j["repaired"]["triangles"], 27648);
+    let parts = d.join("parts");
+    let e = accepted(&[
+        "cut",
+        s(&p),
+        "--scale-to",
+        "300",
+        "--section",
+        "85,45,5,1,0,0",
+        "--out",
+        s(&parts),
+    ]);
+    assert!(e.stderr.contains("dropped 108 zero-area faces"), "{}", e.stderr);
+    let _ = std::fs::remove_dir_all(&d);
+}

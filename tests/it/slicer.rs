@@ -1,5 +1,6 @@
-//! "Print-ready", shown by real tools: every STL of a full export of the demo slices to
-//! G-code with PrusaSlicer's CLI on a 220×220×250 printer, and admesh finds no defects.
+//! "Print-ready", shown by real tools: every STL of a full export of the demo, and of the
+//! broken shared models after `--repair`, slices to G-code with PrusaSlicer's CLI on a
+//! 220×220×250 printer, and admesh finds no defects.
 
 use std::process::Command;
 
@@ -77,74 +78,133 @@ fn every_exported_part_slices_and_passes_admesh() {
             p["file"]
         );
         let stl = out.join(p["file"].as_str().unwrap());
-        let gcode = stl.with_extension("gcode");
-        let o = Command::new(&slicer)
-            .arg("--export-gcode")
-            .arg(&stl)
-            .args([
-                "--bed-shape",
-                "0x0,220x0,220x220,0x220",
-                "--max-print-height",
-                "250",
-                "--center",
-                "110,110",
-            ])
-            .arg("--output")
-            .arg(&gcode)
-            .output()
-            .expect("run prusa-slicer");
-        assert!(
-            o.status.success(),
-            "{}: prusa-slicer failed: {}{}",
-            stl.display(),
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let g = std::fs::read_to_string(&gcode).unwrap();
-        assert!(
-            g.lines().filter(|l| l.starts_with("G1 ")).count() > 1000,
-            "{}: too little G-code",
-            stl.display()
-        );
-        let a = Command::new(&admesh)
-            .arg(&stl)
-            .output()
-            .expect("run admesh");
-        let rep = String::from_utf8_lossy(&a.stdout).to_string();
-        assert!(a.status.success(), "{rep}");
-        for label in [
-            "Facets with 1 disconnected edge",
-            "Facets with 2 disconnected edges",
-            "Facets with 3 disconnected edges",
-            "Degenerate facets",
-            "Edges fixed",
-            "Facets removed",
-            "Facets added",
-            "Facets reversed",
-            "Backwards edges",
-            "Normals fixed",
-        ] {
-            let v = field(&rep, label);
-            assert!(!v.is_empty(), "admesh printed no {label:?}: {rep}");
-            assert!(
-                v.iter().all(|&x| x == 0.0),
-                "{}: admesh {label} = {v:?}\n{rep}",
-                stl.display()
-            );
-        }
-        assert_eq!(field(&rep, "Number of parts"), vec![1.0], "{rep}");
-        let vol: f64 = rep
-            .split("Volume")
-            .nth(1)
-            .and_then(|t| t.split(':').nth(1))
-            .and_then(|t| t.split_whitespace().next())
-            .and_then(|t| t.parse().ok())
-            .expect("admesh prints the volume");
-        let ours = p["volume_mm3"].as_f64().unwrap();
-        assert!(
-            (vol - ours).abs() / ours < 1e-4,
-            "admesh volume {vol} vs ours {ours}"
-        );
+        print_ready(&stl, p["volume_mm3"].as_f64().unwrap(), &slicer, &admesh, 1000);
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// PrusaSlicer slices `stl` to more than `min_moves` G1 moves and admesh finds no defect,
+/// one part, and `ours` mm³ of volume.
+fn print_ready(stl: &std::path::Path, ours: f64, slicer: &str, admesh: &str, min_moves: usize) {
+    let gcode = stl.with_extension("gcode");
+    let o = Command::new(&slicer)
+        .arg("--export-gcode")
+        .arg(&stl)
+        .args([
+            "--bed-shape",
+            "0x0,220x0,220x220,0x220",
+            "--max-print-height",
+            "250",
+            "--center",
+            "110,110",
+        ])
+        .arg("--output")
+        .arg(&gcode)
+        .output()
+        .expect("run prusa-slicer");
+    assert!(
+        o.status.success(),
+        "{}: prusa-slicer failed: {}{}",
+        stl.display(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let g = std::fs::read_to_string(&gcode).unwrap();
+    assert!(
+        g.lines().filter(|l| l.starts_with("G1 ")).count() > min_moves,
+        "{}: too little G-code",
+        stl.display()
+    );
+    let a = Command::new(&admesh)
+        .arg(&stl)
+        .output()
+        .expect("run admesh");
+    let rep = String::from_utf8_lossy(&a.stdout).to_string();
+    assert!(a.status.success(), "{rep}");
+    for label in [
+        "Facets with 1 disconnected edge",
+        "Facets with 2 disconnected edges",
+        "Facets with 3 disconnected edges",
+        "Degenerate facets",
+        "Edges fixed",
+        "Facets removed",
+        "Facets added",
+        "Facets reversed",
+        "Backwards edges",
+        "Normals fixed",
+    ] {
+        let v = field(&rep, label);
+        assert!(!v.is_empty(), "admesh printed no {label:?}: {rep}");
+        assert!(
+            v.iter().all(|&x| x == 0.0),
+            "{}: admesh {label} = {v:?}\n{rep}",
+            stl.display()
+        );
+    }
+    assert_eq!(field(&rep, "Number of parts"), vec![1.0], "{rep}");
+    let vol: f64 = rep
+        .split("Volume")
+        .nth(1)
+        .and_then(|t| t.split(':').nth(1))
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .expect("admesh prints the volume");
+    assert!(
+        (vol - ours).abs() / ours < 1e-4,
+        "admesh volume {vol} vs ours {ours}"
+    );
+}
+
+/// The shared models that are broken on purpose (open, self-intersecting) cut after
+/// `--repair`, and every part is print-ready.
+#[test]
+fn repaired_broken_models_cut_into_print_ready_parts() {
+    let slicer = tool("prusa-slicer");
+    let admesh = tool("admesh");
+    for model in [
+        "elephant_with_holes_cgal_4463t.stl",
+        "bull_cgal_12396t.stl",
+        "camel_cgal_19536t.stl",
+        "panda_lowpoly_panda3d_1798t.stl",
+    ] {
+        let (m, _) = crate::support::load_300_with(model, true);
+        // The CLI scales to 200 mm about the origin: the same centre, scaled.
+        let c = m.bbox().center() * (200.0 / 300.0);
+        let section = format!("{},{},{},1,0,0,400", c.x, c.y, c.z);
+        let out = tmp(&format!("repaired-{model}"));
+        let path = crate::support::data(model);
+        let args: Vec<String> = [
+            "screwsplit",
+            "cut",
+            path.to_str().unwrap(),
+            "--scale-to",
+            "200",
+            "--repair",
+            "--section",
+            &section,
+            "--collision",
+            "off",
+            "--json",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+        let mut so = Vec::new();
+        let mut se = Vec::new();
+        let code = screwsplit_app::cli::run(&args, &mut so, &mut se);
+        let err = String::from_utf8_lossy(&se);
+        assert_eq!(code, 0, "{model}: {err}");
+        assert!(err.contains("repaired the model"), "{model}: {err}");
+        let j: serde_json::Value = serde_json::from_slice(&so).unwrap();
+        let parts = j["parts"].as_array().unwrap();
+        assert!(parts.len() >= 2, "{model}: {j}");
+        for p in parts {
+            assert_eq!(p["closed"], true, "{model}: {p}");
+            let stl = out.join(p["file"].as_str().unwrap());
+            print_ready(&stl, p["volume_mm3"].as_f64().unwrap(), &slicer, &admesh, 100);
+        }
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }

@@ -41,6 +41,11 @@ pub fn model_path(name: &str) -> PathBuf {
 
 /// Loads a model scaled so its largest extent is 300 mm, repaired when asked.
 pub fn load_300(name: &str, repair: bool) -> (Mesh, document::SourceModel) {
+    load_300_with(name, repair)
+}
+
+/// Like [`load_300`], for any model in `tests/data` (open ones too, with `repair`).
+pub fn load_300_with(name: &str, repair: bool) -> (Mesh, document::SourceModel) {
     let (m, mut s) =
         document::load_source(&model_path(name), Scaling::MaxExtent(300.0)).expect("load");
     s.repair = repair;

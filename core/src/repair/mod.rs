@@ -123,8 +123,8 @@ impl fmt::Display for Fix {
             Fix::MergedVertices { vertices } => {
                 write!(
                     f,
-                    "merged {vertices} coincident vertex{}",
-                    if vertices == 1 { "" } else { "es" }
+                    "merged {vertices} coincident vert{}",
+                    if vertices == 1 { "ex" } else { "ices" }
                 )
             }
             Fix::DroppedDegenerateFaces { faces } => {
