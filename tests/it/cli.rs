@@ -158,13 +158,19 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
         std::fs::read(out.join("assembly.json")).unwrap(),
         std::fs::read(out2.join("assembly.json")).unwrap()
     );
-    // Exporting again replaces the folder atomically (no stale parts of an earlier export,
-    // no temp folders)...
-    std::fs::write(out.join("09-stale-part.stl"), "x").unwrap();
+    // Exporting again replaces the folder atomically (its marker lists what it wrote; no
+    // temp folders are left)...
+    let before = std::fs::read_dir(&out).unwrap().count();
     let (code, _, _) = cli(&["run", s(&proj), "--out", s(&out)]);
     assert_eq!(code, 0);
-    assert!(!out.join("09-stale-part.stl").exists());
-    // ...but never a folder holding a file an export did not write.
+    assert_eq!(std::fs::read_dir(&out).unwrap().count(), before);
+    // ...but never a folder holding a file an export did not write, even one named like
+    // a part.
+    std::fs::write(out.join("09-stale-part.stl"), "x").unwrap();
+    let (code, _, err) = cli(&["run", s(&proj), "--out", s(&out)]);
+    assert_ne!(code, 0);
+    assert!(err.contains("09-stale-part.stl"), "{err}");
+    std::fs::remove_file(out.join("09-stale-part.stl")).unwrap();
     std::fs::write(out.join("notes.txt"), "mine").unwrap();
     let (code, _, err) = cli(&["run", s(&proj), "--out", s(&out)]);
     assert_ne!(code, 0);
@@ -225,7 +231,7 @@ fn bad_arguments_and_bad_sections_get_one_line() {
                 "--out",
                 s(&out),
             ],
-            "positive",
+            "out of range",
         ),
     ] {
         let (code, _, err) = cli(&args);
@@ -253,7 +259,10 @@ fn export_refuses_a_folder_holding_the_source_model() {
         s(&dir),
     ]);
     assert_eq!(code, 1);
-    assert!(err.contains("holds the source model"), "{err}");
+    assert!(
+        err.contains("bear.obj") && err.contains("would replace or delete"),
+        "{err}"
+    );
     assert!(model.exists());
     let _ = std::fs::remove_dir_all(&dir);
 }

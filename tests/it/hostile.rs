@@ -907,6 +907,10 @@ fn a_model_with_108_index_degenerate_faces_cuts_without_repair() {
         "--out",
         s(&parts),
     ]);
-    assert!(e.stderr.contains("dropped 108 zero-area faces"), "{}", e.stderr);
+    assert!(
+        e.stderr.contains("dropped 108 zero-area faces"),
+        "{}",
+        e.stderr
+    );
     let _ = std::fs::remove_dir_all(&d);
 }

@@ -161,6 +161,33 @@ fn unix_lines(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     std::borrow::Cow::Owned(out)
 }
 
+/// OBJ text with every face corner reduced to its position index (`f 1/2/3` → `f 1`): we
+/// read no texture coordinates or normals, and tobj panics on an out-of-range negative
+/// one of those.
+fn faces_by_position(text: &[u8]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(text.len());
+    for line in text.split_inclusive(|&c| c == b'\n') {
+        let t = line.trim_ascii_start();
+        if !(t.starts_with(b"f ") || t.starts_with(b"f\t")) || !t.contains(&b'/') {
+            out.extend_from_slice(line);
+            continue;
+        }
+        let mut skipping = false;
+        for &c in line {
+            match c {
+                b'/' => skipping = true,
+                c if c.is_ascii_whitespace() => {
+                    skipping = false;
+                    out.push(c);
+                }
+                c if !skipping => out.push(c),
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
 fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let opts = tobj::LoadOptions {
         triangulate: true,
@@ -168,11 +195,21 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
         ignore_points: true,
         ignore_lines: true,
     };
-    let text = unix_lines(strip_bom(bytes));
-    let mut reader = std::io::BufReader::new(Cursor::new(&text[..]));
-    let (models, _) =
+    let text = faces_by_position(&unix_lines(strip_bom(bytes)));
+    // tobj panics on some index overflows (found by fuzzing): a panic there is a damaged
+    // file, not a bug of ours, and must not take the caller down.
+    let parsed = std::panic::catch_unwind(|| {
+        let mut reader = std::io::BufReader::new(Cursor::new(&text[..]));
         tobj::load_obj_buf(&mut reader, &opts, |_| Ok((Vec::new(), Default::default())))
-            .map_err(|e| Error::format(path, format!("not a valid OBJ file ({e})")))?;
+    })
+    .map_err(|_| {
+        Error::format(
+            path,
+            "not a valid OBJ file (an index is out of range); export it again",
+        )
+    })?;
+    let (models, _) =
+        parsed.map_err(|e| Error::format(path, format!("not a valid OBJ file ({e})")))?;
     let mut mesh = Mesh::default();
     for m in models {
         let off = mesh.positions.len() as u32;
