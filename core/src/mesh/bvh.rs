@@ -1,9 +1,11 @@
 //! A bounding-volume hierarchy over a mesh's triangles: ray casts, inside tests and the
 //! self-intersection scan.
 
+use std::ops::ControlFlow;
+
 use glam::DVec3;
 
-use super::Mesh;
+use super::{tritri, Mesh};
 use crate::geom::Aabb;
 
 #[derive(Clone, Debug)]
@@ -38,6 +40,9 @@ pub struct Bvh {
 }
 
 const LEAF: usize = 4;
+/// Leaf size of the self-intersection scan's tree: one triangle per leaf keeps a
+/// triangle at a fan's apex from dragging its leaf-mates into pairs with the whole fan.
+const SCAN_LEAF: usize = 4;
 
 /// Where on a triangle its closest point lies: the face, an edge, or a corner. Edge `i`
 /// joins corners `i` and `(i + 1) % 3`.
@@ -131,18 +136,17 @@ impl Bvh {
         let tri_boxes: Vec<Aabb> = (0..mesh.triangles.len())
             .map(|t| Aabb::from_points(mesh.corners(t).iter()))
             .collect();
+        let order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+        Bvh::from_boxes(tri_boxes, order, SplitBy::Boxes)
+    }
+
+    /// The hierarchy over the triangles `order` with boxes `tri_boxes` (one per triangle).
+    fn from_boxes(tri_boxes: Vec<Aabb>, mut order: Vec<u32>, split: SplitBy) -> Bvh {
         let centers: Vec<DVec3> = tri_boxes.iter().map(|b| b.center()).collect();
-        let mut order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
-        let mut nodes = Vec::with_capacity(2 * mesh.triangles.len() / LEAF + 1);
+        let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         if !order.is_empty() {
-            build_rec(
-                &mut nodes,
-                &mut order,
-                &tri_boxes,
-                &centers,
-                0,
-                mesh.triangles.len(),
-            );
+            let end = order.len();
+            build_rec(&mut nodes, &mut order, &tri_boxes, &centers, 0, end, split);
         }
         Bvh {
             nodes,
@@ -326,50 +330,182 @@ impl Bvh {
         votes >= 2
     }
 
-    /// Pairs of triangles `(i, j)`, `i < j`, sharing no vertex, whose interiors cross.
-    /// Stops after `limit` pairs.
+    /// Pairs of triangles `(i, j)`, `i < j`, that meet where their adjacency does not
+    /// allow it, sorted; stops after `limit` pairs. The scan builds its own hierarchy over
+    /// `mesh` (split on triangle centres, which keeps leaves of long triangles thin), so
+    /// it reads only `mesh`.
+    ///
+    /// A pair counts when the closed triangles share a point that is not a shared corner
+    /// or a shared edge: interiors crossing, a coplanar overlap of positive area, or a
+    /// corner or edge of one touching the other (two solids touching face to face are
+    /// reported: a slicer would merge them). All decisions are exact ([`tritri`]).
+    ///
+    /// - No common corner: a simultaneous descent of the hierarchy against itself, pruning
+    ///   node pairs whose boxes (axis-aligned, then oriented) are apart or whose triangles
+    ///   all share one corner, then the exact closed test.
+    /// - One common corner `v`: their intersection is convex and holds `v`, so they meet
+    ///   elsewhere exactly when they meet arbitrarily close to `v`: decided per vertex
+    ///   between the wedges of its star, candidates from sorting the wedges by angle
+    ///   around `v` (overlapping angular intervals), then the exact wedge test.
+    /// - A common edge: coplanar and folded onto each other (same side of the edge).
+    /// - Three common corners (a duplicated face): always.
+    ///
+    /// Zero-area (collinear) triangles are only tested against triangles they share no
+    /// corner with (the report counts them as degenerate faces); their neighbours, which
+    /// then touch along them, are reported.
+    ///
+    /// Cost: O(n log n) for meshes whose vertex stars are not folded and whose triangles
+    /// are not crowded by many long ones they share no corner with — closed surfaces,
+    /// triangulated n-gon fans (one 100 000-gon: 0.0x s), fan-capped prisms. Still slow,
+    /// O(k²): a star whose k wedges overlap in angle (a folded or pleated vertex, or one
+    /// whose edges all point along its normal); k faces on one edge; k long triangles
+    /// sharing no corner that pass close to each other (every such pair is a candidate,
+    /// e.g. two coincident n-gons with different fans, where `limit` ends it early).
     pub fn self_intersections(&self, mesh: &Mesh, limit: usize) -> Vec<(usize, usize)> {
-        let mut out = Vec::new();
-        if self.nodes.is_empty() {
-            return out;
+        let n = mesh.triangles.len();
+        if limit == 0 || n == 0 {
+            return Vec::new();
         }
-        let mut stack = Vec::new();
-        for i in 0..mesh.triangles.len() {
-            let bi = self.tri_boxes[i];
-            let ti = mesh.triangles[i];
-            let ci = mesh.corners(i);
-            stack.clear();
-            stack.push(0usize);
-            while let Some(ni) = stack.pop() {
-                let n = &self.nodes[ni];
-                if !n.bbox.overlaps(&bi) {
+        let np = mesh.positions.len();
+        let valid: Vec<bool> = mesh
+            .triangles
+            .iter()
+            .map(|t| t.iter().all(|&v| (v as usize) < np))
+            .collect();
+        // Triangles that take part in the adjacency tests: three distinct, non-collinear
+        // corners.
+        let good: Vec<bool> = (0..n)
+            .map(|t| {
+                let [a, b, c] = mesh.triangles[t];
+                valid[t] && a != b && b != c && a != c && {
+                    let [p, q, r] = mesh.corners(t);
+                    !tritri::is_collinear(p, q, r)
+                }
+            })
+            .collect();
+        let mut found = Found {
+            pairs: Vec::new(),
+            limit,
+        };
+        if adjacent_contacts(mesh, &good, &mut found).is_continue() {
+            // Its own hierarchy, split on the triangles' centres, over the valid ones.
+            let boxes = (0..n)
+                .map(|t| match valid[t] {
+                    true => Aabb::from_points(mesh.corners(t).iter()),
+                    false => Aabb::EMPTY,
+                })
+                .collect();
+            let order = (0..n as u32).filter(|&t| valid[t as usize]).collect();
+            let scan = Bvh::from_boxes(boxes, order, SplitBy::Centers);
+            let _ = scan.apart_contacts(mesh, &valid, &mut found);
+        }
+        found.pairs.sort_unstable();
+        found.pairs
+    }
+
+    /// The pairs sharing no corner: the hierarchy against itself.
+    fn apart_contacts(&self, mesh: &Mesh, valid: &[bool], out: &mut Found) -> ControlFlow<()> {
+        let info = node_info(self, mesh, valid);
+        let tris = |n: &Node| &self.order[n.start as usize..(n.start + n.count) as usize];
+        // Leaf `a` against leaf `b` (or itself): triangles first against `b`'s boxes and
+        // common corners, then pairwise.
+        let mut leaf_pair = |a: u32, b: u32| -> ControlFlow<()> {
+            let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
+            let ib = &info.nodes[b as usize];
+            let (ta, tb) = (tris(na), tris(nb));
+            for (k, &i) in ta.iter().enumerate() {
+                let iu = i as usize;
+                if !valid[iu] {
                     continue;
                 }
-                if n.count > 0 {
-                    for &j in &self.order[n.start as usize..(n.start + n.count) as usize] {
-                        let j = j as usize;
-                        if j <= i || !self.tri_boxes[j].overlaps(&bi) {
-                            continue;
-                        }
-                        let tj = mesh.triangles[j];
-                        if ti.iter().any(|v| tj.contains(v)) {
-                            continue;
-                        }
-                        if triangles_cross(ci, mesh.corners(j)) {
-                            out.push((i, j));
-                            if out.len() >= limit {
-                                return out;
-                            }
-                        }
-                    }
+                let ti = mesh.triangles[iu];
+                let bi = &self.tri_boxes[iu];
+                // Within one leaf each pair once; across two leaves all of them.
+                let others = if a == b {
+                    &ta[k + 1..]
                 } else {
-                    stack.push(n.left as usize);
-                    stack.push(n.right as usize);
+                    if !bi.overlaps(&nb.bbox)
+                        || ti.iter().any(|v| ib.common.contains(v))
+                        || ib.obb.as_ref().is_some_and(|o| {
+                            triangle_outside(mesh.corners(iu).map(|q| q - info.origin), o)
+                        })
+                    {
+                        continue;
+                    }
+                    tb
+                };
+                for &j in others {
+                    let ju = j as usize;
+                    if !valid[ju] {
+                        continue;
+                    }
+                    let tj = mesh.triangles[ju];
+                    if ti.iter().any(|v| tj.contains(v)) || !bi.overlaps(&self.tri_boxes[ju]) {
+                        continue;
+                    }
+                    if tritri::triangles_meet(mesh.corners(iu), mesh.corners(ju)) {
+                        out.add(iu, ju)?;
+                    }
+                }
+            }
+            ControlFlow::Continue(())
+        };
+        let mut stack: Vec<(u32, u32)> = vec![(0, 0)];
+        while let Some((a, b)) = stack.pop() {
+            let (ia, ib) = (&info.nodes[a as usize], &info.nodes[b as usize]);
+            if !ia.live || !ib.live || shares_corner(&ia.common, &ib.common) {
+                continue;
+            }
+            let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
+            if a == b {
+                if na.count > 0 {
+                    leaf_pair(a, a)?;
+                } else {
+                    stack.push((na.right, na.right));
+                    stack.push((na.left, na.right));
+                    stack.push((na.left, na.left));
+                }
+                continue;
+            }
+            if !na.bbox.overlaps(&nb.bbox)
+                || ((ia.obb.is_some() || ib.obb.is_some())
+                    && !obb_overlap(&info.obb(a, na), &info.obb(b, nb)))
+            {
+                continue;
+            }
+            match (na.count > 0, nb.count > 0) {
+                (true, true) => {
+                    // The one with fewer triangles first against the other's boxes.
+                    if ia.n <= ib.n {
+                        leaf_pair(a, b)?
+                    } else {
+                        leaf_pair(b, a)?
+                    }
+                }
+                // Split the one with more triangles: nodes meet ones of their size,
+                // which keeps a long contact (a fan's rim on its side band) linear.
+                (false, leaf_b) if leaf_b || ia.n >= ib.n => {
+                    stack.push((na.right, b));
+                    stack.push((na.left, b));
+                }
+                _ => {
+                    stack.push((a, nb.right));
+                    stack.push((a, nb.left));
                 }
             }
         }
-        out
+        ControlFlow::Continue(())
     }
+}
+
+/// How a node picks its split axis: the longest side of its box (the ray-cast tree), or
+/// of the box of its triangles' centres (the self-intersection scan's tree: long
+/// triangles whose centres are close but which reach far do not keep every box big, so
+/// they end up in different leaves).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum SplitBy {
+    Boxes,
+    Centers,
 }
 
 fn build_rec(
@@ -379,6 +515,7 @@ fn build_rec(
     centers: &[DVec3],
     start: usize,
     end: usize,
+    split: SplitBy,
 ) -> usize {
     let mut bbox = Aabb::EMPTY;
     for &t in &order[start..end] {
@@ -392,10 +529,23 @@ fn build_rec(
         start: start as u32,
         count: (end - start) as u32,
     });
-    if end - start <= LEAF {
+    let leaf = match split {
+        SplitBy::Boxes => LEAF,
+        SplitBy::Centers => SCAN_LEAF,
+    };
+    if end - start <= leaf {
         return idx;
     }
-    let size = bbox.size();
+    let size = match split {
+        SplitBy::Boxes => bbox.size(),
+        SplitBy::Centers => {
+            let mut cb = Aabb::EMPTY;
+            for &t in &order[start..end] {
+                cb.grow(centers[t as usize]);
+            }
+            cb.size()
+        }
+    };
     let axis = if size.x >= size.y && size.x >= size.z {
         0
     } else if size.y >= size.z {
@@ -407,8 +557,8 @@ fn build_rec(
     order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
         centers[a as usize][axis].total_cmp(&centers[b as usize][axis])
     });
-    let l = build_rec(nodes, order, boxes, centers, start, mid);
-    let r = build_rec(nodes, order, boxes, centers, mid, end);
+    let l = build_rec(nodes, order, boxes, centers, start, mid, split);
+    let r = build_rec(nodes, order, boxes, centers, mid, end, split);
     nodes[idx].left = l as u32;
     nodes[idx].right = r as u32;
     nodes[idx].count = 0;
@@ -449,30 +599,1018 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
     Some(e2.dot(q) * inv)
 }
 
-/// True when segment `pq` passes through the interior of triangle `abc` (proper crossing).
-fn segment_crosses_triangle(p: DVec3, q: DVec3, a: DVec3, b: DVec3, c: DVec3) -> bool {
-    let n = (b - a).cross(c - a);
-    let dp = n.dot(p - a);
-    let dq = n.dot(q - a);
-    if dp == 0.0 || dq == 0.0 || (dp > 0.0) == (dq > 0.0) {
-        return false;
-    }
-    let x = p + (q - p) * (dp / (dp - dq));
-    let s1 = (b - a).cross(x - a).dot(n);
-    let s2 = (c - b).cross(x - b).dot(n);
-    let s3 = (a - c).cross(x - c).dot(n);
-    (s1 > 0.0 && s2 > 0.0 && s3 > 0.0) || (s1 < 0.0 && s2 < 0.0 && s3 < 0.0)
+/// Two triangles (sharing no vertex) meet: their closed sets share a point — interiors
+/// crossing, a coplanar overlap, or a corner or edge of one touching the other anywhere
+/// (touching counts). Exact (adaptive predicates); see [`tritri::triangles_meet`].
+pub fn triangles_cross(t: [DVec3; 3], u: [DVec3; 3]) -> bool {
+    tritri::triangles_meet(t, u)
 }
 
-/// True when two triangles (sharing no vertex) properly intersect: an edge of one passes
-/// through the interior of the other.
-pub fn triangles_cross(t: [DVec3; 3], u: [DVec3; 3]) -> bool {
-    for k in 0..3 {
-        if segment_crosses_triangle(t[k], t[(k + 1) % 3], u[0], u[1], u[2])
-            || segment_crosses_triangle(u[k], u[(k + 1) % 3], t[0], t[1], t[2])
-        {
-            return true;
+/// The pairs found so far and where to stop.
+struct Found {
+    pairs: Vec<(usize, usize)>,
+    limit: usize,
+}
+
+impl Found {
+    /// Records the pair; `Break` once `limit` pairs are in.
+    fn add(&mut self, i: usize, j: usize) -> ControlFlow<()> {
+        self.pairs.push((i.min(j), i.max(j)));
+        if self.pairs.len() >= self.limit {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
         }
     }
-    false
+}
+
+/// No common corner marker in [`NodeInfo::common`].
+const NONE: u32 = u32::MAX;
+
+// The angular filter of large stars only proposes candidates (the exact wedge test
+// decides each), so these are margins for f64 rounding, not geometric tolerances: an edge
+// whose projection on the star's plane is shorter than `WEDGE_MIN_PROJ` of its length
+// (angle error above ~1e-11 rad), or a wedge within `WEDGE_NEAR_HALF_TURN` of a half
+// turn (which side is ambiguous), is a candidate against the whole star; every angular
+// interval is widened by `WEDGE_PAD` rad on both sides.
+const WEDGE_MIN_PROJ: f64 = 1e-4;
+const WEDGE_NEAR_HALF_TURN: f64 = 1e-6;
+const WEDGE_PAD: f64 = 1e-9;
+
+fn shared_corners(a: [u32; 3], b: [u32; 3]) -> usize {
+    a.iter().filter(|v| b.contains(v)).count()
+}
+
+/// The two corners of `t` after `v`, in winding order.
+fn others(t: [u32; 3], v: u32) -> (u32, u32) {
+    if t[0] == v {
+        (t[1], t[2])
+    } else if t[1] == v {
+        (t[2], t[0])
+    } else {
+        (t[0], t[1])
+    }
+}
+
+/// The pairs sharing one, two or three corners, star by star (only `good` triangles:
+/// valid, distinct, non-collinear corners).
+fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow<()> {
+    let nv = mesh.positions.len();
+    let p = |v: u32| mesh.positions[v as usize];
+    // Vertex → triangles (ascending), by counting.
+    let mut first = vec![0usize; nv + 1];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if good[t] {
+            for &v in tri {
+                first[v as usize + 1] += 1;
+            }
+        }
+    }
+    for v in 0..nv {
+        first[v + 1] += first[v];
+    }
+    let mut fill = first.clone();
+    let mut star = vec![0u32; first[nv]];
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if good[t] {
+            for &v in tri {
+                star[fill[v as usize]] = t as u32;
+                fill[v as usize] += 1;
+            }
+        }
+    }
+    let mut edges: Vec<(u32, u32)> = Vec::new();
+    let mut wedges = WedgeSweep::default();
+    for v in 0..nv {
+        let s = &star[first[v]..first[v + 1]];
+        if s.len() < 2 {
+            continue;
+        }
+        let vu = v as u32;
+        // Edges (v, w), w > v: pairs on a common edge, and duplicated faces once (at the
+        // edge of their two smallest corners).
+        edges.clear();
+        for &t in s {
+            for &w in &mesh.triangles[t as usize] {
+                if w > vu {
+                    edges.push((w, t));
+                }
+            }
+        }
+        edges.sort_unstable();
+        let mut i = 0;
+        while i < edges.len() {
+            let w = edges[i].0;
+            let mut j = i + 1;
+            while j < edges.len() && edges[j].0 == w {
+                j += 1;
+            }
+            for x in i..j {
+                for y in x + 1..j {
+                    let (t, u) = (edges[x].1, edges[y].1);
+                    let (tt, tu) = (mesh.triangles[t as usize], mesh.triangles[u as usize]);
+                    let hit = match shared_corners(tt, tu) {
+                        3 => {
+                            let mut sorted = tt;
+                            sorted.sort_unstable();
+                            sorted[0] == vu && sorted[1] == w
+                        }
+                        2 => {
+                            let third = |tri: [u32; 3]| {
+                                tri.into_iter().find(|&c| c != vu && c != w).unwrap_or(vu)
+                            };
+                            tritri::fold_over_edge(p(vu), p(w), p(third(tt)), p(third(tu)))
+                        }
+                        _ => false,
+                    };
+                    if hit {
+                        out.add(t as usize, u as usize)?;
+                    }
+                }
+            }
+            i = j;
+        }
+        // Pairs sharing only v.
+        let test = |t: u32, u: u32| -> bool {
+            let (tt, tu) = (mesh.triangles[t as usize], mesh.triangles[u as usize]);
+            if shared_corners(tt, tu) != 1 {
+                return false;
+            }
+            let (a, b) = others(tt, vu);
+            let (c, d) = others(tu, vu);
+            tritri::meet_beyond_vertex(p(vu), p(a), p(b), p(c), p(d))
+        };
+        wedges.candidates(mesh, vu, s);
+        for &(x, y) in &wedges.pairs {
+            let (t, u) = (s[x as usize], s[y as usize]);
+            if test(t, u) {
+                out.add(t as usize, u as usize)?;
+            }
+        }
+    }
+    ControlFlow::Continue(())
+}
+
+/// Reused buffers of the angular sweep over one star.
+#[derive(Default)]
+struct WedgeSweep {
+    /// `(start, end, wedge)` angular intervals, rad (with copies shifted by a turn).
+    intervals: Vec<(f64, f64, u32)>,
+    /// Wedges whose interval is unreliable: candidates against all.
+    wild: Vec<u32>,
+    /// Candidate pairs of positions in the star, `x < y`, sorted, unique.
+    pairs: Vec<(u32, u32)>,
+}
+
+impl WedgeSweep {
+    /// Candidate pairs among the wedges at `v` of the triangles `star`: a superset of the
+    /// pairs whose wedges meet beyond `v`.
+    ///
+    /// A linear map `L` onto the star's plane maps a wedge (the cone at `v` spanned by its
+    /// two edges) onto the cone spanned by the images of the edges: an angular interval
+    /// narrower than a half turn. A direction in two wedges maps into both intervals, or
+    /// to zero, and a wedge holding a direction that maps to zero has an edge mapping to
+    /// zero or two opposite edge images: those wedges are "wild".
+    fn candidates(&mut self, mesh: &Mesh, v: u32, star: &[u32]) {
+        use std::f64::consts::PI;
+        self.intervals.clear();
+        self.wild.clear();
+        self.pairs.clear();
+        let pv = mesh.positions[v as usize];
+        let edges = |t: u32| {
+            let (a, b) = others(mesh.triangles[t as usize], v);
+            (
+                mesh.positions[a as usize] - pv,
+                mesh.positions[b as usize] - pv,
+            )
+        };
+        let n: DVec3 = star
+            .iter()
+            .map(|&t| {
+                let (ea, eb) = edges(t);
+                ea.cross(eb)
+            })
+            .sum();
+        let frame = n.try_normalize().map(|n| n.any_orthonormal_pair());
+        for (w, &t) in star.iter().enumerate() {
+            let w = w as u32;
+            let Some((u1, u2)) = frame else {
+                self.wild.push(w);
+                continue;
+            };
+            let (ea, eb) = edges(t);
+            let angle = |e: DVec3| {
+                let (x, y) = (e.dot(u1), e.dot(u2));
+                (x * x + y * y > WEDGE_MIN_PROJ * WEDGE_MIN_PROJ * e.length_squared())
+                    .then(|| y.atan2(x))
+            };
+            let (Some(ta), Some(tb)) = (angle(ea), angle(eb)) else {
+                self.wild.push(w);
+                continue;
+            };
+            let mut width = tb - ta;
+            if width > PI {
+                width -= 2.0 * PI;
+            } else if width <= -PI {
+                width += 2.0 * PI;
+            }
+            // NaN fails this test too, and goes wild.
+            if !(width.abs() < PI - WEDGE_NEAR_HALF_TURN) {
+                self.wild.push(w);
+                continue;
+            }
+            let lo = ta.min(ta + width) - WEDGE_PAD;
+            let hi = ta.max(ta + width) + WEDGE_PAD;
+            self.intervals.push((lo, hi, w));
+            if hi >= PI {
+                self.intervals.push((lo - 2.0 * PI, hi - 2.0 * PI, w));
+            }
+            if lo <= -PI {
+                self.intervals.push((lo + 2.0 * PI, hi + 2.0 * PI, w));
+            }
+        }
+        self.intervals
+            .sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.2.cmp(&y.2)));
+        // Closed intervals overlap when the later one starts before the earlier ends.
+        for i in 0..self.intervals.len() {
+            let (_, hi, wi) = self.intervals[i];
+            for &(lo, _, wj) in &self.intervals[i + 1..] {
+                if lo > hi {
+                    break;
+                }
+                if wi != wj {
+                    self.pairs.push((wi.min(wj), wi.max(wj)));
+                }
+            }
+        }
+        for &w in &self.wild {
+            for x in 0..star.len() as u32 {
+                if x != w {
+                    self.pairs.push((w.min(x), w.max(x)));
+                }
+            }
+        }
+        self.pairs.sort_unstable();
+        self.pairs.dedup();
+    }
+}
+
+/// An oriented box: centre, orthonormal axes, half extents (mm).
+#[derive(Clone, Copy, Debug)]
+struct Obb {
+    center: DVec3,
+    axes: [DVec3; 3],
+    half: DVec3,
+}
+
+/// Per node of the hierarchy, for the self-intersection descent.
+#[derive(Clone, Copy, Debug)]
+struct NodeInfo {
+    /// Holds at least one valid triangle.
+    live: bool,
+    /// Corners common to all its triangles, sorted, [`NONE`]-padded.
+    common: [u32; 3],
+    /// Oriented bounding box of its triangles (where its axis-aligned one is loose),
+    /// padded; coordinates relative to the mesh centre.
+    obb: Option<Obb>,
+    /// Area of its triangles, mm².
+    area: f64,
+    /// Corner count, mean and covariance (xx, yy, zz, xy, xz, yz) of its triangles'
+    /// corners, for the children's boxes to merge.
+    n: f64,
+    mean: DVec3,
+    cov: [f64; 6],
+}
+
+fn shares_corner(a: &[u32; 3], b: &[u32; 3]) -> bool {
+    a.iter().any(|&v| v != NONE && b.contains(&v))
+}
+
+fn intersect_common(a: &[u32; 3], b: &[u32; 3]) -> [u32; 3] {
+    let mut out = [NONE; 3];
+    let mut k = 0;
+    for &v in a {
+        if v != NONE && b.contains(&v) {
+            out[k] = v;
+            k += 1;
+        }
+    }
+    out
+}
+
+/// A node gets an oriented box only where its axis-aligned one is loose: a face of the
+/// latter over this many times the area of its triangles (long slanted slivers, fans).
+/// Elsewhere the axis-aligned box is about as tight and cheaper. Performance only.
+const LOOSE_BOX: f64 = 4.0;
+
+/// The scan's per-node data, the mesh centre its boxes are relative to, and their pad.
+struct ScanInfo {
+    nodes: Vec<NodeInfo>,
+    origin: DVec3,
+    pad: f64,
+}
+
+impl ScanInfo {
+    /// The node's oriented box, or its axis-aligned box as one.
+    fn obb(&self, ni: u32, node: &Node) -> Obb {
+        self.nodes[ni as usize].obb.unwrap_or_else(|| Obb {
+            center: node.bbox.center() - self.origin,
+            axes: [DVec3::X, DVec3::Y, DVec3::Z],
+            half: node.bbox.size() * 0.5 + DVec3::splat(self.pad),
+        })
+    }
+}
+
+/// Common corners and, where worth it, covariance-aligned boxes (children before
+/// parents: they follow their parent in `nodes`).
+fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
+    let bbox = mesh.bbox();
+    let origin = bbox.center();
+    // Lengths below SAMPLE_REL × size count as contact: the boxes are widened by that
+    // much, far more than the rounding of their computation, so no touching pair is
+    // pruned.
+    let pad = crate::tolerance::SAMPLE_REL * bbox.diagonal();
+    let empty = NodeInfo {
+        live: false,
+        common: [NONE; 3],
+        obb: None,
+        area: 0.0,
+        n: 0.0,
+        mean: DVec3::ZERO,
+        cov: [0.0; 6],
+    };
+    let mut out = ScanInfo {
+        nodes: vec![empty; bvh.nodes.len()],
+        origin,
+        pad,
+    };
+    let mut pts: Vec<DVec3> = Vec::new();
+    for ni in (0..bvh.nodes.len()).rev() {
+        let node = &bvh.nodes[ni];
+        let mut me = empty;
+        pts.clear();
+        if node.count > 0 {
+            let mut common: Option<[u32; 3]> = None;
+            for &t in &bvh.order[node.start as usize..(node.start + node.count) as usize] {
+                if !valid[t as usize] {
+                    continue;
+                }
+                let mut sorted = mesh.triangles[t as usize];
+                sorted.sort_unstable();
+                if sorted[1] == sorted[0] {
+                    sorted[1] = NONE;
+                }
+                if sorted[2] == sorted[1] || sorted[2] == sorted[0] {
+                    sorted[2] = NONE;
+                }
+                sorted.sort_unstable();
+                common = Some(common.map_or(sorted, |c| intersect_common(&c, &sorted)));
+                let [a, b, c] = mesh.corners(t as usize).map(|q| q - origin);
+                me.area += 0.5 * (b - a).cross(c - a).length();
+                pts.extend([a, b, c]);
+            }
+            let Some(common) = common else {
+                continue;
+            };
+            me.live = true;
+            me.common = common;
+            me.n = pts.len() as f64;
+            me.mean = pts.iter().sum::<DVec3>() / me.n;
+            for q in &pts {
+                add_outer(&mut me.cov, *q - me.mean, 1.0 / me.n);
+            }
+        } else {
+            let (l, r) = (
+                &out.nodes[node.left as usize],
+                &out.nodes[node.right as usize],
+            );
+            match (l.live, r.live) {
+                (false, false) => continue,
+                (true, false) => me = *l,
+                (false, true) => me = *r,
+                (true, true) => {
+                    me.live = true;
+                    me.common = intersect_common(&l.common, &r.common);
+                    me.area = l.area + r.area;
+                    me.n = l.n + r.n;
+                    me.mean = (l.mean * l.n + r.mean * r.n) / me.n;
+                    for c in [l, r] {
+                        let w = c.n / me.n;
+                        for k in 0..6 {
+                            me.cov[k] += c.cov[k] * w;
+                        }
+                        add_outer(&mut me.cov, c.mean - me.mean, w);
+                    }
+                }
+            }
+            me.obb = None;
+        }
+        let size = node.bbox.size();
+        let face = (size.x * size.y).max(size.y * size.z).max(size.z * size.x);
+        if face > LOOSE_BOX * me.area {
+            if node.count == 0 {
+                for c in [node.left, node.right] {
+                    if out.nodes[c as usize].live {
+                        pts.extend(obb_corners(&out.obb(c, &bvh.nodes[c as usize])));
+                    }
+                }
+            }
+            let axes = eigenvectors(me.cov);
+            let mut lo = DVec3::splat(f64::INFINITY);
+            let mut hi = DVec3::splat(f64::NEG_INFINITY);
+            for q in &pts {
+                let d = DVec3::new(q.dot(axes[0]), q.dot(axes[1]), q.dot(axes[2]));
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            let mid = (lo + hi) * 0.5;
+            me.obb = Some(Obb {
+                center: axes[0] * mid.x + axes[1] * mid.y + axes[2] * mid.z,
+                axes,
+                half: (hi - lo) * 0.5 + DVec3::splat(pad),
+            });
+        }
+        out.nodes[ni] = me;
+    }
+    out
+}
+
+/// True when the corners `q` of a triangle (relative to the mesh centre) all lie beyond
+/// one side of `b`.
+fn triangle_outside(q: [DVec3; 3], b: &Obb) -> bool {
+    (0..3).any(|k| {
+        let u = b.axes[k];
+        let h = b.half[k];
+        let d = q.map(|p| (p - b.center).dot(u));
+        d.iter().all(|&x| x > h) || d.iter().all(|&x| x < -h)
+    })
+}
+
+fn add_outer(cov: &mut [f64; 6], d: DVec3, w: f64) {
+    cov[0] += d.x * d.x * w;
+    cov[1] += d.y * d.y * w;
+    cov[2] += d.z * d.z * w;
+    cov[3] += d.x * d.y * w;
+    cov[4] += d.x * d.z * w;
+    cov[5] += d.y * d.z * w;
+}
+
+fn obb_corners(b: &Obb) -> [DVec3; 8] {
+    let [u, v, w] = [
+        b.axes[0] * b.half.x,
+        b.axes[1] * b.half.y,
+        b.axes[2] * b.half.z,
+    ];
+    let c = b.center;
+    [
+        c - u - v - w,
+        c + u - v - w,
+        c - u + v - w,
+        c + u + v - w,
+        c - u - v + w,
+        c + u - v + w,
+        c - u + v + w,
+        c + u + v + w,
+    ]
+}
+
+/// Orthonormal eigenvectors of the symmetric matrix (xx, yy, zz, xy, xz, yz), by cyclic
+/// Jacobi rotations (a fixed number of sweeps: deterministic). Any orthonormal frame is a
+/// valid box frame; the eigenvectors make it tight.
+fn eigenvectors(c: [f64; 6]) -> [DVec3; 3] {
+    let mut a = [[c[0], c[3], c[4]], [c[3], c[1], c[5]], [c[4], c[5], c[2]]];
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..8 {
+        let mut rotated = false;
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            let apq = a[p][q];
+            // A rotation by less than an ulp changes nothing: converged.
+            if !(apq.abs() > f64::EPSILON * (a[p][p].abs() + a[q][q].abs())) {
+                continue;
+            }
+            rotated = true;
+            let theta = (a[q][q] - a[p][p]) / (2.0 * apq);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let cs = 1.0 / (t * t + 1.0).sqrt();
+            let sn = t * cs;
+            if !(cs.is_finite() && sn.is_finite()) {
+                continue;
+            }
+            // A ← Jᵀ A J, V ← V J for the rotation J in the (p, q) plane.
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = cs * akp - sn * akq;
+                a[k][q] = sn * akp + cs * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = cs * apk - sn * aqk;
+                a[q][k] = sn * apk + cs * aqk;
+            }
+            for row in &mut v {
+                let (vkp, vkq) = (row[p], row[q]);
+                row[p] = cs * vkp - sn * vkq;
+                row[q] = sn * vkp + cs * vkq;
+            }
+        }
+        if !rotated {
+            break;
+        }
+    }
+    [0, 1, 2].map(|j| DVec3::new(v[0][j], v[1][j], v[2][j]))
+}
+
+/// Separating-axis test of two oriented boxes (Ericson, *Real-Time Collision Detection*,
+/// §4.4.1): false only when an axis separates them. Edge–edge axes of nearly parallel box
+/// axes are skipped (badly conditioned; skipping only keeps more pairs). NaN keeps them.
+fn obb_overlap(a: &Obb, b: &Obb) -> bool {
+    let mut r = [[0.0; 3]; 3];
+    let mut ar = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            r[i][j] = a.axes[i].dot(b.axes[j]);
+            ar[i][j] = r[i][j].abs();
+        }
+    }
+    let d = b.center - a.center;
+    let t = [d.dot(a.axes[0]), d.dot(a.axes[1]), d.dot(a.axes[2])];
+    let (ea, eb) = (a.half.to_array(), b.half.to_array());
+    for i in 0..3 {
+        let rb = eb[0] * ar[i][0] + eb[1] * ar[i][1] + eb[2] * ar[i][2];
+        if t[i].abs() > ea[i] + rb {
+            return false;
+        }
+    }
+    for j in 0..3 {
+        let ra = ea[0] * ar[0][j] + ea[1] * ar[1][j] + ea[2] * ar[2][j];
+        let tj = t[0] * r[0][j] + t[1] * r[1][j] + t[2] * r[2][j];
+        if tj.abs() > ra + eb[j] {
+            return false;
+        }
+    }
+    for i in 0..3 {
+        let (i1, i2) = ((i + 1) % 3, (i + 2) % 3);
+        for j in 0..3 {
+            // |a_i × b_j|² = 1 − (a_i·b_j)².
+            if 1.0 - ar[i][j] * ar[i][j] < 1e-6 {
+                continue;
+            }
+            let (j1, j2) = ((j + 1) % 3, (j + 2) % 3);
+            let ra = ea[i1] * ar[i2][j] + ea[i2] * ar[i1][j];
+            let rb = eb[j1] * ar[i][j2] + eb[j2] * ar[i][j1];
+            if (t[i2] * r[i1][j] - t[i1] * r[i2][j]).abs() > ra + rb {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::tritri::{fold_over_edge, meet_beyond_vertex, triangles_meet};
+    use proptest::prelude::*;
+    use std::time::Instant;
+
+    fn scan(m: &Mesh) -> Vec<(usize, usize)> {
+        Bvh::build(m).self_intersections(m, usize::MAX)
+    }
+
+    /// An axis-aligned cube, outward counter-clockwise faces (12 triangles).
+    fn cube(min: DVec3, size: f64) -> Mesh {
+        let positions = (0..8)
+            .map(|i| {
+                min + DVec3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64)
+                    * size
+            })
+            .collect();
+        let quads = [
+            [0, 2, 3, 1], // z = 0
+            [4, 5, 7, 6], // z = 1
+            [0, 1, 5, 4], // y = 0
+            [2, 6, 7, 3], // y = 1
+            [0, 4, 6, 2], // x = 0
+            [1, 3, 7, 5], // x = 1
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+            .collect();
+        Mesh::new(positions, triangles)
+    }
+
+    fn two(a: Mesh, b: &Mesh) -> Mesh {
+        let mut m = a;
+        m.append(b);
+        m
+    }
+
+    /// A regular `n`-gon in z = `z` triangulated as a reader does: (v0, vi, vi+1).
+    fn ring(n: usize, r: f64, z: f64) -> Vec<DVec3> {
+        (0..n)
+            .map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / n as f64;
+                DVec3::new(r * a.cos(), r * a.sin(), z)
+            })
+            .collect()
+    }
+
+    fn fan(n: usize) -> Mesh {
+        let triangles = (1..n as u32 - 1).map(|i| [0, i, i + 1]).collect();
+        Mesh::new(ring(n, 50.0, 0.0), triangles)
+    }
+
+    /// A closed prism over an `n`-gon: two fan caps and a band of long side triangles.
+    fn cylinder(n: usize) -> Mesh {
+        let mut positions = ring(n, 50.0, 0.0);
+        positions.extend(ring(n, 50.0, 80.0));
+        let n = n as u32;
+        let mut triangles = Vec::new();
+        for i in 1..n - 1 {
+            triangles.push([0, i + 1, i]); // bottom, seen from below
+            triangles.push([n, n + i, n + i + 1]); // top
+        }
+        for i in 0..n {
+            let j = (i + 1) % n;
+            triangles.push([i, j, n + j]);
+            triangles.push([i, n + j, n + i]);
+        }
+        Mesh::new(positions, triangles)
+    }
+
+    fn bear() -> Mesh {
+        crate::mesh::io::load_bytes(
+            crate::demo::BEAR_OBJ,
+            Some(crate::mesh::io::Format::Obj),
+            std::path::Path::new("bear.obj"),
+        )
+        .expect("demo bear loads")
+    }
+
+    #[test]
+    fn fan_of_a_100k_gon_is_clean_and_fast() {
+        let m = fan(100_000);
+        let t0 = Instant::now();
+        let bvh = Bvh::build(&m);
+        let built = t0.elapsed();
+        let pairs = bvh.self_intersections(&m, usize::MAX);
+        eprintln!(
+            "fan 100k: build {:.3} s, scan {:.3} s",
+            built.as_secs_f64(),
+            t0.elapsed().as_secs_f64() - built.as_secs_f64()
+        );
+        assert!(pairs.is_empty(), "{pairs:?}");
+    }
+
+    #[test]
+    fn fan_capped_cylinder_is_clean_and_fast() {
+        let m = cylinder(100_000);
+        let rep = crate::mesh::report::MeshReport::of(&m, false, &Default::default());
+        assert!(rep.is_closed_manifold() && rep.signed_volume_mm3 > 0.0);
+        let t0 = Instant::now();
+        let pairs = scan(&m);
+        eprintln!(
+            "cylinder 2×100k fans + band: build + scan {:.3} s",
+            t0.elapsed().as_secs_f64()
+        );
+        assert!(pairs.is_empty(), "{:?}", &pairs[..pairs.len().min(5)]);
+    }
+
+    #[test]
+    fn small_flat_fans_and_prisms_are_clean() {
+        for n in [3, 4, 5, 17, 40, 1000] {
+            assert!(scan(&fan(n)).is_empty(), "fan {n}");
+            assert!(scan(&cylinder(n)).is_empty(), "cylinder {n}");
+        }
+    }
+
+    #[test]
+    fn cubes_overlapping_on_a_shared_grid_are_found() {
+        // Every contact lies on edges and grid lines of both: the old strict test saw none.
+        let a = cube(DVec3::ZERO, 10.0);
+        assert!(scan(&a).is_empty());
+        let m = two(a.clone(), &cube(DVec3::splat(5.0), 10.0));
+        let pairs = scan(&m);
+        assert!(!pairs.is_empty());
+        assert!(pairs.iter().all(|&(i, j)| i < 12 && j >= 12), "{pairs:?}");
+        // Offsets along one or two axes too (coplanar overlaps).
+        for off in [DVec3::new(5.0, 0.0, 0.0), DVec3::new(5.0, 5.0, 0.0)] {
+            assert!(!scan(&two(a.clone(), &cube(off, 10.0))).is_empty(), "{off}");
+        }
+        // Limit: stops after that many.
+        assert_eq!(Bvh::build(&m).self_intersections(&m, 1).len(), 1);
+    }
+
+    #[test]
+    fn touching_cubes_are_reported_apart_ones_not() {
+        let a = cube(DVec3::ZERO, 10.0);
+        let face = scan(&two(a.clone(), &cube(DVec3::new(10.0, 0.0, 0.0), 10.0)));
+        assert!(!face.is_empty());
+        let edge = scan(&two(a.clone(), &cube(DVec3::new(10.0, 10.0, 0.0), 10.0)));
+        assert!(!edge.is_empty());
+        let corner = scan(&two(a.clone(), &cube(DVec3::splat(10.0), 10.0)));
+        assert!(!corner.is_empty());
+        let apart = scan(&two(a.clone(), &cube(DVec3::new(10.001, 0.0, 0.0), 10.0)));
+        assert!(apart.is_empty(), "{apart:?}");
+    }
+
+    #[test]
+    fn pairs_on_a_shared_edge_only_count_when_folded() {
+        let edge = |c: DVec3| {
+            Mesh::new(
+                vec![DVec3::ZERO, DVec3::X, DVec3::new(0.3, 1.0, 0.0), c],
+                vec![[0, 1, 2], [1, 0, 3]],
+            )
+        };
+        // Flat (dihedral 180°), sharp, nearly closed: fine.
+        assert!(scan(&edge(DVec3::new(0.6, -1.0, 0.0))).is_empty());
+        assert!(scan(&edge(DVec3::new(0.6, 0.2, 1.0))).is_empty());
+        assert!(scan(&edge(DVec3::new(0.6, 1.0, 1e-9))).is_empty());
+        // Folded onto each other: found.
+        assert_eq!(scan(&edge(DVec3::new(0.6, 0.5, 0.0))), vec![(0, 1)]);
+        // A duplicated face (either orientation).
+        let mut d = edge(DVec3::new(0.6, -1.0, 0.0));
+        d.triangles.push([2, 1, 0]);
+        assert_eq!(scan(&d), vec![(0, 2)]);
+    }
+
+    /// A flat star of `k` wedges around vertex 0, plus `extra` triangles on new vertices
+    /// that share only vertex 0 with it.
+    fn star(k: usize, lift: f64, extra: &[[DVec3; 2]]) -> Mesh {
+        let mut positions = vec![DVec3::ZERO];
+        positions.extend(ring(k, 10.0, 0.0).into_iter().enumerate().map(|(i, p)| {
+            // Alternately up and down: a saddle, not a plane, when `lift` ≠ 0.
+            p + DVec3::Z * if i % 2 == 0 { lift } else { -lift }
+        }));
+        let k = k as u32;
+        let mut triangles: Vec<[u32; 3]> = (0..k).map(|i| [0, 1 + i, 1 + (i + 1) % k]).collect();
+        for [a, b] in extra {
+            let i = positions.len() as u32;
+            positions.push(*a);
+            positions.push(*b);
+            triangles.push([0, i, i + 1]);
+        }
+        Mesh::new(positions, triangles)
+    }
+
+    #[test]
+    fn star_with_a_folded_wedge_is_found() {
+        for k in [8, 24, 200] {
+            for lift in [0.0, 2.0] {
+                assert!(scan(&star(k, lift, &[])).is_empty(), "k {k} lift {lift}");
+            }
+            let w = std::f64::consts::TAU / k as f64;
+            let dir = |a: f64| DVec3::new(a.cos(), a.sin(), 0.0);
+            // A wedge lying flat inside wedges 2 and 3 (coplanar overlap).
+            let flat = star(k, 0.0, &[[dir(2.2 * w) * 5.0, dir(3.5 * w) * 5.0]]);
+            let pairs = scan(&flat);
+            assert!(pairs.contains(&(2, k as usize)), "k {k}: {pairs:?}");
+            assert!(pairs.contains(&(3, k as usize)), "k {k}: {pairs:?}");
+            // A wedge piercing the star's plane along a ray inside wedge 5.
+            let ray = dir(5.5 * w);
+            let across = star(
+                k,
+                0.0,
+                &[[
+                    ray * 3.0 + DVec3::Z,
+                    ray * 3.0 - DVec3::Z + dir(5.5 * w + 1.5) * 0.01,
+                ]],
+            );
+            let pairs = scan(&across);
+            assert!(pairs.contains(&(5, k as usize)), "k {k}: {pairs:?}");
+            // The same wedge above the star touches it only at vertex 0.
+            let above = star(
+                k,
+                0.0,
+                &[[ray * 3.0 + DVec3::Z, ray * 3.0 + DVec3::Z * 2.0]],
+            );
+            assert!(scan(&above).is_empty(), "k {k}");
+            // Touching along an edge ray of the star from vertex 0 is contact too.
+            let along = star(
+                k,
+                0.0,
+                &[[dir(4.0 * w) * 3.0, dir(4.0 * w) * 3.0 + DVec3::Z]],
+            );
+            assert!(!scan(&along).is_empty(), "k {k}");
+        }
+    }
+
+    #[test]
+    fn demo_bear_is_clean_and_its_subdivision_too() {
+        let m = bear();
+        assert_eq!(m.triangles.len(), 27648);
+        let t0 = Instant::now();
+        assert!(scan(&m).is_empty());
+        eprintln!("bear 27k: {:.3} s", t0.elapsed().as_secs_f64());
+        let s = m.subdivided();
+        let t0 = Instant::now();
+        assert!(scan(&s).is_empty());
+        eprintln!("bear subdivided 111k: {:.3} s", t0.elapsed().as_secs_f64());
+    }
+
+    #[test]
+    fn test_models_known_defects() {
+        let data = |f: &str| {
+            let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../tests/data")
+                .join(f);
+            crate::mesh::io::load(&p).expect("test model loads")
+        };
+        for (f, defective) in [
+            ("bull_cgal_12396t.stl", true),
+            ("camel_cgal_19536t.stl", true),
+            ("panda_lowpoly_panda3d_1798t.stl", true),
+            ("triceratops_cgal_5660t.stl", false),
+            ("dino_cgal_7828t.stl", false),
+        ] {
+            let pairs = scan(&data(f));
+            eprintln!("{f}: {} pairs", pairs.len());
+            assert_eq!(!pairs.is_empty(), defective, "{f}: {}", pairs.len());
+        }
+    }
+
+    #[test]
+    fn odd_input_does_not_panic() {
+        let mut m = cube(DVec3::ZERO, 1.0);
+        // Degenerate triangles: repeated index, collinear, a point.
+        m.positions.push(DVec3::new(0.5, 0.0, 0.0));
+        m.positions.push(DVec3::new(0.5, 0.0, 0.0));
+        m.triangles.push([0, 0, 1]);
+        m.triangles.push([0, 8, 1]);
+        m.triangles.push([8, 9, 8]);
+        let _ = scan(&m);
+        m.positions[3] = DVec3::NAN;
+        let _ = scan(&m);
+        let empty = Mesh::default();
+        assert!(scan(&empty).is_empty());
+        // Indices out of range are skipped.
+        m.triangles.push([0, 1, 99]);
+        let _ = Bvh::build(&cube(DVec3::ZERO, 1.0)).self_intersections(&m, 10);
+    }
+
+    // ---- exact integer references ----
+
+    type P = [i64; 3];
+
+    fn sub(a: P, b: P) -> [i128; 3] {
+        [0, 1, 2].map(|k| (a[k] - b[k]) as i128)
+    }
+    fn cross(a: [i128; 3], b: [i128; 3]) -> [i128; 3] {
+        [
+            a[1] * b[2] - a[2] * b[1],
+            a[2] * b[0] - a[0] * b[2],
+            a[0] * b[1] - a[1] * b[0],
+        ]
+    }
+    fn dot(a: [i128; 3], b: [i128; 3]) -> i128 {
+        a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    }
+    fn f(p: P) -> DVec3 {
+        DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+    }
+    fn collinear(t: [P; 3]) -> bool {
+        cross(sub(t[1], t[0]), sub(t[2], t[0])) == [0; 3]
+    }
+
+    /// Closed non-degenerate triangles meet unless a separating axis shows a gap; the
+    /// candidate axes (both normals, the nine edge–edge crosses, and the in-plane edge
+    /// normals for coplanar pairs) are complete for two triangles.
+    fn ref_meet(t: [P; 3], u: [P; 3]) -> bool {
+        let edges = |x: [P; 3]| [0, 1, 2].map(|i| sub(x[(i + 1) % 3], x[i]));
+        let (et, eu) = (edges(t), edges(u));
+        let (nt, nu) = (cross(et[0], et[1]), cross(eu[0], eu[1]));
+        let mut axes = vec![nt, nu];
+        for i in 0..3 {
+            for j in 0..3 {
+                axes.push(cross(et[i], eu[j]));
+            }
+            axes.push(cross(nt, et[i]));
+            axes.push(cross(nu, eu[i]));
+        }
+        let span = |x: [P; 3], a: [i128; 3]| {
+            let d = x.map(|p| dot(p.map(|c| c as i128), a));
+            (
+                d.into_iter().min().unwrap_or(0),
+                d.into_iter().max().unwrap_or(0),
+            )
+        };
+        !axes.into_iter().filter(|a| *a != [0; 3]).any(|a| {
+            let ((t0, t1), (u0, u1)) = (span(t, a), span(u, a));
+            t1 < u0 || u1 < t0
+        })
+    }
+
+    /// `x` in the closed wedge spanned by `e1`, `e2` (not parallel), apex excluded.
+    fn in_cone(x: [i128; 3], e1: [i128; 3], e2: [i128; 3]) -> bool {
+        let n = cross(e1, e2);
+        x != [0; 3] && dot(n, x) == 0 && dot(cross(e1, x), n) >= 0 && dot(cross(x, e2), n) >= 0
+    }
+
+    /// Triangles (v, a, b) and (v, c, d) meet beyond v: their wedges share a ray. On
+    /// different planes the wedges can only share a ray of the planes' common line.
+    fn ref_beyond(v: P, a: P, b: P, c: P, d: P) -> bool {
+        let (e1, e2, f1, f2) = (sub(a, v), sub(b, v), sub(c, v), sub(d, v));
+        let line = cross(cross(e1, e2), cross(f1, f2));
+        if line == [0; 3] {
+            in_cone(e1, f1, f2) || in_cone(e2, f1, f2) || in_cone(f1, e1, e2) || in_cone(f2, e1, e2)
+        } else {
+            let neg = line.map(|c| -c);
+            (in_cone(line, e1, e2) && in_cone(line, f1, f2))
+                || (in_cone(neg, e1, e2) && in_cone(neg, f1, f2))
+        }
+    }
+
+    fn ref_fold(u: P, w: P, a: P, b: P) -> bool {
+        let (e, ea, eb) = (sub(w, u), sub(a, u), sub(b, u));
+        dot(cross(e, ea), eb) == 0 && dot(cross(e, ea), cross(e, eb)) > 0
+    }
+
+    fn pt(r: i64) -> impl Strategy<Value = P> {
+        prop::array::uniform3(-r..=r)
+    }
+    fn tri(r: i64) -> impl Strategy<Value = [P; 3]> {
+        prop::array::uniform3(pt(r)).prop_filter("non-degenerate", |t| !collinear(*t))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn closed_test_matches_separating_axes(
+            t in tri(1000), u in tri(1000), small_t in tri(2), small_u in tri(2)
+        ) {
+            // Generic positions (wide grid) and degenerate-rich ones (tiny grid).
+            for (t, u) in [(t, u), (small_t, small_u)] {
+                let want = ref_meet(t, u);
+                prop_assert_eq!(triangles_meet(t.map(f), u.map(f)), want);
+                prop_assert_eq!(triangles_cross(u.map(f), t.map(f)), want);
+            }
+        }
+
+        #[test]
+        fn wedge_test_matches_cones(
+            big in prop::array::uniform5(pt(1000)), small in prop::array::uniform5(pt(2))
+        ) {
+            for [v, a, b, c, d] in [big, small] {
+                prop_assume!(!collinear([v, a, b]) && !collinear([v, c, d]));
+                let want = ref_beyond(v, a, b, c, d);
+                prop_assert_eq!(meet_beyond_vertex(f(v), f(a), f(b), f(c), f(d)), want);
+                prop_assert_eq!(meet_beyond_vertex(f(v), f(d), f(c), f(b), f(a)), want);
+            }
+        }
+
+        #[test]
+        fn fold_test_matches_reference(q in prop::array::uniform4(pt(2))) {
+            let [u, w, a, b] = q;
+            prop_assume!(!collinear([u, w, a]) && !collinear([u, w, b]));
+            prop_assert_eq!(fold_over_edge(f(u), f(w), f(a), f(b)), ref_fold(u, w, a, b));
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Whole scans of random soups (a few shared points, so stars of 20+ wedges take
+        /// the angular sweep) against all pairs decided by the references.
+        #[test]
+        fn scan_matches_brute_force(
+            pool in prop::collection::vec(pt(3), 9..12),
+            picks in prop::collection::vec(prop::array::uniform3(0usize..100), 60..90)
+        ) {
+            let n = pool.len();
+            let tris: Vec<[u32; 3]> = picks
+                .into_iter()
+                .map(|p| p.map(|i| (i % n) as u32))
+                .filter(|t| !collinear(t.map(|i| pool[i as usize])))
+                .collect();
+            let mesh = Mesh::new(pool.iter().map(|&p| f(p)).collect(), tris.clone());
+            let mut want = Vec::new();
+            for i in 0..tris.len() {
+                for j in i + 1..tris.len() {
+                    let (ti, tj) = (tris[i], tris[j]);
+                    let p = |v: u32| pool[v as usize];
+                    let hit = match shared_corners(ti, tj) {
+                        0 => ref_meet(ti.map(p), tj.map(p)),
+                        1 => {
+                            let v = ti.into_iter().find(|x| tj.contains(x)).unwrap_or(0);
+                            let ((a, b), (c, d)) = (others(ti, v), others(tj, v));
+                            ref_beyond(p(v), p(a), p(b), p(c), p(d))
+                        }
+                        2 => {
+                            let s: Vec<u32> = ti.into_iter().filter(|x| tj.contains(x)).collect();
+                            let a = ti.into_iter().find(|x| !s.contains(x)).unwrap_or(0);
+                            let b = tj.into_iter().find(|x| !s.contains(x)).unwrap_or(0);
+                            ref_fold(p(s[0]), p(s[1]), p(a), p(b))
+                        }
+                        _ => true,
+                    };
+                    if hit {
+                        want.push((i, j));
+                    }
+                }
+            }
+            prop_assert_eq!(scan(&mesh), want);
+        }
+    }
 }

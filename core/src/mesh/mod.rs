@@ -4,6 +4,7 @@ pub mod bvh;
 pub mod io;
 pub mod report;
 pub mod threemf;
+pub mod tritri;
 
 use std::collections::HashMap;
 
