@@ -168,7 +168,7 @@ pub fn voxels(v: usize, range: std::ops::RangeInclusive<usize>, what: &str) -> R
 /// A direction made unit length; refuses a zero, tiny or non-finite one.
 pub fn normal(n: DVec3) -> Result<DVec3> {
     let len = n.length();
-    if !n.is_finite() || !(len > 1e-12) || !len.is_finite() {
+    if !n.is_finite() || !len.is_finite() || len <= 1e-12 {
         return Err(Error::Invalid(
             "the section normal must be a non-zero direction of finite numbers, such as 0,0,1"
                 .into(),

@@ -101,21 +101,41 @@ pub(crate) fn editor_with(
     .unwrap()
 }
 
+/// Waits for the editor child to exit successfully within `secs`. Its stderr is drained
+/// on a thread from the start: a child that logs more than a pipe holds (64 KiB) would
+/// otherwise block on its next write and look hung. On failure or timeout the message
+/// carries the end of that log.
 pub(crate) fn wait_exit(mut c: Child, secs: u64) {
+    let drain = c.stderr.take().map(|mut e| {
+        std::thread::spawn(move || {
+            use std::io::Read;
+            let mut buf = Vec::new();
+            let _ = e.read_to_end(&mut buf);
+            String::from_utf8_lossy(&buf).into_owned()
+        })
+    });
+    let log = |drain: Option<std::thread::JoinHandle<String>>| {
+        let all = drain.and_then(|d| d.join().ok()).unwrap_or_default();
+        let start = all.len().saturating_sub(8000);
+        let start = (start..all.len())
+            .find(|&i| all.is_char_boundary(i))
+            .unwrap_or(0);
+        all[start..].to_string()
+    };
     let t = Instant::now();
     loop {
         if let Some(st) = c.try_wait().unwrap() {
-            let mut err = String::new();
-            if let Some(mut e) = c.stderr.take() {
-                use std::io::Read;
-                let _ = e.read_to_string(&mut err);
-            }
+            let err = log(drain);
             assert!(st.success(), "the editor failed: {st}\n{err}");
             return;
         }
         if t.elapsed() > Duration::from_secs(secs) {
             let _ = c.kill();
-            panic!("the editor did not finish its script in {secs} s");
+            let _ = c.wait();
+            panic!(
+                "the editor did not finish its script in {secs} s; its stderr ends:\n{}",
+                log(drain)
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     }

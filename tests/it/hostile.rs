@@ -559,7 +559,8 @@ fn project_with(d: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> 
 #[test]
 fn nonsense_in_a_project_file_is_refused_and_a_long_normal_is_normalised() {
     let d = dir("project");
-    let cases: Vec<(&str, Box<dyn Fn(&mut serde_json::Value)>, &str)> = vec![
+    type Edit = Box<dyn Fn(&mut serde_json::Value)>;
+    let cases: Vec<(&str, Edit, &str)> = vec![
         (
             "pitch",
             Box::new(|v| v["cuts"][0]["params"]["connector"]["pitch_mm"] = 1e-6.into()),

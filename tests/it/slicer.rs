@@ -146,10 +146,7 @@ fn print_ready_with(
         "{}: too little G-code",
         stl.display()
     );
-    let a = Command::new(&admesh)
-        .arg(&stl)
-        .output()
-        .expect("run admesh");
+    let a = Command::new(admesh).arg(stl).output().expect("run admesh");
     let rep = String::from_utf8_lossy(&a.stdout).to_string();
     assert!(a.status.success(), "{rep}");
     for label in [

@@ -264,12 +264,14 @@ fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 );
             }
             let model = snap.origin.model.clone();
-            if ed.project().cuts.is_empty() && snap.origin.project_file.is_none() && !src.repair {
-                if ui
+            let can_reopen =
+                ed.project().cuts.is_empty() && snap.origin.project_file.is_none() && !src.repair;
+            if can_reopen
+                && ui
                     .add_enabled(!busy, egui::Button::new("Reopen with repair"))
                     .on_hover_text("fill holes and resolve self-intersections")
                     .clicked()
-                {
+            {
                     ed.open_model_with(
                         model,
                         RepairOptions {
@@ -277,7 +279,6 @@ fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                             solidify_voxels: None,
                         },
                     );
-                }
             }
         });
 }

@@ -350,6 +350,10 @@ impl Bvh {
     /// - A common edge: coplanar and folded onto each other (same side of the edge).
     /// - Three common corners (a duplicated face): always.
     ///
+    /// Corners are compared by position: distinct vertices at exactly the same point (the
+    /// pinch a Boolean rebuild leaves where two sheets of the solid touch at one point)
+    /// count as one common corner, so sheets that meet only there are not reported.
+    ///
     /// Zero-area (collinear) triangles are only tested against triangles they share no
     /// corner with (the report counts them as degenerate faces); their neighbours, which
     /// then touch along them, are reported.
@@ -366,6 +370,8 @@ impl Bvh {
         if limit == 0 || n == 0 {
             return Vec::new();
         }
+        let welded = weld_coincident(mesh);
+        let mesh = welded.as_ref().unwrap_or(mesh);
         let np = mesh.positions.len();
         let valid: Vec<bool> = mesh
             .triangles
@@ -506,6 +512,30 @@ impl Bvh {
 enum SplitBy {
     Boxes,
     Centers,
+}
+
+/// `mesh` with each triangle corner renamed to the first vertex at exactly its position
+/// (`-0.0` equal to `0.0`), or `None` when no two vertices coincide. Positions and the
+/// triangle order are kept, so triangle indices mean the same in both.
+fn weld_coincident(mesh: &Mesh) -> Option<Mesh> {
+    let key = |p: DVec3| {
+        p.to_array()
+            .map(|c| if c == 0.0 { 0u64 } else { c.to_bits() })
+    };
+    let mut first = rustc_hash::FxHashMap::default();
+    first.reserve(mesh.positions.len());
+    let rename: Vec<u32> = (0..mesh.positions.len() as u32)
+        .map(|v| *first.entry(key(mesh.positions[v as usize])).or_insert(v))
+        .collect();
+    if first.len() == mesh.positions.len() {
+        return None;
+    }
+    let triangles = mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| rename.get(v as usize).copied().unwrap_or(v)))
+        .collect();
+    Some(Mesh::new(mesh.positions.clone(), triangles))
 }
 
 fn build_rec(
@@ -815,7 +845,9 @@ impl WedgeSweep {
                 width += 2.0 * PI;
             }
             // NaN fails this test too, and goes wild.
-            if !(width.abs() < PI - WEDGE_NEAR_HALF_TURN) {
+            if width.abs().partial_cmp(&(PI - WEDGE_NEAR_HALF_TURN))
+                != Some(std::cmp::Ordering::Less)
+            {
                 self.wild.push(w);
                 continue;
             }
@@ -1085,7 +1117,11 @@ fn eigenvectors(c: [f64; 6]) -> [DVec3; 3] {
         for (p, q) in [(0, 1), (0, 2), (1, 2)] {
             let apq = a[p][q];
             // A rotation by less than an ulp changes nothing: converged.
-            if !(apq.abs() > f64::EPSILON * (a[p][p].abs() + a[q][q].abs())) {
+            if apq
+                .abs()
+                .partial_cmp(&(f64::EPSILON * (a[p][p].abs() + a[q][q].abs())))
+                != Some(std::cmp::Ordering::Greater)
+            {
                 continue;
             }
             rotated = true;
@@ -1307,12 +1343,46 @@ mod tests {
         let a = cube(DVec3::ZERO, 10.0);
         let face = scan(&two(a.clone(), &cube(DVec3::new(10.0, 0.0, 0.0), 10.0)));
         assert!(!face.is_empty());
-        let edge = scan(&two(a.clone(), &cube(DVec3::new(10.0, 10.0, 0.0), 10.0)));
+        // Along part of an edge, corners of one inside the other's edge: touching.
+        let edge = scan(&two(a.clone(), &cube(DVec3::new(10.0, 10.0, 5.0), 10.0)));
         assert!(!edge.is_empty());
-        let corner = scan(&two(a.clone(), &cube(DVec3::splat(10.0), 10.0)));
+        // Along a whole edge through coincident corners: a pinch, like one shared corner.
+        let pinch = scan(&two(a.clone(), &cube(DVec3::new(10.0, 10.0, 0.0), 10.0)));
+        assert!(pinch.is_empty(), "{pinch:?}");
+        // A corner of one on a face of the other.
+        let corner = scan(&two(a.clone(), &cube(DVec3::new(10.0, 2.0, 2.0), 10.0)));
         assert!(!corner.is_empty());
         let apart = scan(&two(a.clone(), &cube(DVec3::new(10.001, 0.0, 0.0), 10.0)));
         assert!(apart.is_empty(), "{apart:?}");
+    }
+
+    #[test]
+    fn solids_pinched_at_one_coincident_point_are_clean() {
+        // Two cubes touching corner to corner through distinct vertices at (10, 10, 10): the
+        // pinch a Boolean rebuild leaves. Pushed 1 mm further into each other, they cross.
+        let a = cube(DVec3::ZERO, 10.0);
+        assert!(scan(&two(a.clone(), &cube(DVec3::splat(10.0), 10.0))).is_empty());
+        assert!(!scan(&two(a.clone(), &cube(DVec3::splat(9.0), 10.0))).is_empty());
+        // The same, with the second one's corner at the first one's but reversed (a cube
+        // turned inside out is still a surface through that point): still only the point.
+        let mut b = cube(DVec3::splat(10.0), 10.0);
+        b.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        assert!(scan(&two(a, &b)).is_empty());
+    }
+
+    #[test]
+    fn the_repaired_panda_is_clean() {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../tests/data/panda_lowpoly_panda3d_1798t.stl");
+        let m = crate::mesh::io::load(&p).expect("test model loads");
+        assert!(!scan(&m).is_empty());
+        let opts = crate::repair::RepairOptions {
+            repair: true,
+            solidify_voxels: None,
+        };
+        let (r, _) = crate::repair::repair(&m, opts, &Default::default()).expect("repair");
+        let pairs = scan(&r);
+        assert!(pairs.is_empty(), "{pairs:?}");
     }
 
     #[test]
@@ -1365,8 +1435,8 @@ mod tests {
             // A wedge lying flat inside wedges 2 and 3 (coplanar overlap).
             let flat = star(k, 0.0, &[[dir(2.2 * w) * 5.0, dir(3.5 * w) * 5.0]]);
             let pairs = scan(&flat);
-            assert!(pairs.contains(&(2, k as usize)), "k {k}: {pairs:?}");
-            assert!(pairs.contains(&(3, k as usize)), "k {k}: {pairs:?}");
+            assert!(pairs.contains(&(2, k)), "k {k}: {pairs:?}");
+            assert!(pairs.contains(&(3, k)), "k {k}: {pairs:?}");
             // A wedge piercing the star's plane along a ray inside wedge 5.
             let ray = dir(5.5 * w);
             let across = star(
@@ -1378,7 +1448,7 @@ mod tests {
                 ]],
             );
             let pairs = scan(&across);
-            assert!(pairs.contains(&(5, k as usize)), "k {k}: {pairs:?}");
+            assert!(pairs.contains(&(5, k)), "k {k}: {pairs:?}");
             // The same wedge above the star touches it only at vertex 0.
             let above = star(
                 k,
@@ -1585,6 +1655,9 @@ mod tests {
                 .filter(|t| !collinear(t.map(|i| pool[i as usize])))
                 .collect();
             let mesh = Mesh::new(pool.iter().map(|&p| f(p)).collect(), tris.clone());
+            // The scan compares corners by position: so does the reference.
+            let first = |v: u32| pool.iter().position(|&q| q == pool[v as usize]).unwrap_or(0) as u32;
+            let tris: Vec<[u32; 3]> = tris.iter().map(|t| t.map(first)).collect();
             let mut want = Vec::new();
             for i in 0..tris.len() {
                 for j in i + 1..tris.len() {
