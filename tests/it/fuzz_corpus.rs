@@ -2,8 +2,10 @@
 //! the cargo-fuzz targets call (`fuzz/README.md`): no input may panic, and whatever parses
 //! must be well formed (finite vertices, indices in range; a finite non-zero normal).
 
+use std::cell::Cell;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::Path;
+use std::sync::Once;
 
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::Project;
@@ -11,9 +13,30 @@ use screwsplit_core::mesh::io::{load_bytes, Format};
 
 use crate::support::data;
 
+thread_local! {
+    /// Set by the panic hook on the thread that panicked, caught or not.
+    static PANICKED: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Chains a panic hook that marks the panicking thread, so that a panic the reader itself
+/// catches (the `catch_unwind` around tobj) still fails the replay, as it fails the fuzzer
+/// (libFuzzer aborts on any panic). Other tests' panics only mark their own threads.
+fn watch_panics() {
+    static ONCE: Once = Once::new();
+    ONCE.call_once(|| {
+        let previous = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            PANICKED.with(|p| p.set(true));
+            previous(info);
+        }));
+    });
+}
+
 /// Runs `check` on every file of `tests/data/fuzz/<target>/`, each under `catch_unwind`,
-/// and fails naming every file that panicked, with its message.
+/// and fails naming every file that panicked, with its message (or "a panic caught
+/// inside" when the code under test caught it).
 fn replay(target: &str, check: impl Fn(&[u8])) {
+    watch_panics();
     let dir = data(&format!("fuzz/{target}"));
     let mut files: Vec<_> = std::fs::read_dir(&dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
@@ -25,7 +48,13 @@ fn replay(target: &str, check: impl Fn(&[u8])) {
     let mut failed = Vec::new();
     for f in &files {
         let bytes = std::fs::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-        if let Err(payload) = catch_unwind(AssertUnwindSafe(|| check(&bytes))) {
+        PANICKED.with(|p| p.set(false));
+        let result = catch_unwind(AssertUnwindSafe(|| check(&bytes)));
+        if result.is_ok() && PANICKED.with(|p| p.get()) {
+            let name = f.file_name().unwrap_or_default().to_string_lossy();
+            failed.push(format!("{name}: a panic caught inside"));
+        }
+        if let Err(payload) = result {
             let msg = payload
                 .downcast_ref::<String>()
                 .map(String::as_str)

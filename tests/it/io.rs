@@ -213,3 +213,29 @@ fn report_names_the_defects_of_the_broken_models() {
         .to_string();
     assert!(e.contains("inside out"), "{e}");
 }
+
+#[test]
+fn obj_faces_read_by_position_whatever_their_texture_and_normal_indices() {
+    // Normals and texture coordinates are ignored, even when their indices are out of
+    // range or missing (tobj panics on some of those), and a form feed separates words as
+    // any other whitespace.
+    let text = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nvn 0 0 1\nvt 0 0\n\
+        f\x0c1/1/1 3/9/-7 2//1\nf 1 2 4\nf 1/1 4/-9 3\n\xc2\xa0f 2 3 4\n";
+    let m = io::load_bytes(text, Some(Format::Obj), Path::new("t.obj")).unwrap();
+    assert_eq!(m.positions.len(), 4);
+    // The four faces, each once (orientation aside: the file's faces point inwards).
+    let mut tris: Vec<[u32; 3]> = m
+        .triangles
+        .iter()
+        .map(|t| {
+            let mut t = *t;
+            t.sort();
+            t
+        })
+        .collect();
+    tris.sort();
+    assert_eq!(tris, vec![[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]);
+    assert!(m.signed_volume() > 0.0);
+    let r = MeshReport::of(&m, true, &Tolerances::default());
+    assert!(r.is_closed_manifold(), "{r:?}");
+}

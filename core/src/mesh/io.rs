@@ -161,28 +161,31 @@ fn unix_lines(bytes: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     std::borrow::Cow::Owned(out)
 }
 
-/// OBJ text with every face corner reduced to its position index (`f 1/2/3` → `f 1`): we
-/// read no texture coordinates or normals, and tobj panics on an out-of-range negative
-/// one of those.
+/// OBJ text reduced to what we read, positions and faces: every face corner becomes its
+/// position index (`f 1/2/3` → `f 1`) and texture-coordinate and normal lines (`vt`,
+/// `vn`, `vp`) are dropped. tobj panics on some out-of-range or missing normal and
+/// texture indices (found by fuzzing); without those lines it never looks at them. Lines
+/// are split into words as tobj splits them (UTF-8, Unicode whitespace); a line that is
+/// not UTF-8 is kept as it is (tobj refuses the file).
 fn faces_by_position(text: &[u8]) -> Vec<u8> {
     let mut out = Vec::with_capacity(text.len());
     for line in text.split_inclusive(|&c| c == b'\n') {
-        let t = line.trim_ascii_start();
-        if !(t.starts_with(b"f ") || t.starts_with(b"f\t")) || !t.contains(&b'/') {
+        let Ok(t) = std::str::from_utf8(line) else {
             out.extend_from_slice(line);
             continue;
-        }
-        let mut skipping = false;
-        for &c in line {
-            match c {
-                b'/' => skipping = true,
-                c if c.is_ascii_whitespace() => {
-                    skipping = false;
-                    out.push(c);
+        };
+        let mut words = t.split_whitespace();
+        match words.next() {
+            Some("vt" | "vn" | "vp") => out.push(b'\n'),
+            Some("f") => {
+                out.push(b'f');
+                for w in words {
+                    out.push(b' ');
+                    out.extend_from_slice(w.split('/').next().unwrap_or("").as_bytes());
                 }
-                c if !skipping => out.push(c),
-                _ => {}
+                out.push(b'\n');
             }
+            _ => out.extend_from_slice(line),
         }
     }
     out
@@ -196,8 +199,9 @@ fn read_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
         ignore_lines: true,
     };
     let text = faces_by_position(&unix_lines(strip_bom(bytes)));
-    // tobj panics on some index overflows (found by fuzzing): a panic there is a damaged
-    // file, not a bug of ours, and must not take the caller down.
+    // Should tobj still panic on some damaged file, that is a damaged file, not a bug of
+    // ours, and must not take the caller down (a backstop: `faces_by_position` avoids
+    // the panics fuzzing found).
     let parsed = std::panic::catch_unwind(|| {
         let mut reader = std::io::BufReader::new(Cursor::new(&text[..]));
         tobj::load_obj_buf(&mut reader, &opts, |_| Ok((Vec::new(), Default::default())))
