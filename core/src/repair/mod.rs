@@ -104,6 +104,15 @@ pub enum Fix {
     },
 }
 
+/// `v` with three significant digits (at least the units): 0.0471, 4.71, 471, 47100.
+fn significant(v: f64) -> String {
+    if !v.is_finite() || v == 0.0 {
+        return format!("{v}");
+    }
+    let digits = (2 - v.abs().log10().floor() as i64).clamp(0, 15) as usize;
+    format!("{v:.digits$}")
+}
+
 impl Fix {
     /// True for fixes that change the shape (and so run only when asked).
     pub fn changes_shape(&self) -> bool {
@@ -172,11 +181,19 @@ impl fmt::Display for Fix {
                 voxels,
                 volume_before_mm3,
                 volume_after_mm3,
-            } => write!(
-                f,
-                "solidified at {voxels} voxels (volume {:.0} → {:.0} mm³)",
-                volume_before_mm3, volume_after_mm3
-            ),
+            } => {
+                write!(
+                    f,
+                    "solidified at {voxels} voxels (volume {} → {} mm³",
+                    significant(volume_before_mm3),
+                    significant(volume_after_mm3)
+                )?;
+                if volume_before_mm3 > 0.0 {
+                    let change = 100.0 * (volume_after_mm3 / volume_before_mm3 - 1.0);
+                    write!(f, ", {change:+.1}%")?;
+                }
+                write!(f, ")")
+            }
         }
     }
 }
@@ -248,8 +265,9 @@ pub struct RepairOptions {
 
 /// Repairs `mesh`: the lossless [`clean::clean`] always; with `opts.repair`,
 /// [`holes::fill_holes`] and then, for a closed mesh that intersects itself, the robust
-/// Boolean rebuild; with `opts.solidify_voxels`, [`solidify::solidify`] last. Each step's
-/// fixes are reported in order. A mesh that needs nothing comes back bit-identical with an
+/// Boolean rebuild; with `opts.solidify_voxels`, [`solidify::solidify`] last (then
+/// cleaned, which is reported as part of solidifying). Each step's fixes are reported in
+/// order. A mesh that needs nothing comes back bit-identical with an
 /// empty report.
 ///
 /// Errors only when a shape-changing step fails (the Boolean rebuild, an out-of-range
@@ -279,9 +297,10 @@ pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mes
     if let Some(v) = opts.solidify_voxels {
         let (s, r) = solidify::solidify(&m, v)?;
         report.extend(r);
-        let (c, r) = clean::clean(&s, tol);
+        // The clean-up of the iso-surface (marching tetrahedra leaves slivers that merge
+        // away) is part of solidifying, not a defect of the model: not reported.
+        let (c, _) = clean::clean(&s, tol);
         m = c;
-        report.extend(r);
     }
     Ok((m, report))
 }
