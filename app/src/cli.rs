@@ -793,6 +793,11 @@ fn print_bench(
             "  M1 volume, paper vs exact: {:.1e} relative",
             r.m1_volume_rel_diff
         )?;
+        writeln!(
+            out,
+            "  connector by construction {:.0}× faster than by Booleans here; part volumes agree to {:.1e}",
+            r.construction_vs_boolean, r.connector_volume_rel_diff
+        )?;
     }
     writeln!(
         out,
@@ -918,6 +923,7 @@ fn finish(
                     "connector": c.kind, "fallback": c.fallback, "nominal_diameter_mm": c.nominal_diameter_mm,
                     "pitch_mm": c.pitch_mm, "length_mm": c.length_mm, "clearance_mm": c.clearance_mm,
                     "turns": c.turns, "warnings": c.warnings, "timings_ms": i.timings_ms,
+                    "connector_built_by": c.built_by, "connector_boolean_because": c.boolean_because,
                     "method": i.method, "paper": i.paper,
                     "collision": i.collision.as_ref().map(|k| json!({
                         "collides": k.collides, "volume_mm3": k.volume_mm3, "method": k.method,

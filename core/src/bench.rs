@@ -7,7 +7,10 @@
 //! - bounding box generation (BBG) → signed distance + tri-value field + flood + V;
 //! - Boolean segmentation (BS) → M ∩ V and M − V; ours: contour + exact cut;
 //! - swept volume + rotation collision (SR) → `collision` swept; ours: revolve;
-//! - bolt placement (BP) → `connector::build` (sizing, wall check, M1 ∪ B, M2 − H).
+//! - bolt placement (BP) → `connector::build` (sizing, exact wall proof, the connector by
+//!   construction), beside the same connector joined by Booleans (M1 ∪ B, M2 − H) in the
+//!   same run;
+//! - a whole threaded cut (contour, centre, split, connector; collision off).
 
 use std::time::Instant;
 
@@ -37,7 +40,11 @@ pub fn paper_table1_s(stage: Stage) -> Option<(f64, f64)> {
         Stage::BooleanSegmentation => Some((2.532, 3.555)),
         Stage::SweptCollision => Some((8.207, 18.376)),
         Stage::BoltPlacement => Some((1.447, 2.368)),
-        Stage::ExactCut | Stage::RevolveCheck | Stage::LivePreview => None,
+        Stage::ExactCut
+        | Stage::RevolveCheck
+        | Stage::LivePreview
+        | Stage::BoltPlacementBoolean
+        | Stage::ThreadedCut => None,
     }
 }
 
@@ -57,8 +64,12 @@ pub enum Stage {
     SweptCollision,
     /// Our revolve check, the counterpart of SR.
     RevolveCheck,
-    /// Bolt and nut (BP).
+    /// Bolt and nut (BP), by construction.
     BoltPlacement,
+    /// The same bolt and nut joined by Booleans (the reference the construction replaced).
+    BoltPlacementBoolean,
+    /// A whole threaded cut: contour, centre, exact split, connector (collision off).
+    ThreadedCut,
     /// What the editor recomputes per drag step: contour, centre, exact split, revolve
     /// verdict (SPEC §7: under 50 ms at 100k triangles).
     LivePreview,
@@ -66,7 +77,7 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage, in pipeline order.
-    pub const ALL: [Stage; 8] = [
+    pub const ALL: [Stage; 10] = [
         Stage::SectionPlacement,
         Stage::BoundingVolume,
         Stage::BooleanSegmentation,
@@ -74,6 +85,8 @@ impl Stage {
         Stage::SweptCollision,
         Stage::RevolveCheck,
         Stage::BoltPlacement,
+        Stage::BoltPlacementBoolean,
+        Stage::ThreadedCut,
         Stage::LivePreview,
     ];
     /// A short label.
@@ -85,7 +98,9 @@ impl Stage {
             Stage::ExactCut => "exact cut (ours)",
             Stage::SweptCollision => "swept volume + collision (paper)",
             Stage::RevolveCheck => "revolve collision check (ours)",
-            Stage::BoltPlacement => "bolt placement",
+            Stage::BoltPlacement => "bolt placement (construction)",
+            Stage::BoltPlacementBoolean => "bolt placement (Booleans)",
+            Stage::ThreadedCut => "threaded cut, collision off",
             Stage::LivePreview => "live preview (ours)",
         }
     }
@@ -125,6 +140,11 @@ pub struct ModelBench {
     pub exact_vs_paper_segmentation: f64,
     /// Did the two methods' pieces agree: relative volume difference of M1.
     pub m1_volume_rel_diff: f64,
+    /// Bolt placement by Booleans over by construction, both measured here.
+    pub construction_vs_boolean: f64,
+    /// Did the construction and the Booleans agree: largest relative volume difference of
+    /// the two parts.
+    pub connector_volume_rel_diff: f64,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -230,6 +250,25 @@ pub fn bench_model(
             &engine,
         )
     })?;
+    let (t_bool, conn_bool) = time(runs, || {
+        connector::build_by(
+            &pieces.m1,
+            &pieces.m2,
+            o,
+            section.normal,
+            ins.radius_mm,
+            &spec,
+            &engine,
+            connector::BuiltBy::Boolean,
+        )
+    })?;
+    let connector_volume_rel_diff = [(&conn.m1, &conn_bool.m1), (&conn.m2, &conn_bool.m2)]
+        .iter()
+        .map(|(a, b)| {
+            let (a, b) = (a.signed_volume(), b.signed_volume());
+            (a - b).abs() / b.abs().max(1e-300)
+        })
+        .fold(0.0, f64::max);
     let motion = Motion::of(&conn.report, section.normal);
     let (t_sw, _) = time(runs, || {
         collision::check(
@@ -252,6 +291,13 @@ pub fn bench_model(
     })?;
     let rv = push(Stage::RevolveCheck, t_rv);
     let bp = push(Stage::BoltPlacement, t);
+    let bp_bool = push(Stage::BoltPlacementBoolean, t_bool);
+    let mut threaded = crate::pipeline::CutParams::new(section);
+    threaded.collision = CollisionMethod::Off;
+    let (t, _) = time(runs, || {
+        crate::pipeline::run_cut(mesh, &threaded, &tol, &engine)
+    })?;
+    push(Stage::ThreadedCut, t);
     let params = crate::pipeline::CutParams::new(section);
     let (t, _) = time(runs, || crate::pipeline::preview_cut(mesh, &params, &tol))?;
     push(Stage::LivePreview, t);
@@ -279,6 +325,8 @@ pub fn bench_model(
         speedup_vs_table1: table1_fastest_s * 1e3 / paper_ms.max(1e-9),
         exact_vs_paper_segmentation: (bbg + bs) / ex.max(1e-9),
         m1_volume_rel_diff: (pm1.signed_volume() - v_exact).abs() / v_exact.abs().max(1e-300),
+        construction_vs_boolean: bp_bool / bp.max(1e-9),
+        connector_volume_rel_diff,
     })
 }
 

@@ -1,15 +1,18 @@
-//! Stage 4: the connector (SPEC §2.7, paper §7): choose the thread, check the wall around
-//! the hole, and build M1' = M1 ∪ B and M2' = M2 − H (or the stud / dowel variants).
+//! Stage 4: the connector (SPEC §2.7, paper §7): choose the thread, prove the wall around
+//! the hole (exactly, `wall`), and build M1' = M1 ∪ B and M2' = M2 − H (or the stud /
+//! dowel variants) by construction (`construct`), with the Booleans as the fallback.
 
 use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::boolean::{BoolOp, BooleanEngine};
+use crate::construct::{self, Footprint, Join, Refusal};
 use crate::error::{Error, Result};
 use crate::geom::rotation_between;
 use crate::mesh::bvh::Bvh;
 use crate::mesh::Mesh;
 use crate::thread::{self, Handedness, IsoProfile, ThreadedSolid};
+use crate::wall;
 
 /// What joins the two parts of a cut.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,7 +87,7 @@ pub const DEFAULT_MAX_LENGTH_MM: f64 = 40.0;
 /// Smallest nominal diameter printed as a thread (SPEC §8: M5 and larger).
 pub const MIN_THREAD_DIAMETER_MM: f64 = 5.0;
 /// How far the bolt reaches back into its own part so the union is clean, mm.
-const BASE_OVERLAP_MM: f64 = 1.0;
+pub const BASE_OVERLAP_MM: f64 = 1.0;
 /// Extra depth of a hole past the bolt's tip, before its 45° cone, mm.
 const TIP_GAP_MM: f64 = 1.0;
 
@@ -115,9 +118,17 @@ pub struct ConnectorReport {
     pub direction: DVec3,
     /// Warnings (shortened bolt, …).
     pub warnings: Vec<String>,
+    /// How the connector was joined to the parts.
+    #[serde(default)]
+    pub built_by: BuiltBy,
+    /// Why the construction was refused (then the Boolean ran), when it was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boolean_because: Option<String>,
 }
 
-/// The connector's solids in world coordinates (for display and for volume checks).
+/// The connector's solids in world coordinates (for display and for volume checks): what
+/// was joined to the parts — closed on the cut face when built by construction, reaching
+/// [`BASE_OVERLAP_MM`] behind it for the Booleans.
 #[derive(Clone, Debug, Default)]
 pub struct ConnectorSolids {
     /// The fused bolt or pin B.
@@ -186,47 +197,13 @@ fn sizing(spec: &ConnectorSpec, r_mm: f64, kind: ConnectorKind) -> Sizing {
     }
 }
 
-/// Deepest depth (mm, along `dir` from `origin`) to which a cylinder of `radius_mm` stays
-/// inside `receiver`, up to `max_mm`.
-fn free_depth(
-    receiver: &Mesh,
-    bvh: &Bvh,
-    origin: DVec3,
-    dir: DVec3,
-    radius_mm: f64,
-    max_mm: f64,
-) -> f64 {
-    let frame = crate::geom::PlaneFrame::new(origin, dir);
-    let step = 0.5;
-    let mut z = step;
-    let mut ok = 0.0;
-    while z <= max_mm + 1e-9 {
-        let c = origin + dir * z;
-        let mut inside = bvh.contains(receiver, c);
-        for i in 0..16 {
-            if !inside {
-                break;
-            }
-            let th = std::f64::consts::TAU * i as f64 / 16.0;
-            let p = c + (frame.u * th.cos() + frame.v * th.sin()) * radius_mm;
-            inside = bvh.contains(receiver, p);
-        }
-        if !inside {
-            break;
-        }
-        ok = z;
-        z += step;
-    }
-    ok
-}
-
 fn place(mut m: Mesh, origin: DVec3, dir: DVec3) -> Mesh {
     let rot: DMat3 = rotation_between(DVec3::Z, dir);
     m.transform(rot, origin);
     m
 }
 
-fn bolt_solid(d: f64, p: f64, len: f64, hand: Handedness) -> Mesh {
+fn bolt_solid(d: f64, p: f64, len: f64, hand: Handedness, z_start: f64) -> ThreadedSolid {
     let prof = IsoProfile {
         major_diameter_mm: d,
         pitch_mm: p,
@@ -236,17 +213,23 @@ fn bolt_solid(d: f64, p: f64, len: f64, hand: Handedness) -> Mesh {
         profile: prof,
         radial_offset_mm: 0.0,
         handedness: hand,
-        z_start_mm: -BASE_OVERLAP_MM,
+        z_start_mm: z_start,
         z_end_mm: len,
         thread_from_mm: 0.0,
         top_radius_mm: (r_min - 0.1 * p).max(0.2),
         bottom_radius_mm: 1e9,
         countersink: None,
     }
-    .mesh(thread::segments_for(d))
 }
 
-fn hole_solid(d: f64, p: f64, len: f64, clearance: f64, hand: Handedness) -> Mesh {
+fn hole_solid(
+    d: f64,
+    p: f64,
+    len: f64,
+    clearance: f64,
+    hand: Handedness,
+    z_start: f64,
+) -> ThreadedSolid {
     let prof = IsoProfile {
         major_diameter_mm: d,
         pitch_mm: p,
@@ -256,14 +239,13 @@ fn hole_solid(d: f64, p: f64, len: f64, clearance: f64, hand: Handedness) -> Mes
         profile: prof,
         radial_offset_mm: clearance,
         handedness: hand,
-        z_start_mm: -BASE_OVERLAP_MM,
+        z_start_mm: z_start,
         z_end_mm: len + TIP_GAP_MM + r_out,
         thread_from_mm: f64::NEG_INFINITY,
         top_radius_mm: 0.2,
         bottom_radius_mm: 1e9,
         countersink: Some((0.0, r_out + 0.5)),
     }
-    .mesh(thread::segments_for(d))
 }
 
 fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness) -> Mesh {
@@ -286,7 +268,20 @@ fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness) -> Mesh {
     .mesh(thread::segments_for(d))
 }
 
-/// Builds the connector of one cut.
+/// How the connector is joined to the parts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BuiltBy {
+    /// By construction ([`crate::construct`]): the cut face re-triangulated around the
+    /// footprint, no Boolean.
+    #[default]
+    Construction,
+    /// By Booleans (M1 ∪ B, M2 − H): asked for, or the construction refused.
+    Boolean,
+}
+
+/// Builds the connector of one cut: by construction, falling back to the Boolean for a
+/// part whose construction is refused (the report's `boolean_because` says why).
 ///
 /// `m1` lies on the `normal` side of the cut face through `origin` (the centre O);
 /// `inscribed_r_mm` is R at O. Preconditions: both parts closed and oriented.
@@ -299,6 +294,31 @@ pub fn build(
     spec: &ConnectorSpec,
     engine: &dyn BooleanEngine,
 ) -> Result<Connected> {
+    build_by(
+        m1,
+        m2,
+        origin,
+        normal,
+        inscribed_r_mm,
+        spec,
+        engine,
+        BuiltBy::Construction,
+    )
+}
+
+/// [`build`], choosing how: `BuiltBy::Boolean` skips the construction (the reference the
+/// tests and `bench` compare it with).
+#[allow(clippy::too_many_arguments)]
+pub fn build_by(
+    m1: &Mesh,
+    m2: &Mesh,
+    origin: DVec3,
+    normal: DVec3,
+    inscribed_r_mm: f64,
+    spec: &ConnectorSpec,
+    engine: &dyn BooleanEngine,
+    how: BuiltBy,
+) -> Result<Connected> {
     let mut sz = sizing(spec, inscribed_r_mm, spec.kind);
     let (carrier_is_m1, dir) = match spec.bolt_side {
         BoltSide::M1 => (true, -normal),
@@ -307,13 +327,13 @@ pub fn build(
     let receiver = if carrier_is_m1 { m2 } else { m1 };
     let carrier = if carrier_is_m1 { m1 } else { m2 };
     let recv_bvh = Bvh::build(receiver);
-    let carr_bvh = if sz.kind == ConnectorKind::Stud {
-        Some(Bvh::build(carrier))
-    } else {
-        None
-    };
+    let carr_bvh = Bvh::build(carrier);
+    let tol_recv = face_tolerance(receiver);
+    let tol_carr = face_tolerance(carrier);
     let mut warnings = Vec::new();
     // Find a size whose hole fits with the wall; step down the standard sizes if needed.
+    // The wall proof is exact (`wall`): no triangle of the receiver comes within the wall
+    // of the hole's solid.
     let length = loop {
         let wanted = spec
             .length_mm
@@ -321,11 +341,24 @@ pub fn build(
             .max(0.5);
         let r_check = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
         let extra = TIP_GAP_MM + sz.d_mm / 2.0 + spec.clearance_mm;
-        let free = free_depth(receiver, &recv_bvh, origin, dir, r_check, wanted + extra);
-        let mut len = (free - extra).min(wanted);
-        if let Some(cb) = &carr_bvh {
-            let free1 = free_depth(carrier, cb, origin, -dir, r_check, wanted + extra);
-            len = len.min(free1 - extra);
+        let free = |part: &Mesh, bvh: &Bvh, dir: DVec3, tol: f64| {
+            wall::free_height(
+                part,
+                bvh,
+                origin,
+                dir,
+                r_check,
+                wanted + extra + spec.min_wall_mm,
+                tol,
+                WALL_PRECISION_MM,
+            )
+        };
+        // The wall also caps the hole's tip.
+        let mut len =
+            (free(receiver, &recv_bvh, dir, tol_recv) - extra - spec.min_wall_mm).min(wanted);
+        if sz.kind == ConnectorKind::Stud {
+            let free1 = free(carrier, &carr_bvh, -dir, tol_carr);
+            len = len.min(free1 - extra - spec.min_wall_mm);
         }
         let min_len = (2.0 * sz.pitch_mm).max(0.5 * sz.d_mm).max(2.0);
         if len >= min_len {
@@ -350,7 +383,7 @@ pub fn build(
             (ConnectorKind::Dowel, _) => {
                 return Err(Error::Section(format!(
                     "no room for a connector: the part receiving it is less than {:.1} mm deep around the centre; move the section to a thicker place",
-                    min_len + extra
+                    min_len + extra + spec.min_wall_mm
                 )))
             }
             (_, Some(d)) => {
@@ -372,34 +405,28 @@ pub fn build(
     };
     let c = spec.clearance_mm;
     let hand = spec.handedness;
+    let shapes = Shapes {
+        kind: sz.kind,
+        d: sz.d_mm,
+        p: sz.pitch_mm,
+        len: length,
+        clearance: c,
+        hand,
+    };
     let mut solids = ConnectorSolids::default();
+    let mut joiner = Joiner {
+        engine,
+        how,
+        origin,
+        refusals: Vec::new(),
+    };
     let (new_carrier, new_receiver, stud) = match sz.kind {
         ConnectorKind::Bolt | ConnectorKind::Dowel => {
-            let (b, h) = if sz.kind == ConnectorKind::Bolt {
-                (
-                    bolt_solid(sz.d_mm, sz.pitch_mm, length, hand),
-                    hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
-                )
-            } else {
-                let r = sz.d_mm / 2.0;
-                let seg = thread::segments_for(sz.d_mm);
-                (
-                    thread::cylinder(r, -BASE_OVERLAP_MM, length, 0.5f64.min(r * 0.3), seg),
-                    thread::cylinder(
-                        r + c,
-                        -BASE_OVERLAP_MM,
-                        length + TIP_GAP_MM + r + c,
-                        r + c - 0.2,
-                        seg,
-                    ),
-                )
-            };
-            let b = place(b, origin, dir);
-            let h = place(h, origin, dir);
-            let nc = engine.apply(carrier, &b, BoolOp::Union)?;
-            let nr = engine.apply(receiver, &h, BoolOp::Difference)?;
-            solids.bolt = Some(b);
-            solids.hole = Some(h);
+            let (b, h) = (shapes.pin(), shapes.hole());
+            let (nc, bolt) = joiner.join(carrier, &carr_bvh, tol_carr, &b, dir, Join::Add)?;
+            let (nr, hole) = joiner.join(receiver, &recv_bvh, tol_recv, &h, dir, Join::Subtract)?;
+            solids.bolt = Some(bolt);
+            solids.hole = Some(hole);
             (nc, nr, None)
         }
         ConnectorKind::Stud => {
@@ -408,21 +435,13 @@ pub fn build(
                 origin,
                 dir,
             );
-            let h_recv = place(
-                hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
-                origin,
-                dir,
-            );
-            let h_carr = place(
-                hole_solid(sz.d_mm, sz.pitch_mm, length, c, hand),
-                origin,
-                -dir,
-            );
-            let nc = engine.apply(carrier, &h_carr, BoolOp::Difference)?;
-            let nr = engine.apply(receiver, &h_recv, BoolOp::Difference)?;
+            let h = shapes.hole();
+            let (nr, hole) = joiner.join(receiver, &recv_bvh, tol_recv, &h, dir, Join::Subtract)?;
+            let (nc, hole_m1) =
+                joiner.join(carrier, &carr_bvh, tol_carr, &h, -dir, Join::Subtract)?;
             solids.stud = Some(s.clone());
-            solids.hole = Some(h_recv);
-            solids.hole_m1 = Some(h_carr);
+            solids.hole = Some(hole);
+            solids.hole_m1 = Some(hole_m1);
             (nc, nr, Some(s))
         }
     };
@@ -438,6 +457,10 @@ pub fn build(
         length / sz.pitch_mm
     } else {
         0.0
+    };
+    let built_by = match (how, joiner.refusals.is_empty()) {
+        (BuiltBy::Construction, true) => BuiltBy::Construction,
+        _ => BuiltBy::Boolean,
     };
     Ok(Connected {
         m1: m1n,
@@ -456,9 +479,163 @@ pub fn build(
             origin_mm: origin,
             direction: dir,
             warnings,
+            built_by,
+            boolean_because: (!joiner.refusals.is_empty()).then(|| joiner.refusals.join("; ")),
         },
         solids,
     })
+}
+
+/// Bisection precision of the wall proof's free depth, mm.
+const WALL_PRECISION_MM: f64 = 0.01;
+
+/// Corners this close to the cut plane lie on the cut face: [`crate::tolerance::CUT_FACE_REL`]
+/// of the part's diagonal.
+fn face_tolerance(part: &Mesh) -> f64 {
+    let b = crate::geom::Aabb::from_points(part.positions.iter());
+    crate::tolerance::CUT_FACE_REL * (b.max - b.min).length()
+}
+
+/// One connector's sizes, and its surfaces in its own frame (axis +z, face at z = 0).
+struct Shapes {
+    kind: ConnectorKind,
+    d: f64,
+    p: f64,
+    len: f64,
+    clearance: f64,
+    hand: Handedness,
+}
+
+/// A connector solid that can be made open at the face (for the construction) or closed
+/// from a given start (for the Boolean and display).
+enum Shape {
+    Thread(ThreadedSolid),
+    Cylinder {
+        radius: f64,
+        top: f64,
+        chamfer: f64,
+        segments: usize,
+    },
+}
+
+impl Shape {
+    fn closed(&self, z_start: f64) -> Mesh {
+        match self {
+            Shape::Thread(t) => {
+                let mut t = *t;
+                t.z_start_mm = z_start;
+                t.mesh(thread::segments_for(t.profile.major_diameter_mm))
+            }
+            Shape::Cylinder {
+                radius,
+                top,
+                chamfer,
+                segments,
+            } => thread::cylinder(*radius, z_start, *top, *chamfer, *segments),
+        }
+    }
+    /// The surface from the face (z = 0) up, its ring the first vertices.
+    fn open(&self) -> (Mesh, usize) {
+        match self {
+            Shape::Thread(t) => {
+                let mut t = *t;
+                t.z_start_mm = 0.0;
+                let n = thread::segments_for(t.profile.major_diameter_mm);
+                (t.mesh_open_bottom(n), n.max(8))
+            }
+            Shape::Cylinder {
+                radius,
+                top,
+                chamfer,
+                segments,
+            } => (
+                thread::cylinder_open_bottom(*radius, 0.0, *top, *chamfer, *segments),
+                (*segments).max(8),
+            ),
+        }
+    }
+}
+
+impl Shapes {
+    /// The bolt (or dowel pin).
+    fn pin(&self) -> Shape {
+        match self.kind {
+            ConnectorKind::Dowel => {
+                let r = self.d / 2.0;
+                Shape::Cylinder {
+                    radius: r,
+                    top: self.len,
+                    chamfer: 0.5f64.min(r * 0.3),
+                    segments: thread::segments_for(self.d),
+                }
+            }
+            _ => Shape::Thread(bolt_solid(self.d, self.p, self.len, self.hand, 0.0)),
+        }
+    }
+    /// The hole for it.
+    fn hole(&self) -> Shape {
+        match self.kind {
+            ConnectorKind::Dowel => {
+                let r = self.d / 2.0 + self.clearance;
+                Shape::Cylinder {
+                    radius: r,
+                    top: self.len + TIP_GAP_MM + r,
+                    chamfer: r - 0.2,
+                    segments: thread::segments_for(self.d),
+                }
+            }
+            _ => Shape::Thread(hole_solid(
+                self.d,
+                self.p,
+                self.len,
+                self.clearance,
+                self.hand,
+                0.0,
+            )),
+        }
+    }
+}
+
+/// Joins connector shapes to parts: by construction unless told otherwise or refused,
+/// then by Boolean; collects the refusals.
+struct Joiner<'a> {
+    engine: &'a dyn BooleanEngine,
+    how: BuiltBy,
+    origin: DVec3,
+    refusals: Vec<String>,
+}
+
+impl Joiner<'_> {
+    fn join(
+        &mut self,
+        part: &Mesh,
+        bvh: &Bvh,
+        tol: f64,
+        shape: &Shape,
+        dir: DVec3,
+        join: Join,
+    ) -> Result<(Mesh, Mesh)> {
+        if self.how == BuiltBy::Construction {
+            let (surface, ring_len) = shape.open();
+            let fp = Footprint {
+                surface: place(surface, self.origin, dir),
+                ring_len,
+                origin: self.origin,
+                dir,
+            };
+            match construct::attach(part, bvh, &fp, join, tol) {
+                // The solid it amounts to: the same surface closed on the face.
+                Ok(m) => return Ok((m, place(shape.closed(0.0), self.origin, dir))),
+                Err(Refusal(why)) => self.refusals.push(why),
+            }
+        }
+        let solid = place(shape.closed(-BASE_OVERLAP_MM), self.origin, dir);
+        let op = match join {
+            Join::Add => BoolOp::Union,
+            Join::Subtract => BoolOp::Difference,
+        };
+        Ok((self.engine.apply(part, &solid, op)?, solid))
+    }
 }
 
 /// The connector a section would get, from its sizing rule alone (before the wall check,

@@ -293,9 +293,33 @@ fn triangulate_region(
             }
         }
     }
-    // Inside = odd number of constraint crossings from the outer face: decided on the
-    // triangulation's topology, so slivers along collinear outline points (a plane through
-    // a flat patch of the mesh) are classified exactly, never by a rounded point test.
+    let parity = inside_faces(&cdt);
+    let mut out = Vec::new();
+    for f in cdt.inner_faces() {
+        if parity[f.fix().index()] != Some(true) {
+            continue;
+        }
+        // spade's faces are counter-clockwise (exact predicates): normal +n.
+        let vs = f.vertices();
+        let mut ids = [0u32; 3];
+        for (k, v) in vs.iter().enumerate() {
+            ids[k] = *handle_vertex.get(&v.fix().index()).ok_or_else(|| {
+                Error::Section("internal: the cap triangulation added a vertex".into())
+            })?;
+        }
+        out.push(ids);
+    }
+    Ok(out)
+}
+
+/// For every face of `cdt` (by index), whether it lies inside the constraint edges: an
+/// odd number of constraint crossings from the outer face. Decided on the triangulation's
+/// topology, so slivers along collinear outline points (a plane through a flat patch of
+/// the mesh) are classified exactly, never by a rounded point test. `None` for the outer
+/// face and faces not reached.
+pub(crate) fn inside_faces(
+    cdt: &ConstrainedDelaunayTriangulation<Point2<f64>>,
+) -> Vec<Option<bool>> {
     let n_faces = cdt.num_all_faces();
     let mut parity: Vec<Option<bool>> = vec![None; n_faces];
     let mut queue = std::collections::VecDeque::new();
@@ -326,20 +350,5 @@ fn triangulate_region(
             }
         }
     }
-    let mut out = Vec::new();
-    for f in cdt.inner_faces() {
-        if parity[f.fix().index()] != Some(true) {
-            continue;
-        }
-        // spade's faces are counter-clockwise (exact predicates): normal +n.
-        let vs = f.vertices();
-        let mut ids = [0u32; 3];
-        for (k, v) in vs.iter().enumerate() {
-            ids[k] = *handle_vertex.get(&v.fix().index()).ok_or_else(|| {
-                Error::Section("internal: the cap triangulation added a vertex".into())
-            })?;
-        }
-        out.push(ids);
-    }
-    Ok(out)
+    parity
 }

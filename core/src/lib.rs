@@ -19,6 +19,7 @@ pub mod boolean;
 pub mod center;
 pub mod collision;
 pub mod connector;
+pub mod construct;
 pub mod contour;
 pub mod cut;
 pub mod demo;
@@ -42,6 +43,7 @@ pub mod sdf;
 pub mod thread;
 pub mod tolerance;
 pub mod tree;
+pub mod wall;
 
 pub use error::{Error, Result};
 pub use mesh::Mesh;

@@ -161,20 +161,20 @@ impl ThreadedSolid {
         r
     }
 
-    /// A closed, outward-oriented mesh of the solid: `segments` around, rows every P/16.
+    /// A closed, outward-oriented mesh of the solid: `segments` around, rows at every
+    /// multiple of P/16 between the ends (anchored at z = 0, so solids that differ only in
+    /// `z_start_mm` share every row above the higher start), flat caps at both ends.
     pub fn mesh(&self, segments: usize) -> Mesh {
+        close_bottom(self.mesh_open_bottom(segments), segments.max(8))
+    }
+
+    /// [`ThreadedSolid::mesh`] without its bottom cap: an open surface whose one boundary
+    /// is the ring at `z_start_mm`, vertices `0..n` (n = `segments.max(8)`) counter-
+    /// clockwise about +z. The connector stands it on a cut face (`construct`).
+    pub fn mesh_open_bottom(&self, segments: usize) -> Mesh {
         let n = segments.max(8);
-        let dz = self.profile.pitch_mm / 16.0;
-        let len = self.z_end_mm - self.z_start_mm;
-        let rows = ((len / dz).ceil() as usize).max(1) + 1;
-        let mut zs: Vec<f64> = (0..rows)
-            .map(|j| (self.z_start_mm + j as f64 * dz).min(self.z_end_mm))
-            .collect();
-        zs.dedup();
-        if zs.last().copied() != Some(self.z_end_mm) {
-            zs.push(self.z_end_mm);
-        }
-        let mut positions = Vec::with_capacity(zs.len() * n + 2);
+        let zs = rows(self.z_start_mm, self.z_end_mm, self.profile.pitch_mm / 16.0);
+        let mut positions = Vec::with_capacity(zs.len() * n + 1);
         for &z in &zs {
             for i in 0..n {
                 let th = 2.0 * PI * i as f64 / n as f64;
@@ -198,13 +198,10 @@ impl ThreadedSolid {
                 }
             }
         }
-        let bottom = positions.len() as u32;
-        positions.push(DVec3::new(0.0, 0.0, zs[0]));
         let top = positions.len() as u32;
         positions.push(DVec3::new(0.0, 0.0, *zs.last().unwrap_or(&self.z_end_mm)));
         let last = zs.len() - 1;
         for i in 0..n {
-            triangles.push([bottom, id(i + 1, 0), id(i, 0)]);
             triangles.push([top, id(i, last), id(i + 1, last)]);
         }
         Mesh {
@@ -212,6 +209,39 @@ impl ThreadedSolid {
             triangles,
         }
     }
+}
+
+/// Row heights from `z0` to `z1`: both ends and every multiple of `dz` strictly between.
+fn rows(z0: f64, z1: f64, dz: f64) -> Vec<f64> {
+    let mut zs = vec![z0];
+    let first = (z0 / dz).floor() as i64 + 1;
+    let mut k = first;
+    loop {
+        let z = k as f64 * dz;
+        if z >= z1 {
+            break;
+        }
+        if z > z0 {
+            zs.push(z);
+        }
+        k += 1;
+    }
+    if z1 > z0 {
+        zs.push(z1);
+    }
+    zs
+}
+
+/// Closes an open-bottom tube (ring `0..n` at its lowest row, see
+/// [`ThreadedSolid::mesh_open_bottom`]) with a fan to the ring's centre on the axis.
+fn close_bottom(mut m: Mesh, n: usize) -> Mesh {
+    let z0 = m.positions.first().map_or(0.0, |p| p.z);
+    let bottom = m.positions.len() as u32;
+    m.positions.push(DVec3::new(0.0, 0.0, z0));
+    for i in 0..n as u32 {
+        m.triangles.push([bottom, (i + 1) % n as u32, i]);
+    }
+    m
 }
 
 /// Angular segments for a thread of major diameter `d_mm`: about 0.8 mm chords, 32–96.
@@ -222,6 +252,21 @@ pub fn segments_for(d_mm: f64) -> usize {
 /// A plain cylinder (for dowels and their holes), axis +z from `z0` to `z1`, with a 45°
 /// chamfer of `chamfer_mm` at the top.
 pub fn cylinder(radius_mm: f64, z0: f64, z1: f64, chamfer_mm: f64, segments: usize) -> Mesh {
+    close_bottom(
+        cylinder_open_bottom(radius_mm, z0, z1, chamfer_mm, segments),
+        segments.max(8),
+    )
+}
+
+/// [`cylinder`] without its bottom cap: the ring at `z0` is vertices `0..n`, counter-
+/// clockwise about +z (as [`ThreadedSolid::mesh_open_bottom`]).
+pub fn cylinder_open_bottom(
+    radius_mm: f64,
+    z0: f64,
+    z1: f64,
+    chamfer_mm: f64,
+    segments: usize,
+) -> Mesh {
     let n = segments.max(8);
     let mut zs = vec![z0];
     let zc = (z1 - chamfer_mm).max(z0 + 1e-3);
@@ -245,13 +290,10 @@ pub fn cylinder(radius_mm: f64, z0: f64, z1: f64, chamfer_mm: f64, segments: usi
             triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
         }
     }
-    let bottom = positions.len() as u32;
-    positions.push(DVec3::new(0.0, 0.0, z0));
     let top = positions.len() as u32;
     positions.push(DVec3::new(0.0, 0.0, z1));
     let last = zs.len() - 1;
     for i in 0..n {
-        triangles.push([bottom, id(i + 1, 0), id(i, 0)]);
         triangles.push([top, id(i, last), id(i + 1, last)]);
     }
     Mesh {

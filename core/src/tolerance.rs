@@ -49,6 +49,12 @@ impl Default for Tolerances {
     }
 }
 
+/// The connector (`construct`, `wall`): a corner within this times the part's diagonal
+/// of the cut plane lies on the cut face (3 nm on a 300 mm part; above the cut's own
+/// on-plane snapping, `on_plane_rel` of the whole model's diagonal, for parts down to a
+/// hundredth of the model).
+pub const CUT_FACE_REL: f64 = 1e-8;
+
 /// For the sampling stages (voxel fields, collision lines, marching tetrahedra): lengths
 /// below this times the geometry's size count as zero (an overlap that short is a
 /// contact, a vertex that close to a plane lies on it, an iso-value that close is

@@ -53,10 +53,10 @@ fn undo_redo_and_editing_an_earlier_cut_restore_identical_parts() {
     assert!(s.redo().unwrap());
     assert_eq!(files(&s), two_cuts, "redo gives byte-identical parts");
 
-    // Edit the first cut's bolt ratio: parts change, downstream recomputes; edit back: same.
+    // Edit the first cut's clearance: parts change, downstream recomputes; edit back: same.
     let mut p = s.project().cuts[0].params;
     let orig = p;
-    p.connector.bolt_ratio = 0.45;
+    p.connector.clearance_mm = 0.45;
     s.apply(Command::EditCut {
         id: CutId(1),
         params: p,
@@ -304,7 +304,7 @@ fn the_cut_cache_is_bounded_by_bytes_and_keeps_what_the_tree_uses() {
     assert_eq!(s.evaluator().cached(), 2, "both cuts of the tree stay");
     let two_cuts = files(&s);
     let mut p = s.project().cuts[0].params;
-    p.connector.bolt_ratio = 0.45;
+    p.connector.clearance_mm = 0.45;
     s.apply(Command::EditCut {
         id: CutId(1),
         params: p,

@@ -3,6 +3,7 @@
 mod center;
 mod cli;
 mod collision;
+mod construct;
 mod contour;
 mod cut;
 mod document;

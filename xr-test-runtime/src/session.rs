@@ -181,7 +181,9 @@ pub(crate) fn settings_of(rt: &Runtime, session: xr::Session) -> XrRes<std::sync
         .clone())
 }
 
-/// Ends every running session of `instance` whose `end_file` exists.
+/// Ends every running session of `instance` whose `end_file` exists. A session not yet
+/// begun is left alone (ending it then would leave it stuck: `begin_stopping` has no
+/// state to go through); the file is checked again on its frames.
 pub(crate) fn check_end_file(rt: &mut Runtime, instance: u64) {
     let Some(i) = rt.instances.get(&instance) else {
         return;
@@ -195,7 +197,7 @@ pub(crate) fn check_end_file(rt: &mut Runtime, instance: u64) {
     let sessions: Vec<u64> = rt
         .sessions
         .iter()
-        .filter(|(_, s)| s.instance == instance && !s.exit_requested)
+        .filter(|(_, s)| s.instance == instance && s.running && !s.exit_requested)
         .map(|(h, _)| *h)
         .collect();
     for s in sessions {

@@ -48,6 +48,9 @@ impl VrLink {
         if self.active() {
             return;
         }
+        // The last session's status is not this one's (a script waiting for this
+        // session's frames must not count the last one's).
+        self.status = None;
         let (tx, rx) = mpsc::channel();
         let options = Options {
             settings: Settings {

@@ -287,6 +287,31 @@ impl Bvh {
         }
     }
 
+    /// Appends to `out` every triangle whose box overlaps `b` (in the hierarchy's order,
+    /// deterministic).
+    pub fn triangles_in_box(&self, b: &Aabb, out: &mut Vec<u32>) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack = vec![0usize];
+        while let Some(ni) = stack.pop() {
+            let nd = &self.nodes[ni];
+            if !nd.bbox.overlaps(b) {
+                continue;
+            }
+            if nd.count > 0 {
+                for &t in &self.order[nd.start as usize..(nd.start + nd.count) as usize] {
+                    if self.tri_boxes[t as usize].overlaps(b) {
+                        out.push(t);
+                    }
+                }
+            } else {
+                stack.push(nd.right as usize);
+                stack.push(nd.left as usize);
+            }
+        }
+    }
+
     /// Number of crossings of the ray with the surface (for parity tests).
     fn crossings(&self, mesh: &Mesh, origin: DVec3, dir: DVec3) -> usize {
         let inv = DVec3::ONE / dir;

@@ -1,0 +1,387 @@
+//! The connector by construction (SPEC §2.7): a bolt, pin or hole joined to a part's
+//! planar cut face by re-triangulating that face around the connector's footprint — no
+//! Boolean. Every triangle of the part off the face stays bit-identical.
+//!
+//! The connector's surface is an open mesh whose one boundary, the ring, lies in the cut
+//! plane (`thread::ThreadedSolid::mesh_open_bottom`, `thread::cylinder_open_bottom`).
+//! [`attach`] finds the face (the part's triangles in the plane facing out of it,
+//! connected to the one under the axis), triangulates the face minus the ring's inside
+//! with the face's own outline and the ring as constraints (spade's CDT, exact
+//! predicates), and joins the surface along the ring: as it is for a bolt or pin, turned
+//! inside out for a hole.
+//!
+//! It refuses (and the caller falls back to the Boolean) whenever it cannot prove the
+//! result: the ring not strictly inside the face, the face's outline not simple, the
+//! surface meeting the part anywhere but along the ring ([`crate::wall`]), or the output
+//! failing its checks — the new triangles close up exactly along the face's old outline,
+//! and the new face's area is the old one's less the ring's.
+
+use std::collections::HashMap;
+
+use glam::{DVec2, DVec3};
+use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
+
+use crate::geom::PlaneFrame;
+use crate::mesh::bvh::Bvh;
+use crate::mesh::Mesh;
+use crate::wall::{self, Cylinder};
+
+/// How the connector's surface joins the part.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Join {
+    /// Material added on the face (a bolt or pin): the surface as given (outward).
+    Add,
+    /// Material taken from behind the face (a hole): the surface, given as the outward
+    /// boundary of the hole's solid, is turned inside out.
+    Subtract,
+}
+
+/// The connector's surface placed in world coordinates.
+#[derive(Clone, Debug)]
+pub struct Footprint {
+    /// Open surface, outward-oriented as the boundary of its solid; its only boundary is
+    /// the ring `0..ring_len`, counter-clockwise about `dir`, in the cut plane.
+    pub surface: Mesh,
+    /// Number of ring vertices (the first ones of `surface`).
+    pub ring_len: usize,
+    /// The axis starts here, on the cut face, mm.
+    pub origin: DVec3,
+    /// Unit direction the surface extends in from the face (out of the part for
+    /// [`Join::Add`], into it for [`Join::Subtract`]).
+    pub dir: DVec3,
+}
+
+/// Why a construction was refused (the caller then runs the Boolean).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Refusal(pub String);
+
+/// Joins `fp` to `part` at the part's planar face through `fp.origin`. `plane_tol_mm`: a
+/// vertex that far from the plane still lies on it (the cut's on-plane tolerance).
+/// Preconditions: `part` closed and oriented, `bvh` built from it.
+pub fn attach(
+    part: &Mesh,
+    bvh: &Bvh,
+    fp: &Footprint,
+    join: Join,
+    plane_tol_mm: f64,
+) -> Result<Mesh, Refusal> {
+    let refuse = |why: &str| Err(Refusal(why.to_string()));
+    // The face's outward normal: the surface grows out of the part along it for a bolt,
+    // into the part against it for a hole.
+    let n = match join {
+        Join::Add => fp.dir,
+        Join::Subtract => -fp.dir,
+    };
+    let frame = PlaneFrame::new(fp.origin, n);
+    let ring: Vec<DVec2> = fp.surface.positions[..fp.ring_len]
+        .iter()
+        .map(|&p| frame.to_2d(p))
+        .collect();
+    if fp.ring_len < 3 || ring.iter().any(|q| !q.is_finite()) {
+        return refuse("the connector's footprint is degenerate");
+    }
+    let ring_r = ring.iter().map(|q| q.length()).fold(0.0, f64::max);
+    let face = face_under_axis(part, bvh, &frame, plane_tol_mm)?;
+
+    // Nothing of the part may touch the surface except the face along the ring: a bolt
+    // outside the carrier, a hole (and what it reaches) inside the receiver.
+    let (top, reach) = surface_extent(&fp.surface, fp.origin, fp.dir);
+    let cyl = Cylinder {
+        origin: fp.origin,
+        dir: fp.dir,
+        radius_mm: reach,
+        height_mm: top,
+    };
+    if !wall::is_clear(part, bvh, &cyl, plane_tol_mm) {
+        return refuse("the part comes within the connector's reach off the cut face");
+    }
+
+    // The face's outline: directed edges of its triangles without their reverse.
+    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(face.len() * 3);
+    for &t in &face {
+        let [a, b, c] = part.triangles[t];
+        for e in [(a, b), (b, c), (c, a)] {
+            *edges.entry(e).or_insert(0) += 1;
+        }
+    }
+    if edges.values().any(|&k| k > 1) {
+        return refuse("the cut face is not a manifold patch");
+    }
+    let outline: Vec<(u32, u32)> = {
+        let mut o: Vec<_> = edges
+            .keys()
+            .copied()
+            .filter(|&(a, b)| !edges.contains_key(&(b, a)))
+            .collect();
+        o.sort_unstable();
+        o
+    };
+    let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
+        ConstrainedDelaunayTriangulation::new();
+    let mut vertex_of: HashMap<usize, u32> = HashMap::new();
+    let mut handle_of: HashMap<u32, spade::handles::FixedVertexHandle> = HashMap::new();
+    let insert = |cdt: &mut ConstrainedDelaunayTriangulation<Point2<f64>>, q: DVec2| {
+        cdt.insert(Point2::new(q.x, q.y))
+            .map_err(|e| Refusal(format!("cannot triangulate the cut face: {e:?}")))
+    };
+    for &(a, b) in &outline {
+        for v in [a, b] {
+            if handle_of.contains_key(&v) {
+                continue;
+            }
+            let q = frame.to_2d(part.positions[v as usize]);
+            if q.length() <= ring_r {
+                return refuse("the cut face's outline reaches inside the connector's footprint");
+            }
+            let h = insert(&mut cdt, q)?;
+            if vertex_of.insert(h.index(), v).is_some_and(|old| old != v) {
+                return refuse("two corners of the cut face's outline coincide");
+            }
+            handle_of.insert(v, h);
+        }
+    }
+    for &(a, b) in &outline {
+        let (ha, hb) = (handle_of[&a], handle_of[&b]);
+        if ha == hb || cdt.try_add_constraint(ha, hb).is_empty() && !cdt.exists_constraint(ha, hb) {
+            return refuse("the cut face's outline touches itself");
+        }
+    }
+    // Every ring point strictly inside the face before the ring goes in.
+    let inside = crate::cut::inside_faces(&cdt);
+    for q in &ring {
+        match cdt.locate(Point2::new(q.x, q.y)) {
+            PositionInTriangulation::OnFace(f) if inside[f.index()] == Some(true) => {}
+            _ => return refuse("the connector's footprint is not inside the cut face"),
+        }
+    }
+    let base = part.positions.len() as u32;
+    let mut ring_handles = Vec::with_capacity(ring.len());
+    for (i, q) in ring.iter().enumerate() {
+        let h = insert(&mut cdt, *q)?;
+        if vertex_of.insert(h.index(), base + i as u32).is_some() {
+            return refuse("two points of the connector's footprint coincide");
+        }
+        ring_handles.push(h);
+    }
+    for i in 0..ring_handles.len() {
+        let (a, b) = (ring_handles[i], ring_handles[(i + 1) % ring_handles.len()]);
+        if cdt.try_add_constraint(a, b).is_empty() && !cdt.exists_constraint(a, b) {
+            return refuse("the connector's footprint crosses the cut face's outline");
+        }
+    }
+    let inside = crate::cut::inside_faces(&cdt);
+    let mut cap: Vec<[u32; 3]> = Vec::new();
+    for f in cdt.inner_faces() {
+        if inside[f.fix().index()] != Some(true) {
+            continue;
+        }
+        let mut ids = [0u32; 3];
+        for (k, v) in f.vertices().iter().enumerate() {
+            match vertex_of.get(&v.fix().index()) {
+                Some(&id) => ids[k] = id,
+                None => return refuse("the face triangulation added a point"),
+            }
+        }
+        cap.push(ids);
+    }
+
+    // Assemble: the part less its face, the new face, the surface.
+    let mut in_face = vec![false; part.triangles.len()];
+    for &t in &face {
+        in_face[t] = true;
+    }
+    let mut out = Mesh {
+        positions: part.positions.clone(),
+        triangles: Vec::with_capacity(
+            part.triangles.len() - face.len() + cap.len() + fp.surface.triangles.len(),
+        ),
+    };
+    out.positions.extend_from_slice(&fp.surface.positions);
+    out.triangles.extend(
+        part.triangles
+            .iter()
+            .zip(&in_face)
+            .filter(|(_, &f)| !f)
+            .map(|(t, _)| *t),
+    );
+    let new_from = out.triangles.len();
+    out.triangles.extend_from_slice(&cap);
+    out.triangles.extend(fp.surface.triangles.iter().map(|t| {
+        let t = t.map(|v| v + base);
+        match join {
+            Join::Add => t,
+            Join::Subtract => [t[0], t[2], t[1]],
+        }
+    }));
+    check_seam(&out.triangles[new_from..], &outline)?;
+    check_area(part, &face, &out, &cap, &ring, &frame)?;
+    Ok(drop_unused(out))
+}
+
+/// The part's triangles in the plane of `frame` facing along its normal, connected
+/// (through shared edges) to the one under the frame's origin.
+fn face_under_axis(
+    part: &Mesh,
+    bvh: &Bvh,
+    frame: &PlaneFrame,
+    plane_tol_mm: f64,
+) -> Result<Vec<usize>, Refusal> {
+    let mut near = Vec::new();
+    bvh.triangles_near_plane(frame.origin, frame.n, plane_tol_mm, None, &mut near);
+    let on_face: Vec<usize> = near
+        .into_iter()
+        .map(|t| t as usize)
+        .filter(|&t| {
+            let c = part.corners(t);
+            c.iter().all(|p| frame.height(*p).abs() <= plane_tol_mm)
+                && (c[1] - c[0]).cross(c[2] - c[0]).dot(frame.n) >= 0.0
+        })
+        .collect();
+    let under = on_face.iter().copied().find(|&t| {
+        let [a, b, c] = part.corners(t).map(|p| frame.to_2d(p));
+        let s = |p: DVec2, q: DVec2| (q - p).perp_dot(-p);
+        // Closed: the axis may pass through an edge or corner of the face's triangulation.
+        s(a, b) >= 0.0 && s(b, c) >= 0.0 && s(c, a) >= 0.0
+    });
+    let Some(start) = under else {
+        return Err(Refusal("no cut face under the connector's axis".into()));
+    };
+    // Flood through shared edges.
+    let mut by_edge: HashMap<(u32, u32), usize> = HashMap::with_capacity(on_face.len() * 3);
+    for &t in &on_face {
+        let [a, b, c] = part.triangles[t];
+        for e in [(a, b), (b, c), (c, a)] {
+            by_edge.insert(e, t);
+        }
+    }
+    let mut seen: std::collections::HashSet<usize> = std::collections::HashSet::new();
+    let mut stack = vec![start];
+    seen.insert(start);
+    while let Some(t) = stack.pop() {
+        let [a, b, c] = part.triangles[t];
+        for (x, y) in [(a, b), (b, c), (c, a)] {
+            if let Some(&u) = by_edge.get(&(y, x)) {
+                if seen.insert(u) {
+                    stack.push(u);
+                }
+            }
+        }
+    }
+    let mut face: Vec<usize> = seen.into_iter().collect();
+    face.sort_unstable();
+    Ok(face)
+}
+
+/// Height of the surface's highest point above the face and its farthest distance from
+/// the axis, mm.
+fn surface_extent(surface: &Mesh, origin: DVec3, dir: DVec3) -> (f64, f64) {
+    let mut top: f64 = 0.0;
+    let mut reach: f64 = 0.0;
+    for &p in &surface.positions {
+        let d = p - origin;
+        let z = d.dot(dir);
+        top = top.max(z);
+        reach = reach.max((d - dir * z).length());
+    }
+    (top, reach)
+}
+
+/// The new triangles close up among themselves except along the face's old outline,
+/// which they must cover exactly, in its direction (the old neighbours hold the reverse).
+fn check_seam(new: &[[u32; 3]], outline: &[(u32, u32)]) -> Result<(), Refusal> {
+    let mut count: HashMap<(u32, u32), i32> = HashMap::with_capacity(new.len() * 3);
+    for &[a, b, c] in new {
+        for (x, y) in [(a, b), (b, c), (c, a)] {
+            *count.entry((x, y)).or_insert(0) += 1;
+        }
+    }
+    let mut open: Vec<(u32, u32)> = Vec::new();
+    for (&(x, y), &k) in &count {
+        if k != 1 {
+            return Err(Refusal(
+                "check failed: an edge of the new triangles is used twice".into(),
+            ));
+        }
+        if !count.contains_key(&(y, x)) {
+            open.push((x, y));
+        }
+    }
+    open.sort_unstable();
+    if open != outline {
+        return Err(Refusal(
+            "check failed: the new triangles do not close up along the cut face".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// The new face covers the old one less the ring's inside, with every triangle facing
+/// out (positive area in the face's frame).
+fn check_area(
+    part: &Mesh,
+    face: &[usize],
+    out: &Mesh,
+    cap: &[[u32; 3]],
+    ring: &[DVec2],
+    frame: &PlaneFrame,
+) -> Result<(), Refusal> {
+    let area = |m: &Mesh, t: [u32; 3]| {
+        let [a, b, c] = t.map(|v| frame.to_2d(m.positions[v as usize]));
+        0.5 * (b - a).perp_dot(c - a)
+    };
+    let old: f64 = face.iter().map(|&t| area(part, part.triangles[t])).sum();
+    let mut new = 0.0;
+    for &t in cap {
+        let a = area(out, t);
+        if a <= 0.0 {
+            return Err(Refusal(
+                "check failed: a triangle of the new face is folded".into(),
+            ));
+        }
+        new += a;
+    }
+    let n = ring.len();
+    // The ring runs counter-clockwise about the connector's direction: negative in the
+    // frame of a hole's face, which faces the other way.
+    let disk: f64 = (0..n)
+        .map(|i| 0.5 * ring[i].perp_dot(ring[(i + 1) % n]))
+        .sum::<f64>()
+        .abs();
+    let tol = 1e-9 * old.abs().max(disk.abs()) + 1e-12;
+    if (new + disk - old).abs() > tol {
+        return Err(Refusal(format!(
+            "check failed: the new face's area {new:.6} mm² is not the old {old:.6} less the footprint's {disk:.6}"
+        )));
+    }
+    Ok(())
+}
+
+/// `m` without vertices no triangle uses (the old face's inner vertices), order kept.
+fn drop_unused(m: Mesh) -> Mesh {
+    let mut used = vec![false; m.positions.len()];
+    for t in &m.triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+    }
+    if used.iter().all(|&u| u) {
+        return m;
+    }
+    let mut remap = vec![u32::MAX; m.positions.len()];
+    let mut positions = Vec::with_capacity(m.positions.len());
+    for (i, p) in m.positions.iter().enumerate() {
+        if used[i] {
+            remap[i] = positions.len() as u32;
+            positions.push(*p);
+        }
+    }
+    let triangles = m
+        .triangles
+        .iter()
+        .map(|t| t.map(|v| remap[v as usize]))
+        .collect();
+    Mesh {
+        positions,
+        triangles,
+    }
+}

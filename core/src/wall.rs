@@ -1,0 +1,255 @@
+//! The exact wall proof (SPEC §2.7): no triangle of a part enters a solid cylinder around
+//! the connector's axis, so the hole (or the bolt) plus its wall lies inside (or outside)
+//! the part — decided per triangle, not by sampled rays, so no thin feature slips between
+//! the samples.
+//!
+//! The cylinder is `{ p : 0 ≤ (p − o)·d ≤ z1, |(p − o) − ((p − o)·d) d| ≤ r }`. A triangle
+//! enters it when the triangle, clipped to the slab `0 ≤ z ≤ z1`, comes within `r` of the
+//! axis: its projection onto the plane ⟂ d (a convex polygon) contains the axis or has an
+//! edge within `r` of it. Touching counts as entering. Triangles lying in the cut plane
+//! (every corner within `plane_tol_mm` of z = 0: the cut face the connector stands on)
+//! are not obstacles.
+
+use glam::{DVec2, DVec3};
+
+use crate::geom::{Aabb, PlaneFrame};
+use crate::mesh::bvh::Bvh;
+use crate::mesh::Mesh;
+
+/// A solid cylinder on a cut face: axis from `origin` along unit `dir`, heights
+/// `0..=height_mm`, radius `radius_mm`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Cylinder {
+    /// The axis starts here, on the cut face, mm.
+    pub origin: DVec3,
+    /// Unit axis direction.
+    pub dir: DVec3,
+    /// Radius, mm.
+    pub radius_mm: f64,
+    /// Height, mm (≥ 0).
+    pub height_mm: f64,
+}
+
+impl Cylinder {
+    fn bounds(&self) -> Aabb {
+        let a = self.origin;
+        let b = self.origin + self.dir * self.height_mm;
+        let r = DVec3::splat(self.radius_mm);
+        Aabb {
+            min: a.min(b) - r,
+            max: a.max(b) + r,
+        }
+    }
+}
+
+/// The triangles of `mesh` that enter `cyl` (sorted), ignoring those in the cut plane.
+/// `bvh` must be built from `mesh`.
+pub fn obstacles(mesh: &Mesh, bvh: &Bvh, cyl: &Cylinder, plane_tol_mm: f64) -> Vec<usize> {
+    let frame = PlaneFrame::new(cyl.origin, cyl.dir);
+    let mut cand = Vec::new();
+    bvh.triangles_in_box(&cyl.bounds(), &mut cand);
+    let mut out: Vec<usize> = cand
+        .into_iter()
+        .map(|t| t as usize)
+        .filter(|&t| {
+            let c = mesh.corners(t);
+            let local = c.map(|p| {
+                let d = p - frame.origin;
+                DVec3::new(d.dot(frame.u), d.dot(frame.v), d.dot(frame.n))
+            });
+            !local.iter().all(|q| q.z.abs() <= plane_tol_mm)
+                && enters(local, cyl.radius_mm, cyl.height_mm)
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+/// True when no triangle of `mesh` (outside the cut plane) enters `cyl`.
+pub fn is_clear(mesh: &Mesh, bvh: &Bvh, cyl: &Cylinder, plane_tol_mm: f64) -> bool {
+    obstacles(mesh, bvh, cyl, plane_tol_mm).is_empty()
+}
+
+/// The greatest height in `0..=max_mm` (to `precision_mm`) up to which the cylinder of
+/// `radius_mm` on the axis stays clear of `mesh`; 0 when even the face's own rim is in
+/// the way. A bisection on [`is_clear`], which is monotone in the height.
+pub fn free_height(
+    mesh: &Mesh,
+    bvh: &Bvh,
+    origin: DVec3,
+    dir: DVec3,
+    radius_mm: f64,
+    max_mm: f64,
+    plane_tol_mm: f64,
+    precision_mm: f64,
+) -> f64 {
+    let clear = |h: f64| {
+        let cyl = Cylinder {
+            origin,
+            dir,
+            radius_mm,
+            height_mm: h,
+        };
+        is_clear(mesh, bvh, &cyl, plane_tol_mm)
+    };
+    if clear(max_mm) {
+        return max_mm;
+    }
+    let (mut lo, mut hi) = (0.0, max_mm);
+    if !clear(lo) {
+        return 0.0;
+    }
+    while hi - lo > precision_mm {
+        let mid = 0.5 * (lo + hi);
+        if clear(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+/// Does the triangle `t` (in the cylinder's frame: axis = z) meet the solid cylinder of
+/// radius `r` over `0 ≤ z ≤ h`?
+fn enters(t: [DVec3; 3], r: f64, h: f64) -> bool {
+    let poly = clip_slab(&t, 0.0, h);
+    if poly.is_empty() {
+        return false;
+    }
+    let q: Vec<DVec2> = poly.iter().map(|p| p.truncate()).collect();
+    if q.iter().any(|p| p.length_squared() <= r * r) {
+        return true;
+    }
+    // The axis inside the projected polygon (either orientation; a degenerate projection
+    // has no inside and is decided by its edges).
+    let n = q.len();
+    let cross = |a: DVec2, b: DVec2| a.x * b.y - a.y * b.x;
+    let signs: Vec<f64> = (0..n).map(|i| cross(q[i], q[(i + 1) % n])).collect();
+    if n >= 3 && (signs.iter().all(|&s| s > 0.0) || signs.iter().all(|&s| s < 0.0)) {
+        return true;
+    }
+    (0..n).any(|i| segment_distance2(q[i], q[(i + 1) % n]) <= r * r)
+}
+
+/// Squared distance from the origin to the segment `ab`.
+fn segment_distance2(a: DVec2, b: DVec2) -> f64 {
+    let ab = b - a;
+    let len2 = ab.length_squared();
+    let s = if len2 > 0.0 {
+        (-a.dot(ab) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (a + ab * s).length_squared()
+}
+
+/// The convex polygon `t ∩ { z0 ≤ z ≤ z1 }` (Sutherland–Hodgman), empty when they miss.
+fn clip_slab(t: &[DVec3; 3], z0: f64, z1: f64) -> Vec<DVec3> {
+    let mut poly: Vec<DVec3> = t.to_vec();
+    for (keep_above, level) in [(true, z0), (false, z1)] {
+        let inside = |p: &DVec3| {
+            if keep_above {
+                p.z >= level
+            } else {
+                p.z <= level
+            }
+        };
+        let mut out = Vec::with_capacity(poly.len() + 2);
+        for i in 0..poly.len() {
+            let a = poly[i];
+            let b = poly[(i + 1) % poly.len()];
+            let (ia, ib) = (inside(&a), inside(&b));
+            if ia {
+                out.push(a);
+            }
+            if ia != ib {
+                let s = (level - a.z) / (b.z - a.z);
+                let mut p = a + (b - a) * s;
+                p.z = level;
+                out.push(p);
+            }
+        }
+        poly = out;
+        if poly.is_empty() {
+            break;
+        }
+    }
+    poly
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tri(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [DVec3; 3] {
+        [a.into(), b.into(), c.into()]
+    }
+
+    #[test]
+    fn triangles_entering_or_missing_the_cylinder() {
+        // Radius 1, height 10 about z.
+        let enters = |t| enters(t, 1.0, 10.0);
+        // Pierced by the axis.
+        assert!(enters(tri([-5., -5., 5.], [5., -5., 5.], [0., 5., 5.])));
+        // A wall at x = 1.5, beside it.
+        assert!(!enters(tri([1.5, -5., 0.], [1.5, 5., 0.], [1.5, 0., 9.])));
+        // The same wall at x = 0.9 enters; at exactly 1 it touches (counts).
+        assert!(enters(tri([0.9, -5., 1.], [0.9, 5., 1.], [0.9, 0., 9.])));
+        assert!(enters(tri([1.0, -5., 1.], [1.0, 5., 1.], [1.0, 0., 9.])));
+        // A thin fin reaching toward the axis between samples: its tip at radius 0.95.
+        assert!(enters(tri(
+            [0.95, 0.0, 4.0],
+            [3.0, 0.05, 3.0],
+            [3.0, -0.05, 5.0]
+        )));
+        // Above or below the slab.
+        assert!(!enters(tri([-5., -5., 11.], [5., -5., 11.], [0., 5., 12.])));
+        assert!(!enters(tri([-5., -5., -1.], [5., -5., -1.], [0., 5., -2.])));
+        // Crossing the slab's top with its low corner only, far from the axis.
+        assert!(!enters(tri([4., 4., 9.], [6., 4., 12.], [4., 6., 12.])));
+        // Standing on the top face, above the axis: touches at z = 10.
+        assert!(enters(tri([-5., 0., 10.], [5., 0., 10.], [0., 5., 14.])));
+        assert!(!enters(tri([-5., -5., 10.], [5., -5., 10.], [0., 5., 14.])));
+    }
+
+    #[test]
+    fn free_height_of_a_box_with_a_lid() {
+        // A closed box 20 × 20 × 12 around the axis: the cylinder r = 3 from z = 0 (its
+        // floor, in the cut plane) is free up to the lid at 12.
+        let mut m = crate::thread::cylinder(1.0, 0.0, 1.0, 0.0, 8);
+        m.positions.clear();
+        m.triangles.clear();
+        let c = [
+            [-10., -10., 0.],
+            [10., -10., 0.],
+            [10., 10., 0.],
+            [-10., 10., 0.],
+            [-10., -10., 12.],
+            [10., -10., 12.],
+            [10., 10., 12.],
+            [-10., 10., 12.],
+        ];
+        m.positions = c.iter().map(|&p| DVec3::from(p)).collect();
+        m.triangles = vec![
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ];
+        let bvh = Bvh::build(&m);
+        let h = free_height(&m, &bvh, DVec3::ZERO, DVec3::Z, 3.0, 40.0, 1e-9, 1e-3);
+        assert!((h - 12.0).abs() < 2e-3, "{h}");
+        // Wider than the box: its walls touch the floor inside the radius.
+        let h = free_height(&m, &bvh, DVec3::ZERO, DVec3::Z, 10.5, 40.0, 1e-9, 1e-3);
+        assert_eq!(h, 0.0);
+    }
+}

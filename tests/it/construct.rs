@@ -1,0 +1,282 @@
+//! The connector by construction: it matches the Boolean it replaces (volume, closed
+//! parts) over random sections, leaves every triangle off the cut face bit-identical, and
+//! the exact wall proof catches a thin feature the sampled rays it replaced missed.
+
+use std::cell::Cell;
+
+use glam::DVec3;
+use proptest::prelude::*;
+use proptest::test_runner::{Config, TestRunner};
+use screwsplit_core::boolean::ManifoldEngine;
+use screwsplit_core::collision::CollisionMethod;
+use screwsplit_core::connector::{self, BuiltBy, ConnectorKind, ConnectorSpec};
+use screwsplit_core::contour::Section;
+use screwsplit_core::geom::PlaneFrame;
+use screwsplit_core::mesh::bvh::Bvh;
+use screwsplit_core::mesh::report::MeshReport;
+use screwsplit_core::pipeline::{run_cut, CutParams};
+use screwsplit_core::tolerance::Tolerances;
+use screwsplit_core::Mesh;
+
+use crate::support::*;
+
+/// An axis-aligned box, outward (or inward, for a cavity).
+fn cuboid(min: DVec3, max: DVec3, outward: bool) -> Mesh {
+    let c = |i: usize| {
+        DVec3::new(
+            if i & 1 == 0 { min.x } else { max.x },
+            if i & 2 == 0 { min.y } else { max.y },
+            if i & 4 == 0 { min.z } else { max.z },
+        )
+    };
+    let positions = (0..8).map(c).collect();
+    let mut triangles = vec![
+        [0, 2, 3],
+        [0, 3, 1],
+        [4, 5, 7],
+        [4, 7, 6],
+        [0, 1, 5],
+        [0, 5, 4],
+        [2, 6, 7],
+        [2, 7, 3],
+        [0, 4, 6],
+        [0, 6, 2],
+        [1, 3, 7],
+        [1, 7, 5],
+    ];
+    if !outward {
+        triangles
+            .iter_mut()
+            .for_each(|t: &mut [u32; 3]| t.swap(1, 2));
+    }
+    Mesh::new(positions, triangles)
+}
+
+fn joined(a: Mesh, b: &Mesh) -> Mesh {
+    let mut m = a;
+    let off = m.positions.len() as u32;
+    m.positions.extend_from_slice(&b.positions);
+    m.triangles
+        .extend(b.triangles.iter().map(|t| t.map(|v| v + off)));
+    m
+}
+
+/// The wall check this replaced: 16 points on a ring every 0.5 mm must be inside.
+fn sampled_free_depth(m: &Mesh, origin: DVec3, dir: DVec3, radius: f64, max: f64) -> f64 {
+    let bvh = Bvh::build(m);
+    let frame = PlaneFrame::new(origin, dir);
+    let mut ok = 0.0;
+    let mut z: f64 = 0.5;
+    while z <= max + 1e-9 {
+        let c = origin + dir * z;
+        let inside = bvh.contains(m, c)
+            && (0..16).all(|i| {
+                let th = std::f64::consts::TAU * i as f64 / 16.0;
+                bvh.contains(m, c + (frame.u * th.cos() + frame.v * th.sin()) * radius)
+            });
+        if !inside {
+            break;
+        }
+        ok = z;
+        z += 0.5;
+    }
+    ok
+}
+
+#[test]
+fn a_thin_slot_between_the_sampled_rays_shrinks_the_bolt() {
+    // The remainder: a 60 mm block above the cut face z = 0, with a 0.2 mm slot inside it
+    // reaching to 0.2 mm from where an M24 hole's wall would be, at 11.25° — halfway
+    // between two of the old check's 16 rays. The cut-off piece below.
+    let (origin, normal) = (DVec3::ZERO, -DVec3::Z);
+    let dir = -normal;
+    let frame = PlaneFrame::new(origin, dir);
+    let th = 11.25f64.to_radians();
+    let w = frame.u * th.cos() + frame.v * th.sin();
+    let across = dir.cross(w);
+    // The slot as a box in its own frame (w, across, dir), turned into place.
+    let mut slot = cuboid(
+        DVec3::new(12.5, -0.1, 5.0),
+        DVec3::new(20.0, 0.1, 15.0),
+        false,
+    );
+    for p in &mut slot.positions {
+        *p = w * p.x + across * p.y + dir * p.z;
+    }
+    let m2 = joined(
+        cuboid(DVec3::new(-30., -30., 0.), DVec3::new(30., 30., 60.), true),
+        &slot,
+    );
+    let m1 = cuboid(DVec3::new(-30., -30., -20.), DVec3::new(30., 30., 0.), true);
+    let rep = MeshReport::of(&m2, true, &Tolerances::default());
+    assert!(
+        rep.is_closed_manifold() && rep.self_intersecting_pairs == 0,
+        "{rep:?}"
+    );
+    // R = 19 mm gives an M24 (k = 2/3): hole radius 12.3, wall to 13.5 mm.
+    let spec = ConnectorSpec::default();
+    let r_check = 12.0 + spec.clearance_mm + spec.min_wall_mm;
+    let deep = sampled_free_depth(&m2, origin, dir, r_check, 50.0);
+    assert_eq!(deep, 50.0, "the sampled check sees the slot");
+    let c = connector::build(
+        &m1,
+        &m2,
+        origin,
+        normal,
+        19.0,
+        &spec,
+        &ManifoldEngine::default(),
+    )
+    .unwrap();
+    assert_eq!(c.report.kind, ConnectorKind::Bolt);
+    assert!(c.report.nominal_diameter_mm < 24.0, "{:?}", c.report);
+    assert!(
+        c.report
+            .warnings
+            .iter()
+            .any(|w| w.contains("M24 did not fit")),
+        "{:?}",
+        c.report.warnings
+    );
+    assert_eq!(c.report.built_by, BuiltBy::Construction, "{:?}", c.report);
+    // Without the slot the M24 fits.
+    let plain = cuboid(DVec3::new(-30., -30., 0.), DVec3::new(30., 30., 60.), true);
+    let c = connector::build(
+        &m1,
+        &plain,
+        origin,
+        normal,
+        19.0,
+        &spec,
+        &ManifoldEngine::default(),
+    )
+    .unwrap();
+    assert_eq!(c.report.nominal_diameter_mm, 24.0, "{:?}", c.report);
+    for part in [&c.m1, &c.m2] {
+        assert_solid(part, "block with an M24");
+    }
+}
+
+#[test]
+fn the_constructed_connector_keeps_every_triangle_off_the_cut_face() {
+    let m = demo_300();
+    let tol = Tolerances::default();
+    let mut p = CutParams::new(Section::parse("85,45,5,1,0,0").unwrap());
+    p.collision = CollisionMethod::Off;
+    let o = run_cut(&m, &p, &tol, &ManifoldEngine::default()).unwrap();
+    assert_eq!(o.info.connector.built_by, BuiltBy::Construction);
+    let plane = PlaneFrame::new(o.info.center_mm, o.info.normal);
+    for (before, after) in [(&o.split[0], &o.m1), (&o.split[1], &o.m2)] {
+        let key =
+            |m: &Mesh, t: [u32; 3]| t.map(|v| m.positions[v as usize].to_array().map(f64::to_bits));
+        let kept: std::collections::HashSet<_> =
+            after.triangles.iter().map(|&t| key(after, t)).collect();
+        let off_face = before.triangles.iter().filter(|&&t| {
+            !t.iter()
+                .all(|&v| plane.height(before.positions[v as usize]).abs() < 1e-6)
+        });
+        let mut n = 0;
+        for &t in off_face {
+            assert!(
+                kept.contains(&key(before, t)),
+                "a triangle off the face changed"
+            );
+            n += 1;
+        }
+        assert!(n > 1000);
+        assert_solid(after, "constructed part");
+    }
+}
+
+/// Random sections over three models: the constructed connector and the Boolean one it
+/// replaces give the same volumes (to 1e-6) and closed parts.
+#[test]
+fn constructed_connectors_match_the_boolean_ones() {
+    let tol = Tolerances::default();
+    let engine = ManifoldEngine::default();
+    let mut total = (0u32, 0u32);
+    for name in ["bear", "triceratops_cgal_5660t.stl", "dino_cgal_7828t.stl"] {
+        let m = load_300(name, false).0;
+        let bvh = Bvh::build(&m);
+        let b = m.bbox();
+        let strategy = (
+            (b.min.x..b.max.x, b.min.y..b.max.y, b.min.z..b.max.z),
+            (-1.0..1.0f64, -1.0..1.0f64, -1.0..1.0f64),
+            prop_oneof![
+                Just(ConnectorKind::Bolt),
+                Just(ConnectorKind::Stud),
+                Just(ConnectorKind::Dowel)
+            ],
+        )
+            .prop_filter_map("a centre inside the model", |(c, n, k)| {
+                let c = DVec3::new(c.0, c.1, c.2);
+                if !bvh.contains(&m, c) {
+                    return None;
+                }
+                Section::new(c, DVec3::new(n.0, n.1, n.2), 40.0)
+                    .ok()
+                    .map(|s| (s, k))
+            });
+        let mut runner = TestRunner::new(Config {
+            cases: 80,
+            failure_persistence: None,
+            max_global_rejects: 5000,
+            ..Config::default()
+        });
+        let (ran, built) = (Cell::new(0u32), Cell::new(0u32));
+        let r = runner.run(&strategy, |(s, kind)| {
+            let mut p = CutParams::new(s);
+            p.collision = CollisionMethod::Off;
+            p.connector.kind = kind;
+            let Ok(o) = run_cut(&m, &p, &tol, &engine) else {
+                return Ok(());
+            };
+            ran.set(ran.get() + 1);
+            let i = &o.info;
+            let reference = connector::build_by(
+                &o.split[0],
+                &o.split[1],
+                i.center_mm,
+                i.normal,
+                i.r_inscribed_mm,
+                &p.connector,
+                &engine,
+                BuiltBy::Boolean,
+            )
+            .map_err(|e| TestCaseError::fail(format!("boolean: {e}")))?;
+            prop_assert_eq!(
+                &reference.report.nominal_diameter_mm,
+                &i.connector.nominal_diameter_mm
+            );
+            if i.connector.built_by == BuiltBy::Construction {
+                built.set(built.get() + 1);
+            }
+            for (made, want, what) in [(&o.m1, &reference.m1, "m1"), (&o.m2, &reference.m2, "m2")] {
+                let rep = MeshReport::of(made, false, &tol);
+                prop_assert!(rep.is_closed_manifold(), "{} {}: {:?}", name, what, rep);
+                let (a, b) = (made.signed_volume(), want.signed_volume());
+                prop_assert!(
+                    rel(a, b) < 1e-6,
+                    "{} {} {:?}: {} vs {} by Boolean",
+                    name,
+                    what,
+                    kind,
+                    a,
+                    b
+                );
+            }
+            Ok(())
+        });
+        if let Err(e) = r {
+            panic!("{name}: {e}");
+        }
+        eprintln!(
+            "{name}: {} of {} connectors by construction",
+            built.get(),
+            ran.get()
+        );
+        total = (total.0 + ran.get(), total.1 + built.get());
+    }
+    assert!(total.0 >= 200, "only {} sections cut", total.0);
+    assert!(total.1 as f64 >= 0.9 * total.0 as f64, "{total:?}");
+}
