@@ -9,7 +9,6 @@ use crate::boolean::{BoolOp, BooleanEngine};
 use crate::construct::{self, Footprint, Join, Refusal};
 use crate::error::{Error, Result};
 use crate::geom::rotation_between;
-use crate::mesh::bvh::Bvh;
 use crate::mesh::Mesh;
 use crate::thread::{self, Handedness, IsoProfile, ThreadedSolid};
 use crate::wall;
@@ -326,14 +325,36 @@ pub fn build_by(
     };
     let receiver = if carrier_is_m1 { m2 } else { m1 };
     let carrier = if carrier_is_m1 { m1 } else { m2 };
-    let recv_bvh = Bvh::build(receiver);
-    let carr_bvh = Bvh::build(carrier);
     let tol_recv = face_tolerance(receiver);
     let tol_carr = face_tolerance(carrier);
     let mut warnings = Vec::new();
     // Find a size whose hole fits with the wall; step down the standard sizes if needed.
     // The wall proof is exact (`wall`): no triangle of the receiver comes within the wall
-    // of the hole's solid.
+    // of the hole's solid. Sizes only shrink, so the first one's cylinder bounds every
+    // question: its candidate triangles are gathered once.
+    let (r_first, h_first) = {
+        let wanted = spec
+            .length_mm
+            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
+            .max(0.5);
+        let r = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
+        (r, wanted + TIP_GAP_MM + r)
+    };
+    let near = |part: &Mesh, dir: DVec3| {
+        let cyl = wall::Cylinder {
+            origin,
+            dir,
+            radius_mm: r_first,
+            height_mm: h_first,
+        };
+        wall::candidates(part, &cyl)
+    };
+    let recv_near = near(receiver, dir);
+    let carr_near = if sz.kind == ConnectorKind::Stud {
+        near(carrier, -dir)
+    } else {
+        Vec::new()
+    };
     let length = loop {
         let wanted = spec
             .length_mm
@@ -341,10 +362,10 @@ pub fn build_by(
             .max(0.5);
         let r_check = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
         let extra = TIP_GAP_MM + sz.d_mm / 2.0 + spec.clearance_mm;
-        let free = |part: &Mesh, bvh: &Bvh, dir: DVec3, tol: f64| {
+        let free = |part: &Mesh, cands: &[usize], dir: DVec3, tol: f64| {
             wall::free_height(
                 part,
-                bvh,
+                cands,
                 origin,
                 dir,
                 r_check,
@@ -355,9 +376,9 @@ pub fn build_by(
         };
         // The wall also caps the hole's tip.
         let mut len =
-            (free(receiver, &recv_bvh, dir, tol_recv) - extra - spec.min_wall_mm).min(wanted);
+            (free(receiver, &recv_near, dir, tol_recv) - extra - spec.min_wall_mm).min(wanted);
         if sz.kind == ConnectorKind::Stud {
-            let free1 = free(carrier, &carr_bvh, -dir, tol_carr);
+            let free1 = free(carrier, &carr_near, -dir, tol_carr);
             len = len.min(free1 - extra - spec.min_wall_mm);
         }
         let min_len = (2.0 * sz.pitch_mm).max(0.5 * sz.d_mm).max(2.0);
@@ -423,8 +444,8 @@ pub fn build_by(
     let (new_carrier, new_receiver, stud) = match sz.kind {
         ConnectorKind::Bolt | ConnectorKind::Dowel => {
             let (b, h) = (shapes.pin(), shapes.hole());
-            let (nc, bolt) = joiner.join(carrier, &carr_bvh, tol_carr, &b, dir, Join::Add)?;
-            let (nr, hole) = joiner.join(receiver, &recv_bvh, tol_recv, &h, dir, Join::Subtract)?;
+            let (nc, bolt) = joiner.join(carrier, tol_carr, &b, dir, Join::Add)?;
+            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
             solids.bolt = Some(bolt);
             solids.hole = Some(hole);
             (nc, nr, None)
@@ -436,9 +457,8 @@ pub fn build_by(
                 dir,
             );
             let h = shapes.hole();
-            let (nr, hole) = joiner.join(receiver, &recv_bvh, tol_recv, &h, dir, Join::Subtract)?;
-            let (nc, hole_m1) =
-                joiner.join(carrier, &carr_bvh, tol_carr, &h, -dir, Join::Subtract)?;
+            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
+            let (nc, hole_m1) = joiner.join(carrier, tol_carr, &h, -dir, Join::Subtract)?;
             solids.stud = Some(s.clone());
             solids.hole = Some(hole);
             solids.hole_m1 = Some(hole_m1);
@@ -609,7 +629,6 @@ impl Joiner<'_> {
     fn join(
         &mut self,
         part: &Mesh,
-        bvh: &Bvh,
         tol: f64,
         shape: &Shape,
         dir: DVec3,
@@ -623,7 +642,7 @@ impl Joiner<'_> {
                 origin: self.origin,
                 dir,
             };
-            match construct::attach(part, bvh, &fp, join, tol) {
+            match construct::attach(part, &fp, join, tol) {
                 // The solid it amounts to: the same surface closed on the face.
                 Ok(m) => return Ok((m, place(shape.closed(0.0), self.origin, dir))),
                 Err(Refusal(why)) => self.refusals.push(why),

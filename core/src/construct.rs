@@ -22,7 +22,6 @@ use glam::{DVec2, DVec3};
 use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
 
 use crate::geom::PlaneFrame;
-use crate::mesh::bvh::Bvh;
 use crate::mesh::Mesh;
 use crate::wall::{self, Cylinder};
 
@@ -57,14 +56,8 @@ pub struct Refusal(pub String);
 
 /// Joins `fp` to `part` at the part's planar face through `fp.origin`. `plane_tol_mm`: a
 /// vertex that far from the plane still lies on it (the cut's on-plane tolerance).
-/// Preconditions: `part` closed and oriented, `bvh` built from it.
-pub fn attach(
-    part: &Mesh,
-    bvh: &Bvh,
-    fp: &Footprint,
-    join: Join,
-    plane_tol_mm: f64,
-) -> Result<Mesh, Refusal> {
+/// Preconditions: `part` closed and oriented.
+pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Result<Mesh, Refusal> {
     let refuse = |why: &str| Err(Refusal(why.to_string()));
     // The face's outward normal: the surface grows out of the part along it for a bolt,
     // into the part against it for a hole.
@@ -81,7 +74,7 @@ pub fn attach(
         return refuse("the connector's footprint is degenerate");
     }
     let ring_r = ring.iter().map(|q| q.length()).fold(0.0, f64::max);
-    let face = face_under_axis(part, bvh, &frame, plane_tol_mm)?;
+    let face = face_under_axis(part, &frame, plane_tol_mm)?;
 
     // Nothing of the part may touch the surface except the face along the ring: a bolt
     // outside the carrier, a hole (and what it reaches) inside the receiver.
@@ -92,7 +85,7 @@ pub fn attach(
         radius_mm: reach,
         height_mm: top,
     };
-    if !wall::is_clear(part, bvh, &cyl, plane_tol_mm) {
+    if !wall::is_clear(part, &wall::candidates(part, &cyl), &cyl, plane_tol_mm) {
         return refuse("the part comes within the connector's reach off the cut face");
     }
 
@@ -213,7 +206,21 @@ pub fn attach(
             Join::Subtract => [t[0], t[2], t[1]],
         }
     }));
-    check_seam(&out.triangles[new_from..], &outline)?;
+    // The surface is closed but for its ring (by construction of the thread and cylinder
+    // meshes, tested there): the new face must close up against the part's old outline
+    // and against the surface's ring, nothing else.
+    let n_ring = fp.ring_len as u32;
+    let surface_start = new_from + cap.len();
+    let mut seam: Vec<(u32, u32)> = outline.clone();
+    for &[a, b, c] in &out.triangles[surface_start..] {
+        for (x, y) in [(a, b), (b, c), (c, a)] {
+            if x >= base && x < base + n_ring && y >= base && y < base + n_ring {
+                seam.push((y, x));
+            }
+        }
+    }
+    seam.sort_unstable();
+    check_seam(&out.triangles[new_from..surface_start], &seam)?;
     check_area(part, &face, &out, &cap, &ring, &frame)?;
     Ok(drop_unused(out))
 }
@@ -222,15 +229,10 @@ pub fn attach(
 /// (through shared edges) to the one under the frame's origin.
 fn face_under_axis(
     part: &Mesh,
-    bvh: &Bvh,
     frame: &PlaneFrame,
     plane_tol_mm: f64,
 ) -> Result<Vec<usize>, Refusal> {
-    let mut near = Vec::new();
-    bvh.triangles_near_plane(frame.origin, frame.n, plane_tol_mm, None, &mut near);
-    let on_face: Vec<usize> = near
-        .into_iter()
-        .map(|t| t as usize)
+    let on_face: Vec<usize> = (0..part.triangles.len())
         .filter(|&t| {
             let c = part.corners(t);
             c.iter().all(|p| frame.height(*p).abs() <= plane_tol_mm)
@@ -286,8 +288,8 @@ fn surface_extent(surface: &Mesh, origin: DVec3, dir: DVec3) -> (f64, f64) {
     (top, reach)
 }
 
-/// The new triangles close up among themselves except along the face's old outline,
-/// which they must cover exactly, in its direction (the old neighbours hold the reverse).
+/// The new triangles close up among themselves except along `seam` (directed edges their
+/// neighbours hold the reverse of), which they must cover exactly.
 fn check_seam(new: &[[u32; 3]], outline: &[(u32, u32)]) -> Result<(), Refusal> {
     let mut count: HashMap<(u32, u32), i32> = HashMap::with_capacity(new.len() * 3);
     for &[a, b, c] in new {

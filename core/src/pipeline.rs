@@ -216,8 +216,12 @@ pub fn run_cut_with(
 
     let t = Instant::now();
     let poly = region_polygon(&contour, region);
-    let ins = center::inscribed_center(&poly, tol.inscribed_precision_rel)?;
-    let k3m = center::k3m_center(&poly, tol.k3m_resolution_px)?;
+    // Both centres are reported; they are independent, so on both cores.
+    let (ins, k3m) = rayon::join(
+        || center::inscribed_center(&poly, tol.inscribed_precision_rel),
+        || center::k3m_center(&poly, tol.k3m_resolution_px),
+    );
+    let (ins, k3m) = (ins?, k3m?);
     timings.center = ms(t);
     let (o2, r) = match params.center_method {
         CenterMethod::Inscribed => (ins.point, ins.radius_mm),

@@ -13,7 +13,6 @@
 use glam::{DVec2, DVec3};
 
 use crate::geom::{Aabb, PlaneFrame};
-use crate::mesh::bvh::Bvh;
 use crate::mesh::Mesh;
 
 /// A solid cylinder on a cut face: axis from `origin` along unit `dir`, heights
@@ -42,15 +41,28 @@ impl Cylinder {
     }
 }
 
-/// The triangles of `mesh` that enter `cyl` (sorted), ignoring those in the cut plane.
-/// `bvh` must be built from `mesh`.
-pub fn obstacles(mesh: &Mesh, bvh: &Bvh, cyl: &Cylinder, plane_tol_mm: f64) -> Vec<usize> {
+/// The triangles of `mesh` whose boxes meet the box around `cyl`: the only ones that can
+/// enter it, or any smaller cylinder on the same axis. One pass over the triangles (no
+/// hierarchy to build: the connector asks a few dozen questions of one small region).
+pub fn candidates(mesh: &Mesh, cyl: &Cylinder) -> Vec<usize> {
+    let b = cyl.bounds();
+    (0..mesh.triangles.len())
+        .filter(|&t| {
+            let [p, q, r] = mesh.corners(t);
+            let lo = p.min(q).min(r);
+            let hi = p.max(q).max(r);
+            lo.cmple(b.max).all() && hi.cmpge(b.min).all()
+        })
+        .collect()
+}
+
+/// The triangles among `cands` (see [`candidates`]) that enter `cyl` (sorted), ignoring
+/// those in the cut plane.
+pub fn obstacles(mesh: &Mesh, cands: &[usize], cyl: &Cylinder, plane_tol_mm: f64) -> Vec<usize> {
     let frame = PlaneFrame::new(cyl.origin, cyl.dir);
-    let mut cand = Vec::new();
-    bvh.triangles_in_box(&cyl.bounds(), &mut cand);
-    let mut out: Vec<usize> = cand
-        .into_iter()
-        .map(|t| t as usize)
+    let mut out: Vec<usize> = cands
+        .iter()
+        .copied()
         .filter(|&t| {
             let c = mesh.corners(t);
             let local = c.map(|p| {
@@ -65,17 +77,19 @@ pub fn obstacles(mesh: &Mesh, bvh: &Bvh, cyl: &Cylinder, plane_tol_mm: f64) -> V
     out
 }
 
-/// True when no triangle of `mesh` (outside the cut plane) enters `cyl`.
-pub fn is_clear(mesh: &Mesh, bvh: &Bvh, cyl: &Cylinder, plane_tol_mm: f64) -> bool {
-    obstacles(mesh, bvh, cyl, plane_tol_mm).is_empty()
+/// True when no triangle among `cands` (outside the cut plane) enters `cyl`.
+pub fn is_clear(mesh: &Mesh, cands: &[usize], cyl: &Cylinder, plane_tol_mm: f64) -> bool {
+    obstacles(mesh, cands, cyl, plane_tol_mm).is_empty()
 }
 
 /// The greatest height in `0..=max_mm` (to `precision_mm`) up to which the cylinder of
 /// `radius_mm` on the axis stays clear of `mesh`; 0 when even the face's own rim is in
-/// the way. A bisection on [`is_clear`], which is monotone in the height.
+/// the way. A bisection on [`is_clear`], which is monotone in the height. `cands` must
+/// cover the cylinder of `max_mm` ([`candidates`]).
+#[allow(clippy::too_many_arguments)]
 pub fn free_height(
     mesh: &Mesh,
-    bvh: &Bvh,
+    cands: &[usize],
     origin: DVec3,
     dir: DVec3,
     radius_mm: f64,
@@ -83,18 +97,18 @@ pub fn free_height(
     plane_tol_mm: f64,
     precision_mm: f64,
 ) -> f64 {
-    let clear = |h: f64| {
-        let cyl = Cylinder {
-            origin,
-            dir,
-            radius_mm,
-            height_mm: h,
-        };
-        is_clear(mesh, bvh, &cyl, plane_tol_mm)
+    // Only the triangles that could stop this cylinder, once.
+    let cyl = |h: f64| Cylinder {
+        origin,
+        dir,
+        radius_mm,
+        height_mm: h,
     };
-    if clear(max_mm) {
+    let near = obstacles(mesh, cands, &cyl(max_mm), plane_tol_mm);
+    if near.is_empty() {
         return max_mm;
     }
+    let clear = |h: f64| is_clear(mesh, &near, &cyl(h), plane_tol_mm);
     let (mut lo, mut hi) = (0.0, max_mm);
     if !clear(lo) {
         return 0.0;
@@ -245,11 +259,11 @@ mod tests {
             [3, 0, 4],
             [3, 4, 7],
         ];
-        let bvh = Bvh::build(&m);
-        let h = free_height(&m, &bvh, DVec3::ZERO, DVec3::Z, 3.0, 40.0, 1e-9, 1e-3);
+        let all: Vec<usize> = (0..m.triangles.len()).collect();
+        let h = free_height(&m, &all, DVec3::ZERO, DVec3::Z, 3.0, 40.0, 1e-9, 1e-3);
         assert!((h - 12.0).abs() < 2e-3, "{h}");
         // Wider than the box: its walls touch the floor inside the radius.
-        let h = free_height(&m, &bvh, DVec3::ZERO, DVec3::Z, 10.5, 40.0, 1e-9, 1e-3);
+        let h = free_height(&m, &all, DVec3::ZERO, DVec3::Z, 10.5, 40.0, 1e-9, 1e-3);
         assert_eq!(h, 0.0);
     }
 }
