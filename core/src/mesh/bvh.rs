@@ -8,11 +8,11 @@ use glam::DVec3;
 use super::{tritri, Mesh};
 use crate::geom::Aabb;
 
-#[derive(Clone, Debug)]
+#[derive(Clone, Copy, Debug)]
 struct Node {
     bbox: Aabb,
-    /// Leaf: `start..start+count` into `order`; inner: children at `left`, `left + 1`… no:
-    /// inner nodes store `left` and `right` explicitly.
+    /// Leaf (`count > 0`): triangles `order[start..start + count]`; inner (`count == 0`):
+    /// children at `left` and `right`.
     left: u32,
     right: u32,
     start: u32,
@@ -145,8 +145,7 @@ impl Bvh {
         let centers: Vec<DVec3> = tri_boxes.iter().map(|b| b.center()).collect();
         let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         if !order.is_empty() {
-            let end = order.len();
-            build_rec(&mut nodes, &mut order, &tri_boxes, &centers, 0, end, split);
+            nodes = build_tree(&mut order, 0, &tri_boxes, &centers, split);
         }
         Bvh {
             nodes,
@@ -434,100 +433,177 @@ impl Bvh {
         found.pairs
     }
 
-    /// The pairs sharing no corner: the hierarchy against itself.
+    /// The pairs sharing no corner: the hierarchy against itself. The top of the descent
+    /// is expanded breadth first into a fixed list of node pairs (the same for every run),
+    /// which are then descended in parallel, each with its own `limit`; the union is
+    /// sorted and cut to `limit`, so the answer does not depend on the threads' timing.
     fn apart_contacts(&self, mesh: &Mesh, valid: &[bool], out: &mut Found) -> ControlFlow<()> {
+        use rayon::prelude::*;
         let info = node_info(self, mesh, valid);
+        let mut frontier: std::collections::VecDeque<Work> =
+            std::collections::VecDeque::from([Work::Pair(0, 0)]);
+        let mut ready: Vec<Work> = Vec::new();
+        while let Some(w) = frontier.pop_front() {
+            if frontier.len() + ready.len() >= PARALLEL_TASKS {
+                frontier.push_front(w);
+                break;
+            }
+            match w {
+                Work::Pair(a, b) => self.expand(&info, a, b, &mut |w| frontier.push_back(w)),
+                leaves => ready.push(leaves),
+            }
+        }
+        ready.extend(frontier);
+        let limit = out.limit;
+        let found: Vec<Vec<(usize, usize)>> = ready
+            .par_iter()
+            .map(|&w| {
+                let mut f = Found {
+                    pairs: Vec::new(),
+                    limit,
+                };
+                let _ = self.descend(mesh, valid, &info, w, &mut f);
+                f.pairs
+            })
+            .collect();
+        for pairs in found {
+            out.pairs.extend(pairs);
+        }
+        out.pairs.sort_unstable();
+        out.pairs.dedup();
+        out.pairs.truncate(limit);
+        if out.pairs.len() >= limit {
+            ControlFlow::Break(())
+        } else {
+            ControlFlow::Continue(())
+        }
+    }
+
+    /// The descent from one node pair, depth first.
+    fn descend(
+        &self,
+        mesh: &Mesh,
+        valid: &[bool],
+        info: &ScanInfo,
+        start: Work,
+        out: &mut Found,
+    ) -> ControlFlow<()> {
+        let mut stack = vec![start];
+        while let Some(w) = stack.pop() {
+            match w {
+                Work::Pair(a, b) => self.expand(info, a, b, &mut |w| stack.push(w)),
+                Work::Leaves(a, b) => self.leaf_pair(mesh, valid, info, a, b, out)?,
+            }
+        }
+        ControlFlow::Continue(())
+    }
+
+    /// One step of the descent: the node pair `(a, b)` pruned, or split into the pairs
+    /// (or the leaf pair) to look at next.
+    fn expand(&self, info: &ScanInfo, a: u32, b: u32, push: &mut impl FnMut(Work)) {
+        let (ia, ib) = (&info.nodes[a as usize], &info.nodes[b as usize]);
+        if !ia.live || !ib.live || shares_corner(&ia.common, &ib.common) {
+            return;
+        }
+        let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
+        if a == b {
+            if na.count > 0 {
+                push(Work::Leaves(a, a));
+            } else {
+                push(Work::Pair(na.right, na.right));
+                push(Work::Pair(na.left, na.right));
+                push(Work::Pair(na.left, na.left));
+            }
+            return;
+        }
+        if !na.bbox.overlaps(&nb.bbox)
+            || ((ia.obb.is_some() || ib.obb.is_some())
+                && !obb_overlap(&info.obb(a, na), &info.obb(b, nb)))
+        {
+            return;
+        }
+        match (na.count > 0, nb.count > 0) {
+            // The one with fewer triangles first against the other's boxes.
+            (true, true) if ia.n <= ib.n => push(Work::Leaves(a, b)),
+            (true, true) => push(Work::Leaves(b, a)),
+            // Split the one with more triangles: nodes meet ones of their size, which
+            // keeps a long contact (a fan's rim on its side band) linear.
+            (false, leaf_b) if leaf_b || ia.n >= ib.n => {
+                push(Work::Pair(na.right, b));
+                push(Work::Pair(na.left, b));
+            }
+            _ => {
+                push(Work::Pair(a, nb.right));
+                push(Work::Pair(a, nb.left));
+            }
+        }
+    }
+
+    /// Leaf `a` against leaf `b` (or itself): triangles first against `b`'s boxes and
+    /// common corners, then pairwise.
+    fn leaf_pair(
+        &self,
+        mesh: &Mesh,
+        valid: &[bool],
+        info: &ScanInfo,
+        a: u32,
+        b: u32,
+        out: &mut Found,
+    ) -> ControlFlow<()> {
         let tris = |n: &Node| &self.order[n.start as usize..(n.start + n.count) as usize];
-        // Leaf `a` against leaf `b` (or itself): triangles first against `b`'s boxes and
-        // common corners, then pairwise.
-        let mut leaf_pair = |a: u32, b: u32| -> ControlFlow<()> {
-            let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
-            let ib = &info.nodes[b as usize];
-            let (ta, tb) = (tris(na), tris(nb));
-            for (k, &i) in ta.iter().enumerate() {
-                let iu = i as usize;
-                if !valid[iu] {
+        let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
+        let ib = &info.nodes[b as usize];
+        let (ta, tb) = (tris(na), tris(nb));
+        for (k, &i) in ta.iter().enumerate() {
+            let iu = i as usize;
+            if !valid[iu] {
+                continue;
+            }
+            let ti = mesh.triangles[iu];
+            let bi = &self.tri_boxes[iu];
+            // Within one leaf each pair once; across two leaves all of them.
+            let others = if a == b {
+                &ta[k + 1..]
+            } else {
+                if !bi.overlaps(&nb.bbox)
+                    || ti.iter().any(|v| ib.common.contains(v))
+                    || ib.obb.as_ref().is_some_and(|o| {
+                        triangle_outside(mesh.corners(iu).map(|q| q - info.origin), o)
+                    })
+                {
                     continue;
                 }
-                let ti = mesh.triangles[iu];
-                let bi = &self.tri_boxes[iu];
-                // Within one leaf each pair once; across two leaves all of them.
-                let others = if a == b {
-                    &ta[k + 1..]
-                } else {
-                    if !bi.overlaps(&nb.bbox)
-                        || ti.iter().any(|v| ib.common.contains(v))
-                        || ib.obb.as_ref().is_some_and(|o| {
-                            triangle_outside(mesh.corners(iu).map(|q| q - info.origin), o)
-                        })
-                    {
-                        continue;
-                    }
-                    tb
-                };
-                for &j in others {
-                    let ju = j as usize;
-                    if !valid[ju] {
-                        continue;
-                    }
-                    let tj = mesh.triangles[ju];
-                    if ti.iter().any(|v| tj.contains(v)) || !bi.overlaps(&self.tri_boxes[ju]) {
-                        continue;
-                    }
-                    if tritri::triangles_meet(mesh.corners(iu), mesh.corners(ju)) {
-                        out.add(iu, ju)?;
-                    }
+                tb
+            };
+            for &j in others {
+                let ju = j as usize;
+                if !valid[ju] {
+                    continue;
                 }
-            }
-            ControlFlow::Continue(())
-        };
-        let mut stack: Vec<(u32, u32)> = vec![(0, 0)];
-        while let Some((a, b)) = stack.pop() {
-            let (ia, ib) = (&info.nodes[a as usize], &info.nodes[b as usize]);
-            if !ia.live || !ib.live || shares_corner(&ia.common, &ib.common) {
-                continue;
-            }
-            let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
-            if a == b {
-                if na.count > 0 {
-                    leaf_pair(a, a)?;
-                } else {
-                    stack.push((na.right, na.right));
-                    stack.push((na.left, na.right));
-                    stack.push((na.left, na.left));
+                let tj = mesh.triangles[ju];
+                if ti.iter().any(|v| tj.contains(v)) || !bi.overlaps(&self.tri_boxes[ju]) {
+                    continue;
                 }
-                continue;
-            }
-            if !na.bbox.overlaps(&nb.bbox)
-                || ((ia.obb.is_some() || ib.obb.is_some())
-                    && !obb_overlap(&info.obb(a, na), &info.obb(b, nb)))
-            {
-                continue;
-            }
-            match (na.count > 0, nb.count > 0) {
-                (true, true) => {
-                    // The one with fewer triangles first against the other's boxes.
-                    if ia.n <= ib.n {
-                        leaf_pair(a, b)?
-                    } else {
-                        leaf_pair(b, a)?
-                    }
-                }
-                // Split the one with more triangles: nodes meet ones of their size,
-                // which keeps a long contact (a fan's rim on its side band) linear.
-                (false, leaf_b) if leaf_b || ia.n >= ib.n => {
-                    stack.push((na.right, b));
-                    stack.push((na.left, b));
-                }
-                _ => {
-                    stack.push((a, nb.right));
-                    stack.push((a, nb.left));
+                if tritri::triangles_meet(mesh.corners(iu), mesh.corners(ju)) {
+                    out.add(iu, ju)?;
                 }
             }
         }
         ControlFlow::Continue(())
     }
 }
+
+/// A step of the scan's descent: a node pair to look at, or a leaf pair to test.
+#[derive(Clone, Copy, Debug)]
+enum Work {
+    Pair(u32, u32),
+    Leaves(u32, u32),
+}
+
+/// Node pairs the scan's descent is split into before it runs in parallel: enough to keep
+/// both cores busy through uneven branches, few enough that the breadth-first top stays
+/// cheap.
+const PARALLEL_TASKS: usize = 256;
 
 /// How a node picks its split axis: the longest side of its box (the ray-cast tree), or
 /// of the box of its triangles' centres (the self-intersection scan's tree: long
@@ -561,6 +637,76 @@ fn weld_coincident(mesh: &Mesh) -> Option<Mesh> {
         .map(|t| t.map(|v| rename.get(v as usize).copied().unwrap_or(v)))
         .collect();
     Some(Mesh::new(mesh.positions.clone(), triangles))
+}
+
+/// Below this many triangles a subtree is built on one thread.
+const PARALLEL_BUILD: usize = 1 << 16;
+
+/// The tree over `order` (the slice of the whole order starting at `base`), laid out as
+/// [`build_rec`] lays it out (preorder), with the two halves of large nodes built in
+/// parallel: the same tree, faster.
+fn build_tree(
+    order: &mut [u32],
+    base: usize,
+    boxes: &[Aabb],
+    centers: &[DVec3],
+    split: SplitBy,
+) -> Vec<Node> {
+    let n = order.len();
+    if n < PARALLEL_BUILD {
+        let mut nodes = Vec::with_capacity(2 * n / LEAF + 1);
+        build_rec(&mut nodes, order, boxes, centers, 0, n, split);
+        for nd in &mut nodes {
+            nd.start += base as u32;
+        }
+        return nodes;
+    }
+    let mut bbox = Aabb::EMPTY;
+    let mut cb = Aabb::EMPTY;
+    for &t in order.iter() {
+        bbox = bbox.union(&boxes[t as usize]);
+        cb.grow(centers[t as usize]);
+    }
+    let size = match split {
+        SplitBy::Boxes => bbox.size(),
+        SplitBy::Centers => cb.size(),
+    };
+    let axis = if size.x >= size.y && size.x >= size.z {
+        0
+    } else if size.y >= size.z {
+        1
+    } else {
+        2
+    };
+    let mid = n / 2;
+    order.select_nth_unstable_by(mid, |&a, &b| {
+        centers[a as usize][axis].total_cmp(&centers[b as usize][axis])
+    });
+    let (lo, hi) = order.split_at_mut(mid);
+    let (left, right) = rayon::join(
+        || build_tree(lo, base, boxes, centers, split),
+        || build_tree(hi, base + mid, boxes, centers, split),
+    );
+    let mut nodes = Vec::with_capacity(1 + left.len() + right.len());
+    nodes.push(Node {
+        bbox,
+        left: 1,
+        right: (1 + left.len()) as u32,
+        start: base as u32,
+        count: 0,
+    });
+    let shift = |nd: &Node, by: usize| {
+        let mut nd = *nd;
+        if nd.count == 0 {
+            nd.left += by as u32;
+            nd.right += by as u32;
+        }
+        nd
+    };
+    nodes.extend(left.iter().map(|nd| shift(nd, 1)));
+    let off = 1 + left.len();
+    nodes.extend(right.iter().map(|nd| shift(nd, off)));
+    nodes
 }
 
 fn build_rec(
@@ -711,7 +857,6 @@ fn others(t: [u32; 3], v: u32) -> (u32, u32) {
 /// valid, distinct, non-collinear corners).
 fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow<()> {
     let nv = mesh.positions.len();
-    let p = |v: u32| mesh.positions[v as usize];
     // Vertex → triangles (ascending), by counting.
     let mut first = vec![0usize; nv + 1];
     for (t, tri) in mesh.triangles.iter().enumerate() {
@@ -734,9 +879,49 @@ fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow
             }
         }
     }
+    // Fixed chunks of vertices in parallel, each with its own `limit`; the union is
+    // sorted and cut to `limit` (independent of the threads' timing).
+    use rayon::prelude::*;
+    const CHUNK: usize = 4096;
+    let limit = out.limit;
+    let found: Vec<Vec<(usize, usize)>> = (0..nv.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut f = Found {
+                pairs: Vec::new(),
+                limit,
+            };
+            let range = c * CHUNK..((c + 1) * CHUNK).min(nv);
+            let _ = star_contacts(mesh, &first, &star, range, &mut f);
+            f.pairs
+        })
+        .collect();
+    for pairs in found {
+        out.pairs.extend(pairs);
+    }
+    out.pairs.sort_unstable();
+    out.pairs.dedup();
+    out.pairs.truncate(limit);
+    if out.pairs.len() >= limit {
+        ControlFlow::Break(())
+    } else {
+        ControlFlow::Continue(())
+    }
+}
+
+/// [`adjacent_contacts`] for the vertices in `range` (`first`/`star`: the vertex →
+/// triangles rows).
+fn star_contacts(
+    mesh: &Mesh,
+    first: &[usize],
+    star: &[u32],
+    range: std::ops::Range<usize>,
+    out: &mut Found,
+) -> ControlFlow<()> {
+    let p = |v: u32| mesh.positions[v as usize];
     let mut edges: Vec<(u32, u32)> = Vec::new();
     let mut wedges = WedgeSweep::default();
-    for v in 0..nv {
+    for v in range {
         let s = &star[first[v]..first[v + 1]];
         if s.len() < 2 {
             continue;
@@ -1379,6 +1564,33 @@ mod tests {
         assert!(!corner.is_empty());
         let apart = scan(&two(a.clone(), &cube(DVec3::new(10.001, 0.0, 0.0), 10.0)));
         assert!(apart.is_empty(), "{apart:?}");
+    }
+
+    #[test]
+    fn the_parallel_build_makes_the_sequential_tree() {
+        let m = bear().subdivided().subdivided();
+        assert!(m.triangles.len() > 4 * PARALLEL_BUILD);
+        for split in [SplitBy::Boxes, SplitBy::Centers] {
+            let boxes: Vec<Aabb> = (0..m.triangles.len())
+                .map(|t| Aabb::from_points(m.corners(t).iter()))
+                .collect();
+            let centers: Vec<DVec3> = boxes.iter().map(|b| b.center()).collect();
+            let mut seq_order: Vec<u32> = (0..m.triangles.len() as u32).collect();
+            let mut par_order = seq_order.clone();
+            let mut seq = Vec::new();
+            let n = seq_order.len();
+            build_rec(&mut seq, &mut seq_order, &boxes, &centers, 0, n, split);
+            let par = build_tree(&mut par_order, 0, &boxes, &centers, split);
+            assert_eq!(seq_order, par_order);
+            assert_eq!(seq.len(), par.len());
+            for (a, b) in seq.iter().zip(&par) {
+                assert_eq!(
+                    (a.left, a.right, a.start, a.count),
+                    (b.left, b.right, b.start, b.count)
+                );
+                assert_eq!((a.bbox.min, a.bbox.max), (b.bbox.min, b.bbox.max));
+            }
+        }
     }
 
     #[test]
