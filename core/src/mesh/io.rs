@@ -695,8 +695,11 @@ pub fn write_3mf(
 ) -> std::io::Result<()> {
     use zip::write::SimpleFileOptions;
     let mut zip = zip::ZipWriter::new(out);
+    // Deflate at its fastest level: level 6 took half of a whole `cut` at 110k triangles
+    // (0.77 s → 0.44 s) for a file 27% smaller (1.9 MB instead of 2.6 MB).
     let opts = SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
+        .compression_level(Some(1))
         .last_modified_time(zip::DateTime::default());
     let to_io = |e: zip::result::ZipError| std::io::Error::other(e.to_string());
     zip.start_file("[Content_Types].xml", opts).map_err(to_io)?;
