@@ -518,3 +518,36 @@ fn a_crashed_sessions_recovery_file_waits_for_the_users_answer() {
     assert!(!file.exists(), "a clean quit removes it");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn a_broken_model_opens_with_the_offer_to_repair_it_and_the_repair_is_shown() {
+    // `screwsplit elephant.stl`: the editor starts (on the demo) and offers the repairs.
+    let model = crate::support::data("elephant_with_holes_cgal_4463t.stl");
+    let arg = model.to_string_lossy().into_owned();
+    let ed = Editor::open_arg(&arg, None).expect("the editor opens");
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1400.0, 900.0))
+        .build_ui_state(
+            |ui, app: &mut EditorApp| app.ui(ui, false),
+            EditorApp::new(ed),
+        );
+    h.run_steps(2);
+    assert!(
+        errors(&h).iter().any(|e| e.contains("1353 boundary edges")),
+        "{:?}",
+        errors(&h)
+    );
+    h.get_by_label("Solidify and open");
+    h.get_by_label("Repair and open").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let snap = h.state().ed.snap().clone();
+    assert_eq!(snap.origin.model, arg);
+    let report = snap.repair.to_string();
+    assert!(report.contains("filled 171 holes"), "{report}");
+    assert!(h.state().ed.prompts.failed_open.is_none());
+    // The model's facts say what the repair did.
+    h.get_by_label("Model").click();
+    h.run_steps(2);
+    assert!(h.query_by_label_contains("filled 171 holes").is_some());
+}

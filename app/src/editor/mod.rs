@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::Instant;
 
-use egui::{Color32, Key, Modifiers};
+use egui::{Color32, Key, Modifiers, RichText};
 
 use edit::EditTarget;
 use state::Editor;
@@ -457,17 +457,8 @@ impl EditorApp {
                     self.ed.cancel();
                 }
             }
-            if let Some(m) = self.ed.messages.last() {
-                let col = if m.error {
-                    Color32::from_rgb(255, 120, 120)
-                } else {
-                    ui.visuals().text_color()
-                };
-                ui.colored_label(col, &m.text);
-            }
-            if let Some(e) = &self.ed.snap().recovery_error {
-                ui.colored_label(Color32::from_rgb(255, 120, 120), e);
-            }
+            // The facts on the right first; the message gets the room left, cut to fit
+            // (all of it on hover).
             ui.with_layout(egui::Layout::right_to_left(egui::Align::Center), |ui| {
                 let snap = self.ed.snap().clone();
                 let leaves = snap.tree.leaves().len();
@@ -487,6 +478,22 @@ impl EditorApp {
                         .unwrap_or_else(|| "unsaved project".into()),
                     if self.ed.dirty() { " *" } else { "" }
                 ));
+                ui.with_layout(egui::Layout::left_to_right(egui::Align::Center), |ui| {
+                    let red = Color32::from_rgb(255, 120, 120);
+                    if let Some(m) = self.ed.messages.last() {
+                        let col = if m.error {
+                            red
+                        } else {
+                            ui.visuals().text_color()
+                        };
+                        ui.add(egui::Label::new(RichText::new(&m.text).color(col)).truncate())
+                            .on_hover_text(&m.text);
+                    }
+                    if let Some(e) = &self.ed.snap().recovery_error {
+                        ui.add(egui::Label::new(RichText::new(e).color(red)).truncate())
+                            .on_hover_text(e);
+                    }
+                });
             });
         });
     }

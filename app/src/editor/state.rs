@@ -178,7 +178,18 @@ impl Editor {
             };
             Ok(Editor::new(s, origin, data_dir))
         } else {
-            let s = open::open_model(arg, None, RepairOptions::default())?;
+            let s = match open::open_model(arg, None, RepairOptions::default()) {
+                Ok(s) => s,
+                // A model that loads but cannot be cut as it is: open the editor on the
+                // demo with the offer to repair it, as opening it from the editor does.
+                Err(e @ screwsplit_core::error::Error::BadMesh(_)) => {
+                    let mut ed = Editor::demo(data_dir)?;
+                    ed.error(e.to_string());
+                    ed.prompts.failed_open = Some(arg.to_string());
+                    return Ok(ed);
+                }
+                Err(e) => return Err(e.into()),
+            };
             let origin = Origin {
                 model: arg.to_string(),
                 ..Origin::default()
