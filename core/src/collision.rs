@@ -294,10 +294,27 @@ struct AxialTriangles {
 /// (they meet no sample line).
 fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangles {
     let inv = frame.transpose();
+    let axis = frame.y_axis;
     let mut xz = Vec::new();
     let mut hs = Vec::new();
     for t in 0..mesh.triangle_count() {
-        let c = mesh.corners(t).map(|p| inv * (p - origin));
+        let [a, b, c] = mesh.corners(t);
+        if r_max.is_finite() {
+            // Cheap rejection first: the triangle's bounding sphere about its centroid
+            // misses the cylinder of `r_max` around the axis.
+            let m = (a + b + c) / 3.0;
+            let reach = (a - m)
+                .length_squared()
+                .max((b - m).length_squared())
+                .max((c - m).length_squared())
+                .sqrt();
+            let d = m - origin;
+            let radial = (d - axis * d.dot(axis)).length();
+            if radial - reach > r_max {
+                continue;
+            }
+        }
+        let c = [a, b, c].map(|p| inv * (p - origin));
         let h = [c[0].y, c[1].y, c[2].y];
         let q = c.map(|p| DVec2::new(p.x, p.z));
         if tri_min_radius(&q) > r_max {
