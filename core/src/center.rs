@@ -250,55 +250,7 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
                 .into(),
         ));
     }
-    let neighbours = |img: &[bool], k: usize| {
-        let (i, j) = ((k % w) as isize, (k / w) as isize);
-        let mut n = 0;
-        for dj in -1..=1 {
-            for di in -1..=1 {
-                if di == 0 && dj == 0 {
-                    continue;
-                }
-                let (x, y) = (i + di, j + dj);
-                if x >= 0
-                    && y >= 0
-                    && (x as usize) < w
-                    && (y as usize) < h
-                    && img[y as usize * w + x as usize]
-                {
-                    n += 1;
-                }
-            }
-        }
-        n
-    };
-    let mut marked: Vec<usize> = Vec::new();
-    let mut remove: Vec<usize> = Vec::new();
-    while fg.len() > 1 {
-        // Phase 0: boundary pixels.
-        marked.clear();
-        marked.extend(
-            fg.iter()
-                .copied()
-                .filter(|&k| (1..=7).contains(&neighbours(&img, k))),
-        );
-        // Phase 1: of those, the ones with 2–7 neighbours, judged on the image as it was at
-        // the start of the phase (so the peel is symmetric, not biased by scan order).
-        remove.clear();
-        remove.extend(
-            marked
-                .iter()
-                .copied()
-                .filter(|&k| (2..=7).contains(&neighbours(&img, k))),
-        );
-        if remove.is_empty() || remove.len() == fg.len() {
-            // Nothing left to peel, or the last layer would go at once: stop here.
-            break;
-        }
-        for &k in &remove {
-            img[k] = false;
-        }
-        fg.retain(|&k| img[k]);
-    }
+    peel(&mut img, w, h, &mut fg);
     let mean = fg
         .iter()
         .map(|&k| center_of(k % w, k / w))
@@ -320,4 +272,154 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
         0.0
     };
     Ok(Center { point, radius_mm })
+}
+
+/// Foreground pixels of the `w × h` image `img` among the 8 around pixel `k`.
+fn neighbours(img: &[bool], w: usize, h: usize, k: usize) -> usize {
+    let (i, j) = ((k % w) as isize, (k / w) as isize);
+    let mut n = 0;
+    for dj in -1..=1 {
+        for di in -1..=1 {
+            if di == 0 && dj == 0 {
+                continue;
+            }
+            let (x, y) = (i + di, j + dj);
+            if x >= 0
+                && y >= 0
+                && (x as usize) < w
+                && (y as usize) < h
+                && img[y as usize * w + x as usize]
+            {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
+/// The K3M peel of `img` (`w × h`, foreground `fg` in ascending order): rounds of
+/// removing the boundary pixels with 2–7 neighbours, all at once, until nothing goes or
+/// the last layer would; `fg` is left holding what stays, in ascending order.
+fn peel(img: &mut [bool], w: usize, h: usize, fg: &mut Vec<usize>) {
+    // The peel. Only boundary pixels (1–7 neighbours) can go, and a pixel only becomes one
+    // when a neighbour goes, so each round looks at the last round's boundary and the
+    // neighbours of what it removed, not at every pixel (the same rounds, in a fraction of
+    // the time).
+    let mut count = fg.len();
+    let mut marked: Vec<usize> = fg
+        .iter()
+        .copied()
+        .filter(|&k| (1..=7).contains(&neighbours(img, w, h, k)))
+        .collect();
+    let mut remove: Vec<usize> = Vec::new();
+    let mut seen = vec![false; w * h];
+    let mut next: Vec<usize> = Vec::new();
+    while count > 1 {
+        // Phase 1: of the boundary pixels, the ones with 2–7 neighbours, judged on the
+        // image as it was at the start of the phase (so the peel is symmetric, not biased
+        // by scan order).
+        remove.clear();
+        remove.extend(
+            marked
+                .iter()
+                .copied()
+                .filter(|&k| (2..=7).contains(&neighbours(img, w, h, k))),
+        );
+        if remove.is_empty() || remove.len() == count {
+            // Nothing left to peel, or the last layer would go at once: stop here.
+            break;
+        }
+        for &k in &remove {
+            img[k] = false;
+        }
+        count -= remove.len();
+        // Phase 0 of the next round: the boundary among what was on it and what touched
+        // a removed pixel.
+        next.clear();
+        let mut consider = |k: usize, next: &mut Vec<usize>| {
+            if img[k] && !seen[k] {
+                seen[k] = true;
+                next.push(k);
+            }
+        };
+        for &k in &marked {
+            consider(k, &mut next);
+        }
+        for &k in &remove {
+            let (i, j) = ((k % w) as isize, (k / w) as isize);
+            for dj in -1..=1 {
+                for di in -1..=1 {
+                    let (x, y) = (i + di, j + dj);
+                    if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                        consider(y as usize * w + x as usize, &mut next);
+                    }
+                }
+            }
+        }
+        for &k in &next {
+            seen[k] = false;
+        }
+        next.retain(|&k| (1..=7).contains(&neighbours(img, w, h, k)));
+        next.sort_unstable();
+        std::mem::swap(&mut marked, &mut next);
+    }
+    fg.retain(|&k| img[k]);
+}
+
+#[cfg(test)]
+mod peel_tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The peel as first written: every round scans every foreground pixel.
+    fn peel_full_scan(img: &mut [bool], w: usize, h: usize, fg: &mut Vec<usize>) {
+        while fg.len() > 1 {
+            let marked: Vec<usize> = fg
+                .iter()
+                .copied()
+                .filter(|&k| (1..=7).contains(&neighbours(img, w, h, k)))
+                .collect();
+            let remove: Vec<usize> = marked
+                .iter()
+                .copied()
+                .filter(|&k| (2..=7).contains(&neighbours(img, w, h, k)))
+                .collect();
+            if remove.is_empty() || remove.len() == fg.len() {
+                break;
+            }
+            for &k in &remove {
+                img[k] = false;
+            }
+            fg.retain(|&k| img[k]);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(200))]
+        /// The frontier peel leaves exactly what the full scan leaves, on random blobs
+        /// (unions of discs, so with holes, necks and isolated pixels).
+        #[test]
+        fn the_frontier_peel_is_the_full_scan(
+            discs in prop::collection::vec((0.0..40.0f64, 0.0..30.0f64, 0.5..9.0f64), 1..6),
+            specks in prop::collection::vec((0usize..40, 0usize..30), 0..6),
+        ) {
+            let (w, h) = (40, 30);
+            let mut img = vec![false; w * h];
+            for j in 0..h {
+                for i in 0..w {
+                    let (x, y) = (i as f64, j as f64);
+                    img[j * w + i] = discs.iter().any(|&(cx, cy, r)| (x - cx).powi(2) + (y - cy).powi(2) <= r * r);
+                }
+            }
+            for (i, j) in specks {
+                img[j * w + i] = true;
+            }
+            let mut fg: Vec<usize> = (0..w * h).filter(|&k| img[k]).collect();
+            let (mut img2, mut fg2) = (img.clone(), fg.clone());
+            peel(&mut img, w, h, &mut fg);
+            peel_full_scan(&mut img2, w, h, &mut fg2);
+            prop_assert_eq!(fg, fg2);
+            prop_assert_eq!(img, img2);
+        }
+    }
 }
