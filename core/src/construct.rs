@@ -232,7 +232,10 @@ fn face_under_axis(
     frame: &PlaneFrame,
     plane_tol_mm: f64,
 ) -> Result<Vec<usize>, Refusal> {
+    use rayon::prelude::*;
     let on_face: Vec<usize> = (0..part.triangles.len())
+        .into_par_iter()
+        .with_min_len(1 << 14)
         .filter(|&t| {
             let c = part.corners(t);
             c.iter().all(|p| frame.height(*p).abs() <= plane_tol_mm)

@@ -45,8 +45,11 @@ impl Cylinder {
 /// enter it, or any smaller cylinder on the same axis. One pass over the triangles (no
 /// hierarchy to build: the connector asks a few dozen questions of one small region).
 pub fn candidates(mesh: &Mesh, cyl: &Cylinder) -> Vec<usize> {
+    use rayon::prelude::*;
     let b = cyl.bounds();
     (0..mesh.triangles.len())
+        .into_par_iter()
+        .with_min_len(1 << 14)
         .filter(|&t| {
             let [p, q, r] = mesh.corners(t);
             let lo = p.min(q).min(r);
