@@ -428,7 +428,7 @@ fn info(
     let tol = Tolerances::default();
     let rep = MeshReport::of(&mesh, true, &tol);
     // What the repair on load (as asked) does, and whether the result can be cut.
-    let prepared = document::prepare_source(mesh, &source, &tol);
+    let prepared = document::prepare_source_with(mesh, &source, &tol, Some(&rep));
     if json {
         let mut v = serde_json::to_value(&rep)?;
         if let (Some(o), Ok((_, after, fixes))) = (v.as_object_mut(), &prepared) {

@@ -16,7 +16,7 @@
 //! failing its checks — the new triangles close up exactly along the face's old outline,
 //! and the new face's area is the old one's less the ring's.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::{DVec2, DVec3};
 use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
@@ -90,7 +90,8 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
     }
 
     // The face's outline: directed edges of its triangles without their reverse.
-    let mut edges: HashMap<(u32, u32), u32> = HashMap::with_capacity(face.len() * 3);
+    let mut edges: HashMap<(u32, u32), u32> =
+        HashMap::with_capacity_and_hasher(face.len() * 3, Default::default());
     for &t in &face {
         let [a, b, c] = part.triangles[t];
         for e in [(a, b), (b, c), (c, a)] {
@@ -111,8 +112,8 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
     };
     let mut cdt: ConstrainedDelaunayTriangulation<Point2<f64>> =
         ConstrainedDelaunayTriangulation::new();
-    let mut vertex_of: HashMap<usize, u32> = HashMap::new();
-    let mut handle_of: HashMap<u32, spade::handles::FixedVertexHandle> = HashMap::new();
+    let mut vertex_of: HashMap<usize, u32> = HashMap::default();
+    let mut handle_of: HashMap<u32, spade::handles::FixedVertexHandle> = HashMap::default();
     let insert = |cdt: &mut ConstrainedDelaunayTriangulation<Point2<f64>>, q: DVec2| {
         cdt.insert(Point2::new(q.x, q.y))
             .map_err(|e| Refusal(format!("cannot triangulate the cut face: {e:?}")))
@@ -252,7 +253,8 @@ fn face_under_axis(
         return Err(Refusal("no cut face under the connector's axis".into()));
     };
     // Flood through shared edges.
-    let mut by_edge: HashMap<(u32, u32), usize> = HashMap::with_capacity(on_face.len() * 3);
+    let mut by_edge: HashMap<(u32, u32), usize> =
+        HashMap::with_capacity_and_hasher(on_face.len() * 3, Default::default());
     for &t in &on_face {
         let [a, b, c] = part.triangles[t];
         for e in [(a, b), (b, c), (c, a)] {
@@ -294,7 +296,8 @@ fn surface_extent(surface: &Mesh, origin: DVec3, dir: DVec3) -> (f64, f64) {
 /// The new triangles close up among themselves except along `seam` (directed edges their
 /// neighbours hold the reverse of), which they must cover exactly.
 fn check_seam(new: &[[u32; 3]], outline: &[(u32, u32)]) -> Result<(), Refusal> {
-    let mut count: HashMap<(u32, u32), i32> = HashMap::with_capacity(new.len() * 3);
+    let mut count: HashMap<(u32, u32), i32> =
+        HashMap::with_capacity_and_hasher(new.len() * 3, Default::default());
     for &[a, b, c] in new {
         for (x, y) in [(a, b), (b, c), (c, a)] {
             *count.entry((x, y)).or_insert(0) += 1;

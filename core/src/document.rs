@@ -70,12 +70,31 @@ pub fn prepare_source(
     source: &SourceModel,
     tol: &Tolerances,
 ) -> Result<(Mesh, MeshReport, RepairReport)> {
+    prepare_source_with(mesh, source, tol, None)
+}
+
+/// [`prepare_source`] given the report (with the self-intersection scan) of `mesh` as
+/// loaded, when the caller has it: a mesh the repair leaves as it is is not scanned again.
+pub fn prepare_source_with(
+    mesh: Mesh,
+    source: &SourceModel,
+    tol: &Tolerances,
+    as_loaded: Option<&MeshReport>,
+) -> Result<(Mesh, MeshReport, RepairReport)> {
     let opts = RepairOptions {
         repair: source.repair,
         solidify_voxels: source.solidify_voxels,
     };
-    let (mesh, fixes) = crate::repair::repair(&mesh, opts, tol)?;
-    let rep = MeshReport::of(&mesh, true, tol);
+    let (repaired, fixes, known) = crate::repair::repair_reporting(&mesh, opts, tol)?;
+    let unchanged = if repaired == mesh {
+        as_loaded.cloned()
+    } else {
+        None
+    };
+    let mesh = repaired;
+    let rep = known
+        .or(unchanged)
+        .unwrap_or_else(|| MeshReport::of(&mesh, true, tol));
     let done = if fixes.is_empty() {
         String::new()
     } else {

@@ -6,7 +6,7 @@ pub mod report;
 pub mod threemf;
 pub mod tritri;
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use glam::{DMat3, DVec3};
 use sha2::{Digest, Sha256};
@@ -123,7 +123,8 @@ impl Mesh {
     /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
     /// deterministic.
     pub fn weld_exact(&mut self) {
-        let mut map: HashMap<[u64; 3], u32> = HashMap::with_capacity(self.positions.len());
+        let mut map: HashMap<[u64; 3], u32> =
+            HashMap::with_capacity_and_hasher(self.positions.len(), Default::default());
         let mut new_pos = Vec::with_capacity(self.positions.len());
         let mut remap = vec![u32::MAX; self.positions.len()];
         let key = |p: DVec3| {
@@ -170,7 +171,7 @@ impl Mesh {
                 (p.z / tol_mm).floor() as i64,
             ]
         };
-        let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::new();
+        let mut grid: HashMap<[i64; 3], Vec<u32>> = HashMap::default();
         let mut new_pos: Vec<DVec3> = Vec::with_capacity(self.positions.len());
         let mut remap = vec![u32::MAX; self.positions.len()];
         for (i, &p) in self.positions.iter().enumerate() {
@@ -254,7 +255,7 @@ impl Mesh {
     /// volume and closedness are kept. Used to make large benchmark meshes.
     pub fn subdivided(&self) -> Mesh {
         let mut positions = self.positions.clone();
-        let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
+        let mut mid: HashMap<(u32, u32), u32> = HashMap::default();
         let mut midpoint = |a: u32, b: u32, positions: &mut Vec<DVec3>| -> u32 {
             let k = (a.min(b), a.max(b));
             *mid.entry(k).or_insert_with(|| {

@@ -274,6 +274,18 @@ pub struct RepairOptions {
 /// voxel count); what is still wrong after the repair is for the caller's
 /// [`MeshReport::require_solid`] to say.
 pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mesh, RepairReport)> {
+    repair_reporting(mesh, opts, tol).map(|(m, r, _)| (m, r))
+}
+
+/// [`repair`], also handing back the [`MeshReport`] (with the self-intersection scan) of
+/// the repaired mesh when the repair made one of it on the way (with `opts.repair` and no
+/// rebuild or solidify after it), so the caller need not scan it again.
+pub fn repair_reporting(
+    mesh: &Mesh,
+    opts: RepairOptions,
+    tol: &Tolerances,
+) -> Result<(Mesh, RepairReport, Option<MeshReport>)> {
+    let mut known = None;
     let (mut m, mut report) = clean::clean(mesh, tol);
     if opts.repair {
         let (filled, r) = holes::fill_holes(&m, tol);
@@ -292,6 +304,8 @@ pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mes
             let (c, r) = clean::clean(&fixed, tol);
             m = c;
             report.extend(r);
+        } else {
+            known = Some(rep);
         }
     }
     if let Some(v) = opts.solidify_voxels {
@@ -301,6 +315,7 @@ pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mes
         // away) is part of solidifying, not a defect of the model: not reported.
         let (c, _) = clean::clean(&s, tol);
         m = c;
+        known = None;
     }
-    Ok((m, report))
+    Ok((m, report, known))
 }
