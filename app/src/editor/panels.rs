@@ -472,6 +472,17 @@ fn built_cut_ui(ui: &mut egui::Ui, out: &screwsplit_core::pipeline::CutOutput) {
     for w in c.warnings.iter().chain(c.fallback.iter()) {
         ui.colored_label(AMBER, w);
     }
+    match &c.boolean_because {
+        None if c.built_by == screwsplit_core::connector::BuiltBy::Construction => {
+            ui.weak("joined into the cut face by construction (no Booleans)");
+        }
+        None => {
+            ui.weak("joined by Booleans");
+        }
+        Some(why) => {
+            ui.colored_label(AMBER, format!("joined by Booleans: {why}"));
+        }
+    }
     if let Some(k) = &out.info.collision {
         verdict(ui, "Built", k);
     }
