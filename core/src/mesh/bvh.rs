@@ -404,7 +404,10 @@ impl Bvh {
             .collect();
         // Triangles that take part in the adjacency tests: three distinct, non-collinear
         // corners.
+        use rayon::prelude::*;
         let good: Vec<bool> = (0..n)
+            .into_par_iter()
+            .with_min_len(1 << 14)
             .map(|t| {
                 let [a, b, c] = mesh.triangles[t];
                 valid[t] && a != b && b != c && a != c && {
