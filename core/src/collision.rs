@@ -86,7 +86,7 @@ impl Motion {
         )
     }
 
-    /// The motion of the connector the sizing rule gives (before the wall check), for the
+    /// The motion of a connector not built yet (`connector::sized` or `nominal`), for the
     /// live preview and the optimizer's candidates.
     pub fn nominal(
         n: &crate::connector::NominalConnector,

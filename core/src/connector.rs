@@ -318,7 +318,6 @@ pub fn build_by(
     engine: &dyn BooleanEngine,
     how: BuiltBy,
 ) -> Result<Connected> {
-    let mut sz = sizing(spec, inscribed_r_mm, spec.kind);
     let (carrier_is_m1, dir) = match spec.bolt_side {
         BoltSide::M1 => (true, -normal),
         BoltSide::M2 => (false, normal),
@@ -327,6 +326,109 @@ pub fn build_by(
     let carrier = if carrier_is_m1 { m1 } else { m2 };
     let tol_recv = face_tolerance(receiver);
     let tol_carr = face_tolerance(carrier);
+    let (sz, length, mut warnings) = size_with_wall(
+        receiver,
+        carrier,
+        origin,
+        dir,
+        (tol_recv, tol_carr),
+        sizing(spec, inscribed_r_mm, spec.kind),
+        spec,
+    )?;
+    let c = spec.clearance_mm;
+    let hand = spec.handedness;
+    let shapes = Shapes {
+        kind: sz.kind,
+        d: sz.d_mm,
+        p: sz.pitch_mm,
+        len: length,
+        clearance: c,
+        hand,
+    };
+    let mut solids = ConnectorSolids::default();
+    let mut joiner = Joiner {
+        engine,
+        how,
+        origin,
+        refusals: Vec::new(),
+    };
+    let (new_carrier, new_receiver, stud) = match sz.kind {
+        ConnectorKind::Bolt | ConnectorKind::Dowel => {
+            let (b, h) = (shapes.pin(), shapes.hole());
+            let (nc, bolt) = joiner.join(carrier, tol_carr, &b, dir, Join::Add)?;
+            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
+            solids.bolt = Some(bolt);
+            solids.hole = Some(hole);
+            (nc, nr, None)
+        }
+        ConnectorKind::Stud => {
+            let s = place(
+                stud_solid(sz.d_mm, sz.pitch_mm, length, length, hand),
+                origin,
+                dir,
+            );
+            let h = shapes.hole();
+            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
+            let (nc, hole_m1) = joiner.join(carrier, tol_carr, &h, -dir, Join::Subtract)?;
+            solids.stud = Some(s.clone());
+            solids.hole = Some(hole);
+            solids.hole_m1 = Some(hole_m1);
+            (nc, nr, Some(s))
+        }
+    };
+    if let Some(f) = &sz.fallback {
+        warnings.push(f.clone());
+    }
+    let (m1n, m2n) = if carrier_is_m1 {
+        (new_carrier, new_receiver)
+    } else {
+        (new_receiver, new_carrier)
+    };
+    let turns = if sz.pitch_mm > 0.0 {
+        length / sz.pitch_mm
+    } else {
+        0.0
+    };
+    let built_by = match (how, joiner.refusals.is_empty()) {
+        (BuiltBy::Construction, true) => BuiltBy::Construction,
+        _ => BuiltBy::Boolean,
+    };
+    Ok(Connected {
+        m1: m1n,
+        m2: m2n,
+        stud,
+        report: ConnectorReport {
+            kind: sz.kind,
+            fallback: sz.fallback,
+            nominal_diameter_mm: sz.d_mm,
+            pitch_mm: sz.pitch_mm,
+            length_mm: length,
+            clearance_mm: c,
+            handedness: hand,
+            bolt_side: spec.bolt_side,
+            turns,
+            origin_mm: origin,
+            direction: dir,
+            warnings,
+            built_by,
+            boolean_because: (!joiner.refusals.is_empty()).then(|| joiner.refusals.join("; ")),
+        },
+        solids,
+    })
+}
+
+/// The sizing loop: from `sz`, the largest connector whose hole (and, for a stud, both
+/// holes) fits with its wall by the exact proof, stepping down the standard sizes, then
+/// to a dowel; with its length and the warnings saying what changed.
+fn size_with_wall(
+    receiver: &Mesh,
+    carrier: &Mesh,
+    origin: DVec3,
+    dir: DVec3,
+    (tol_recv, tol_carr): (f64, f64),
+    mut sz: Sizing,
+    spec: &ConnectorSpec,
+) -> Result<(Sizing, f64, Vec<String>)> {
     let mut warnings = Vec::new();
     // Find a size whose hole fits with the wall; step down the standard sizes if needed.
     // The wall proof is exact (`wall`): no triangle of the receiver comes within the wall
@@ -424,86 +526,7 @@ pub fn build_by(
             }
         }
     };
-    let c = spec.clearance_mm;
-    let hand = spec.handedness;
-    let shapes = Shapes {
-        kind: sz.kind,
-        d: sz.d_mm,
-        p: sz.pitch_mm,
-        len: length,
-        clearance: c,
-        hand,
-    };
-    let mut solids = ConnectorSolids::default();
-    let mut joiner = Joiner {
-        engine,
-        how,
-        origin,
-        refusals: Vec::new(),
-    };
-    let (new_carrier, new_receiver, stud) = match sz.kind {
-        ConnectorKind::Bolt | ConnectorKind::Dowel => {
-            let (b, h) = (shapes.pin(), shapes.hole());
-            let (nc, bolt) = joiner.join(carrier, tol_carr, &b, dir, Join::Add)?;
-            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
-            solids.bolt = Some(bolt);
-            solids.hole = Some(hole);
-            (nc, nr, None)
-        }
-        ConnectorKind::Stud => {
-            let s = place(
-                stud_solid(sz.d_mm, sz.pitch_mm, length, length, hand),
-                origin,
-                dir,
-            );
-            let h = shapes.hole();
-            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
-            let (nc, hole_m1) = joiner.join(carrier, tol_carr, &h, -dir, Join::Subtract)?;
-            solids.stud = Some(s.clone());
-            solids.hole = Some(hole);
-            solids.hole_m1 = Some(hole_m1);
-            (nc, nr, Some(s))
-        }
-    };
-    if let Some(f) = &sz.fallback {
-        warnings.push(f.clone());
-    }
-    let (m1n, m2n) = if carrier_is_m1 {
-        (new_carrier, new_receiver)
-    } else {
-        (new_receiver, new_carrier)
-    };
-    let turns = if sz.pitch_mm > 0.0 {
-        length / sz.pitch_mm
-    } else {
-        0.0
-    };
-    let built_by = match (how, joiner.refusals.is_empty()) {
-        (BuiltBy::Construction, true) => BuiltBy::Construction,
-        _ => BuiltBy::Boolean,
-    };
-    Ok(Connected {
-        m1: m1n,
-        m2: m2n,
-        stud,
-        report: ConnectorReport {
-            kind: sz.kind,
-            fallback: sz.fallback,
-            nominal_diameter_mm: sz.d_mm,
-            pitch_mm: sz.pitch_mm,
-            length_mm: length,
-            clearance_mm: c,
-            handedness: hand,
-            bolt_side: spec.bolt_side,
-            turns,
-            origin_mm: origin,
-            direction: dir,
-            warnings,
-            built_by,
-            boolean_because: (!joiner.refusals.is_empty()).then(|| joiner.refusals.join("; ")),
-        },
-        solids,
-    })
+    Ok((sz, length, warnings))
 }
 
 /// Bisection precision of the wall proof's free depth, mm.
@@ -657,8 +680,9 @@ impl Joiner<'_> {
     }
 }
 
-/// The connector a section would get, from its sizing rule alone (before the wall check,
-/// which needs the split parts): what the editor shows while a section is dragged.
+/// The connector a section would get, not built yet: from the sizing rule alone
+/// ([`nominal`]) or after the wall proof on the split pieces ([`sized`], what the live
+/// preview shows).
 #[derive(Clone, Debug, PartialEq)]
 pub struct NominalConnector {
     /// The kind it would be (a thread too small for FDM falls back to a dowel).
@@ -686,6 +710,33 @@ pub fn nominal(spec: &ConnectorSpec, r_mm: f64) -> NominalConnector {
             .max(0.5),
         fallback: sz.fallback,
     }
+}
+
+/// The connector a cut would get after the wall proof (what [`build`] will make), for
+/// the live preview: the sizing loop on the split pieces, without joining anything.
+/// Errors as [`build`] does when no connector fits.
+pub fn sized(
+    m1: &Mesh,
+    m2: &Mesh,
+    origin: DVec3,
+    normal: DVec3,
+    inscribed_r_mm: f64,
+    spec: &ConnectorSpec,
+) -> Result<NominalConnector> {
+    let (receiver, carrier, dir) = match spec.bolt_side {
+        BoltSide::M1 => (m2, m1, -normal),
+        BoltSide::M2 => (m1, m2, normal),
+    };
+    let tols = (face_tolerance(receiver), face_tolerance(carrier));
+    let start = sizing(spec, inscribed_r_mm, spec.kind);
+    let (sz, length, _) = size_with_wall(receiver, carrier, origin, dir, tols, start, spec)?;
+    Ok(NominalConnector {
+        kind: sz.kind,
+        diameter_mm: sz.d_mm,
+        pitch_mm: sz.pitch_mm,
+        length_mm: length,
+        fallback: sz.fallback,
+    })
 }
 
 /// The ISO designation of a thread, `M20×2.5` (diameter and pitch in mm): the one place

@@ -384,7 +384,7 @@ pub struct CutPreview {
     pub face_area_mm2: f64,
     /// Volumes of M1 (cut off) and M2, mm³.
     pub volumes_mm3: [f64; 2],
-    /// The connector the sizing rule gives (before the wall check).
+    /// The connector the cut will make (the sizing with the wall proof).
     pub connector: connector::NominalConnector,
     /// The revolve collision verdict for that connector's motion (unless the params turn
     /// the check off; the swept check is too slow to follow a drag, so the preview always
@@ -418,8 +418,16 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
     let reg = &contour.regions[region];
     let mut region_loops = vec![reg.outer];
     region_loops.extend(reg.holes.iter().copied());
-    let nominal = connector::nominal(&params.connector, c.radius_mm);
     let o = contour.frame.to_3d(c.point);
+    // What the cut will make: the sizing with the exact wall proof on these pieces.
+    let nominal = connector::sized(
+        &pieces.m1,
+        &pieces.m2,
+        o,
+        section.normal,
+        c.radius_mm,
+        &params.connector,
+    )?;
     let (collision, swept) = if params.collision == CollisionMethod::Off {
         (None, None)
     } else {

@@ -241,11 +241,14 @@ fn the_preview_agrees_with_the_cut() {
     assert!(rel(pv.volumes_mm3[0], out.split[0].signed_volume()) < 1e-12);
     assert!(rel(pv.volumes_mm3[1], out.split[1].signed_volume()) < 1e-12);
     assert!(rel(pv.face_area_mm2, out.info.face_area_mm2) < 1e-12);
-    // The nominal bolt is where the wall check starts: the built one is that size or the
-    // next smaller ones (on the arm the wall check steps M24 down to M20).
-    assert_eq!(pv.connector.diameter_mm, 24.0);
-    assert!(out.info.connector.nominal_diameter_mm <= pv.connector.diameter_mm);
-    assert!(out.info.connector.nominal_diameter_mm >= 5.0);
+    // The preview shows the connector the cut makes, after the wall proof (on the arm it
+    // steps the M24 the sizing rule gives down to M16).
+    let built = &out.info.connector;
+    assert_eq!(pv.connector.kind, built.kind);
+    assert_eq!(pv.connector.diameter_mm, built.nominal_diameter_mm);
+    assert_eq!(pv.connector.pitch_mm, built.pitch_mm);
+    assert_eq!(pv.connector.length_mm, built.length_mm);
+    assert!(built.nominal_diameter_mm < 24.0, "{built:?}");
     // A section away from the model says so.
     let far = params((DVec3::new(0.0, 1000.0, 0.0), DVec3::Y), 10.0);
     let e = preview_cut(&m, &far, &tol).unwrap_err().to_string();

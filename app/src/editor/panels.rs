@@ -442,7 +442,7 @@ fn preview_ui(ui: &mut egui::Ui, e: &SectionEdit, busy: bool, actions: &mut Vec<
                 pv.volumes_mm3[0] / 1e3,
                 pv.volumes_mm3[1] / 1e3
             ));
-            ui.label(format!("Makes: {} (before the wall check)", pv.connector));
+            ui.label(format!("Makes: {}", pv.connector));
             if let Some(f) = &pv.connector.fallback {
                 ui.colored_label(AMBER, f);
             }
