@@ -223,7 +223,8 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
     seam.sort_unstable();
     check_seam(&out.triangles[new_from..surface_start], &seam)?;
     check_area(part, &face, &out, &cap, &ring, &frame)?;
-    Ok(drop_unused(out))
+    // Without the old face's inner vertices, if it had any (every kept triangle as it was).
+    Ok(crate::cut::compact(&out.positions, out.triangles))
 }
 
 /// The part's triangles in the plane of `frame` facing along its normal, connected
@@ -362,34 +363,4 @@ fn check_area(
         )));
     }
     Ok(())
-}
-
-/// `m` without vertices no triangle uses (the old face's inner vertices), order kept.
-fn drop_unused(m: Mesh) -> Mesh {
-    let mut used = vec![false; m.positions.len()];
-    for t in &m.triangles {
-        for &v in t {
-            used[v as usize] = true;
-        }
-    }
-    if used.iter().all(|&u| u) {
-        return m;
-    }
-    let mut remap = vec![u32::MAX; m.positions.len()];
-    let mut positions = Vec::with_capacity(m.positions.len());
-    for (i, p) in m.positions.iter().enumerate() {
-        if used[i] {
-            remap[i] = positions.len() as u32;
-            positions.push(*p);
-        }
-    }
-    let triangles = m
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| remap[v as usize]))
-        .collect();
-    Mesh {
-        positions,
-        triangles,
-    }
 }

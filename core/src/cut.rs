@@ -229,7 +229,7 @@ impl VertexTriangles {
 }
 
 /// A mesh of the used vertices only, in first-use order (deterministic).
-fn compact(positions: &[DVec3], tris: Vec<[u32; 3]>) -> Mesh {
+pub(crate) fn compact(positions: &[DVec3], tris: Vec<[u32; 3]>) -> Mesh {
     let mut remap = vec![u32::MAX; positions.len()];
     let mut out = Vec::new();
     let mut triangles = tris;

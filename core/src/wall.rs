@@ -146,19 +146,7 @@ fn enters(t: [DVec3; 3], r: f64, h: f64) -> bool {
     if n >= 3 && (signs.iter().all(|&s| s > 0.0) || signs.iter().all(|&s| s < 0.0)) {
         return true;
     }
-    (0..n).any(|i| segment_distance2(q[i], q[(i + 1) % n]) <= r * r)
-}
-
-/// Squared distance from the origin to the segment `ab`.
-fn segment_distance2(a: DVec2, b: DVec2) -> f64 {
-    let ab = b - a;
-    let len2 = ab.length_squared();
-    let s = if len2 > 0.0 {
-        (-a.dot(ab) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (a + ab * s).length_squared()
+    (0..n).any(|i| crate::geom::point_segment_distance(DVec2::ZERO, q[i], q[(i + 1) % n]) <= r)
 }
 
 /// The convex polygon `t ∩ { z0 ≤ z ≤ z1 }` (Sutherland–Hodgman), empty when they miss.

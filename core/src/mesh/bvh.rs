@@ -394,8 +394,11 @@ impl Bvh {
         if limit == 0 || n == 0 {
             return Vec::new();
         }
-        let welded = weld_coincident(mesh);
-        let mesh = welded.as_ref().unwrap_or(mesh);
+        // Corners by position: the same mesh with coincident vertices merged (triangle
+        // order, and so every index the scan reports, unchanged).
+        let mut welded = mesh.clone();
+        welded.weld_exact();
+        let mesh = &welded;
         let np = mesh.positions.len();
         let valid: Vec<bool> = mesh
             .triangles
@@ -616,30 +619,6 @@ const PARALLEL_TASKS: usize = 256;
 enum SplitBy {
     Boxes,
     Centers,
-}
-
-/// `mesh` with each triangle corner renamed to the first vertex at exactly its position
-/// (`-0.0` equal to `0.0`), or `None` when no two vertices coincide. Positions and the
-/// triangle order are kept, so triangle indices mean the same in both.
-fn weld_coincident(mesh: &Mesh) -> Option<Mesh> {
-    let key = |p: DVec3| {
-        p.to_array()
-            .map(|c| if c == 0.0 { 0u64 } else { c.to_bits() })
-    };
-    let mut first = rustc_hash::FxHashMap::default();
-    first.reserve(mesh.positions.len());
-    let rename: Vec<u32> = (0..mesh.positions.len() as u32)
-        .map(|v| *first.entry(key(mesh.positions[v as usize])).or_insert(v))
-        .collect();
-    if first.len() == mesh.positions.len() {
-        return None;
-    }
-    let triangles = mesh
-        .triangles
-        .iter()
-        .map(|t| t.map(|v| rename.get(v as usize).copied().unwrap_or(v)))
-        .collect();
-    Some(Mesh::new(mesh.positions.clone(), triangles))
 }
 
 /// Below this many triangles a subtree is built on one thread.
