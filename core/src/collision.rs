@@ -283,47 +283,59 @@ pub fn check_with(
     Ok(c)
 }
 
+/// One triangle seen in the axis frame: its corners' (x, z) in the plane ⟂ axis, their
+/// axial heights, and 1 / (twice its signed area in that plane), 0 when the triangle
+/// stands edge-on to the axis (no line crosses it).
+#[derive(Clone, Copy)]
+struct AxTri {
+    q: [DVec2; 3],
+    h: [f64; 3],
+    inv_area: f64,
+}
+
 /// A mesh seen in the axis frame: per triangle, its corners' (x, z) in the plane ⟂ axis
 /// and their axial heights.
 struct AxialTriangles {
-    xz: Vec<[DVec2; 3]>,
-    h: Vec<[f64; 3]>,
+    tris: Vec<AxTri>,
 }
 
 /// `mesh` in the axis frame, without the triangles farther than `r_max` from the axis
 /// (they meet no sample line).
 fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangles {
     let inv = frame.transpose();
-    let axis = frame.y_axis;
-    let mut xz = Vec::new();
-    let mut hs = Vec::new();
-    for t in 0..mesh.triangle_count() {
-        let [a, b, c] = mesh.corners(t);
-        if r_max.is_finite() {
-            // Cheap rejection first: the triangle's bounding sphere about its centroid
-            // misses the cylinder of `r_max` around the axis.
-            let m = (a + b + c) / 3.0;
-            let reach = (a - m)
-                .length_squared()
-                .max((b - m).length_squared())
-                .max((c - m).length_squared())
-                .sqrt();
-            let d = m - origin;
-            let radial = (d - axis * d.dot(axis)).length();
-            if radial - reach > r_max {
-                continue;
+    // One pass over the vertices and one over the triangles, on both cores: a few flops
+    // each, cheaper than building a hierarchy over a piece that was just cut (and is
+    // asked this once).
+    let local: Vec<DVec3> = mesh
+        .positions
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|&p| inv * (p - origin))
+        .collect();
+    let tris = mesh
+        .triangles
+        .par_iter()
+        .with_min_len(1 << 13)
+        .filter_map(|t| {
+            let c = t.map(|i| local[i as usize]);
+            let q = c.map(|p| DVec2::new(p.x, p.z));
+            // Cheap rejection first: the corners' box misses the square around the
+            // cylinder of `r_max`.
+            let lo = q[0].min(q[1]).min(q[2]);
+            let hi = q[0].max(q[1]).max(q[2]);
+            if lo.x > r_max || lo.y > r_max || hi.x < -r_max || hi.y < -r_max {
+                return None;
             }
-        }
-        let c = [a, b, c].map(|p| inv * (p - origin));
-        let h = [c[0].y, c[1].y, c[2].y];
-        let q = c.map(|p| DVec2::new(p.x, p.z));
-        if tri_min_radius(&q) > r_max {
-            continue;
-        }
-        xz.push(q);
-        hs.push(h);
-    }
-    AxialTriangles { xz, h: hs }
+            if r_max.is_finite() && tri_min_radius(&q) > r_max {
+                return None;
+            }
+            let h = [c[0].y, c[1].y, c[2].y];
+            let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
+            let inv_area = if area == 0.0 { 0.0 } else { 1.0 / area };
+            Some(AxTri { q, h, inv_area })
+        })
+        .collect();
+    AxialTriangles { tris }
 }
 
 fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
@@ -338,45 +350,51 @@ fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Sample lines: radius index j, angle index k.
+/// Sample lines: radius index j (a ring), angle index k. Every ring has the same angle
+/// count, so the volume estimate is as steady near the axis as far out (an angle count
+/// growing with the radius was tried: 1.2× faster, but its volume moved up to 7.5 %
+/// under a turn of the scene against 5 %).
 struct Lines {
     dr: f64,
-    dphi: f64,
     nr: usize,
     nphi: usize,
 }
 
 impl Lines {
+    fn new(r_max: f64, nr: usize, nphi: usize) -> Lines {
+        Lines {
+            dr: r_max.max(1e-9) / nr as f64,
+            nr,
+            nphi,
+        }
+    }
+    /// Angle count of ring j.
+    fn nphi(&self, _j: usize) -> usize {
+        self.nphi
+    }
+    fn dphi(&self, _j: usize) -> f64 {
+        TAU / self.nphi as f64
+    }
     // A tiny irrational offset keeps the lines off the exact angles and radii of
     // axis-aligned test geometry.
     fn r(&self, j: usize) -> f64 {
         (j as f64 + 0.5 + 1.234_567e-6) * self.dr
     }
-    fn phi(&self, k: usize) -> f64 {
-        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi
+    fn phi(&self, j: usize, k: usize) -> f64 {
+        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi(j)
     }
     fn point(&self, j: usize, k: usize) -> DVec2 {
-        let (s, c) = self.phi(k).sin_cos();
+        let (s, c) = self.phi(j, k).sin_cos();
         DVec2::new(c, s) * self.r(j)
     }
 }
 
-/// For every line (j, k), the triangles whose (r, φ) range covers it, as one flat array
-/// (compressed rows: line `l` owns `ids[start[l]..start[l + 1]]`).
-struct Buckets {
-    start: Vec<u32>,
-    ids: Vec<u32>,
-}
+/// Where a triangle lies around the axis: radius indices `j0..=j1` and the angle range
+/// `a_lo..=a_hi` (radians, unwrapped; `None` when it surrounds the axis).
+type Cover = (usize, usize, Option<(f64, f64)>);
 
-impl Buckets {
-    fn of(&self, line: usize) -> &[u32] {
-        &self.ids[self.start[line] as usize..self.start[line + 1] as usize]
-    }
-}
-
-/// The lines a triangle covers: radius indices `j0..=j1`, angle indices `k0..=k1`
-/// (unwrapped; taken modulo the count).
-fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<(usize, usize, i64, i64)> {
+/// The rings and angles a triangle covers.
+fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
     let rmin = tri_min_radius(q);
     let rmax = q.iter().map(|p| p.length()).fold(0.0, f64::max);
     let j0 = ((rmin / lines.dr) - 0.5).floor().max(0.0) as usize;
@@ -385,7 +403,7 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<(usize, usize, i64, i64)> {
         return None;
     }
     if rmin == 0.0 {
-        return Some((j0, j1, 0, lines.nphi as i64 - 1));
+        return Some((j0, j1, None));
     }
     let a0 = q[0].y.atan2(q[0].x);
     let mut lo: f64 = 0.0;
@@ -401,77 +419,130 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<(usize, usize, i64, i64)> {
         lo = lo.min(d);
         hi = hi.max(d);
     }
-    let k0 = ((a0 + lo) / lines.dphi - 0.5).floor() as i64;
-    let k1 = ((a0 + hi) / lines.dphi - 0.5).ceil() as i64;
-    Some((j0, j1, k0, k1.min(k0 + lines.nphi as i64 - 1)))
+    Some((j0, j1, Some((a0 + lo, a0 + hi))))
 }
 
-fn bucket(tris: &AxialTriangles, lines: &Lines) -> Buckets {
-    let n_lines = lines.nr * lines.nphi;
-    let covers: Vec<Option<(usize, usize, i64, i64)>> =
-        tris.xz.iter().map(|q| cover(q, lines)).collect();
-    let nphi = lines.nphi;
-    fn each(c: &(usize, usize, i64, i64), nphi: usize, mut f: impl FnMut(usize)) {
-        let k_start = c.2.rem_euclid(nphi as i64) as usize;
-        let span = (c.3 - c.2) as usize + 1;
-        for j in c.0..=c.1 {
-            let row = j * nphi;
-            let mut k = k_start;
-            for _ in 0..span {
-                f(row + k);
-                k += 1;
-                if k == nphi {
-                    k = 0;
+/// The triangles by ring (compressed rows: ring `j` owns `ids[start[j]..start[j + 1]]`),
+/// with each one's cover; [`RingBuckets::ring`] sorts a ring's triangles into its
+/// angles when that ring is worked on, so the bucketing runs ring by ring on every core
+/// and stays in cache.
+struct RingBuckets {
+    covers: Vec<Option<Cover>>,
+    start: Vec<u32>,
+    ids: Vec<u32>,
+}
+
+impl RingBuckets {
+    fn of(tris: &AxialTriangles, lines: &Lines) -> RingBuckets {
+        let covers: Vec<Option<Cover>> = tris
+            .tris
+            .par_iter()
+            .with_min_len(1 << 12)
+            .map(|t| {
+                if t.inv_area == 0.0 {
+                    None
+                } else {
+                    cover(&t.q, lines)
+                }
+            })
+            .collect();
+        let mut start = vec![0u32; lines.nr + 1];
+        for c in covers.iter().flatten() {
+            for j in c.0..=c.1 {
+                start[j + 1] += 1;
+            }
+        }
+        for j in 0..lines.nr {
+            start[j + 1] += start[j];
+        }
+        let mut fill = start.clone();
+        let mut ids = vec![0u32; start[lines.nr] as usize];
+        for (t, c) in covers.iter().enumerate() {
+            if let Some(c) = c {
+                for j in c.0..=c.1 {
+                    ids[fill[j] as usize] = t as u32;
+                    fill[j] += 1;
                 }
             }
         }
+        RingBuckets { covers, start, ids }
     }
-    let mut count = vec![0u32; n_lines + 1];
-    for c in covers.iter().flatten() {
-        each(c, nphi, |l| count[l + 1] += 1);
-    }
-    for l in 0..n_lines {
-        count[l + 1] += count[l];
-    }
-    let mut fill = count.clone();
-    let mut ids = vec![0u32; count[n_lines] as usize];
-    for (t, c) in covers.iter().enumerate() {
-        if let Some(c) = c {
-            each(c, nphi, |l| {
-                ids[fill[l] as usize] = t as u32;
-                fill[l] += 1;
+
+    /// Ring `j`'s triangles by angle index: the triangles whose cover spans line (j, k),
+    /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
+    fn ring(&self, j: usize, lines: &Lines) -> (Vec<u32>, Vec<u32>) {
+        let n = lines.nphi(j);
+        let d = lines.dphi(j);
+        let here = &self.ids[self.start[j] as usize..self.start[j + 1] as usize];
+        let spans: Vec<(usize, usize)> = here
+            .iter()
+            .map(|&t| match self.covers[t as usize] {
+                Some((_, _, Some((lo, hi)))) => {
+                    let k0 = (lo / d - 0.5).floor() as i64;
+                    let k1 = ((hi / d - 0.5).ceil() as i64).min(k0 + n as i64 - 1);
+                    (k0.rem_euclid(n as i64) as usize, (k1 - k0) as usize + 1)
+                }
+                _ => (0, n),
+            })
+            .collect();
+        let each = |(k_start, span): (usize, usize), f: &mut dyn FnMut(usize)| {
+            let mut k = k_start;
+            for _ in 0..span {
+                f(k);
+                k += 1;
+                if k == n {
+                    k = 0;
+                }
+            }
+        };
+        let mut start = vec![0u32; n + 1];
+        for &sp in &spans {
+            each(sp, &mut |k| start[k + 1] += 1);
+        }
+        for k in 0..n {
+            start[k + 1] += start[k];
+        }
+        let mut fill = start.clone();
+        let mut ids = vec![0u32; start[n] as usize];
+        for (&t, &sp) in here.iter().zip(&spans) {
+            each(sp, &mut |k| {
+                ids[fill[k] as usize] = t;
+                fill[k] += 1;
             });
         }
+        (start, ids)
     }
-    Buckets { start: count, ids }
 }
 
 /// The solid's intervals along line (j, k): sorted, disjoint `[a, b]` in axial height.
-fn line_intervals(tris: &AxialTriangles, ids: &[u32], p: DVec2) -> Vec<(f64, f64)> {
-    let mut hits: Vec<(f64, i32)> = Vec::new();
+/// `hits` is scratch space (reused across lines).
+fn line_intervals(
+    tris: &AxialTriangles,
+    ids: &[u32],
+    p: DVec2,
+    hits: &mut Vec<(f64, i32)>,
+) -> Vec<(f64, f64)> {
+    hits.clear();
     for &t in ids {
-        let q = &tris.xz[t as usize];
-        let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
-        if area == 0.0 {
-            continue;
-        }
-        let w0 = (q[1] - p).perp_dot(q[2] - p) / area;
-        let w1 = (q[2] - p).perp_dot(q[0] - p) / area;
+        let tri = &tris.tris[t as usize];
+        let q = &tri.q;
+        let w0 = (q[1] - p).perp_dot(q[2] - p) * tri.inv_area;
+        let w1 = (q[2] - p).perp_dot(q[0] - p) * tri.inv_area;
         let w2 = 1.0 - w0 - w1;
         if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
             continue;
         }
-        let h = &tris.h[t as usize];
+        let h = &tri.h;
         let y = w0 * h[0] + w1 * h[1] + w2 * h[2];
         // Normal·axis > 0 ⇔ the projected (x, z) triangle is clockwise: the line leaves
         // the solid there going up.
-        hits.push((y, if area < 0.0 { -1 } else { 1 }));
+        hits.push((y, if tri.inv_area < 0.0 { -1 } else { 1 }));
     }
-    hits.sort_by(|a, b| a.0.total_cmp(&b.0));
+    hits.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut out = Vec::new();
     let mut wind = 0;
     let mut start = 0.0;
-    for (y, s) in hits {
+    for &(y, s) in hits.iter() {
         let before = wind;
         wind += s;
         if before <= 0 && wind > 0 {
@@ -504,30 +575,29 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let o = motion.origin_mm;
     let t1 = axial(m1, &axes, o, f64::INFINITY);
     let r_max = t1
-        .xz
+        .tris
         .iter()
-        .flat_map(|q| q.iter().map(|p| p.length()))
+        .flat_map(|t| t.q.iter().map(|p| p.length()))
         .fold(0.0, f64::max);
-    let (h_lo, h_hi) =
-        t1.h.iter()
-            .flatten()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &h| {
-                (a.min(h), b.max(h))
-            });
+    let (h_lo, h_hi) = t1
+        .tris
+        .iter()
+        .flat_map(|t| t.h)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+            (a.min(h), b.max(h))
+        });
     let travel = motion.travel_mm;
     let turns = motion.turns();
-    let (nr, nphi) = (s.radii.max(1), s.angles.max(4));
-    let lines = Lines {
-        dr: r_max.max(1e-9) / nr as f64,
-        dphi: TAU / nphi as f64,
-        nr,
-        nphi,
-    };
+    let lines = Lines::new(r_max, s.radii.max(1), s.angles.max(4));
     // All of M2 within reach: a line's intervals need every crossing, even far ones.
     let t2 = axial(m2, &axes, o, r_max);
-    let (b1, b2) = rayon::join(|| bucket(&t1, &lines), || bucket(&t2, &lines));
+    let (b1, b2) = rayon::join(
+        || RingBuckets::of(&t1, &lines),
+        || RingBuckets::of(&t2, &lines),
+    );
     let eps = SAMPLE_REL * (r_max + (h_hi - h_lo) + travel).max(1.0);
     let rotates = motion.rotates;
+    let pitch = motion.pitch_mm;
     let sgn: i64 = match motion.handedness {
         Handedness::Right => 1,
         Handedness::Left => -1,
@@ -536,8 +606,14 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let per_radius: Vec<RadiusResult> = (0..lines.nr)
         .into_par_iter()
         .map(|j| {
-            let m1_lines: Vec<Vec<(f64, f64)>> = (0..lines.nphi)
-                .map(|k| line_intervals(&t1, b1.of(j * lines.nphi + k), lines.point(j, k)))
+            let nphi = lines.nphi(j);
+            let mut scratch = Vec::new();
+            let (s1, r1) = b1.ring(j, &lines);
+            let m1_lines: Vec<Vec<(f64, f64)>> = (0..nphi)
+                .map(|k| {
+                    let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
+                    line_intervals(&t1, ids, lines.point(j, k), &mut scratch)
+                })
                 .collect();
             let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
                 union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
@@ -545,12 +621,23 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
             let all = union_intervals(m1_lines.iter().flatten().copied().collect());
             let swept_all = stretch(&all);
             let mut hits = Vec::new();
-            for k in 0..lines.nphi {
-                let ids = b2.of(j * lines.nphi + k);
-                if ids.is_empty() {
+            if swept_all.is_empty() {
+                // Nothing of M1 passes this ring: nothing to meet.
+                return (swept_all, hits);
+            }
+            let band = (swept_all[0].0, swept_all[swept_all.len() - 1].1);
+            let (s2, r2) = b2.ring(j, &lines);
+            for k in 0..nphi {
+                let ids = &r2[s2[k] as usize..s2[k + 1] as usize];
+                // An interval of M2 meets the sweep only if it ends above the sweep's
+                // bottom and starts below its top: some crossing above, some below.
+                let tri = |t: &u32| &t2.tris[*t as usize].h;
+                let above = ids.iter().any(|t| tri(t).iter().any(|&h| h > band.0 + eps));
+                let below = ids.iter().any(|t| tri(t).iter().any(|&h| h < band.1 - eps));
+                if !(above && below) {
                     continue;
                 }
-                let w = line_intervals(&t2, ids, lines.point(j, k));
+                let w = line_intervals(&t2, ids, lines.point(j, k), &mut scratch);
                 // Filter: the full revolution (a superset of the sweep) at this radius.
                 let filter = if rotates {
                     &swept_all
@@ -563,43 +650,47 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
                 if !candidate {
                     continue;
                 }
-                // Exact (to the sampling): M1's line k2 passes angle k after turning Δ and
-                // then every full turn; each pass lays its intervals up by the travel then.
-                let mut arrivals: Vec<(f64, f64, f64)> = Vec::new(); // (lo, hi, travel)
-                if rotates {
-                    for (k2, base) in m1_lines.iter().enumerate() {
-                        if base.is_empty() {
-                            continue;
-                        }
-                        let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(lines.nphi as i64);
-                        let mut s0 = steps as f64 / lines.nphi as f64 * motion.pitch_mm;
-                        while s0 <= travel + eps {
-                            for &(a, b) in base {
-                                arrivals.push((a + s0, b + s0, s0));
-                            }
-                            s0 += motion.pitch_mm;
-                        }
-                    }
-                } else {
-                    for &(a, b) in &m1_lines[k] {
-                        arrivals.push((a, b + travel, 0.0));
-                    }
-                }
                 let mut covered: Vec<(f64, f64)> = Vec::new();
                 let mut contact = f64::INFINITY;
+                let mut meet = |lo: f64, hi: f64, s_at: f64| {
+                    if hi - lo > eps {
+                        covered.push((lo, hi));
+                        contact = contact.min(s_at);
+                    }
+                };
                 for &(a, b) in &w {
-                    for &(c, d, s_at) in &arrivals {
-                        let lo = a.max(c);
-                        let hi = b.min(d);
-                        if hi - lo > eps {
-                            covered.push((lo, hi));
-                            // A pulled dowel touches when its top reaches the interval.
-                            let sc = if rotates {
-                                s_at
+                    if !rotates {
+                        // A pulled dowel touches when its top reaches the interval.
+                        for &(c, d) in &m1_lines[k] {
+                            meet(a.max(c), b.min(d + travel), (a - d).max(0.0));
+                        }
+                        continue;
+                    }
+                    // Exact (to the sampling): M1's line k2 passes angle k after turning
+                    // Δ and then every full turn, its intervals laid up by the travel
+                    // s0 = s_Δ + m·pitch then. Only the passes that can meet [a, b] are
+                    // visited: from the last one below it, while the interval's bottom
+                    // stays under b.
+                    for (k2, base) in m1_lines.iter().enumerate() {
+                        let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(nphi as i64);
+                        let s_delta = steps as f64 / nphi as f64 * pitch;
+                        for &(c, d) in base {
+                            let mut m = if pitch > 0.0 {
+                                ((a - d - s_delta) / pitch).floor().max(0.0)
                             } else {
-                                (a - (d - travel)).max(0.0)
+                                0.0
                             };
-                            contact = contact.min(sc);
+                            loop {
+                                let s0 = s_delta + m * pitch;
+                                if s0 > travel + eps || c + s0 >= b - eps {
+                                    break;
+                                }
+                                meet(a.max(c + s0), b.min(d + s0), s0);
+                                if pitch <= 0.0 {
+                                    break;
+                                }
+                                m += 1.0;
+                            }
                         }
                     }
                 }
@@ -614,7 +705,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let mut points = Vec::new();
     let mut first: Option<f64> = None;
     for (j, (_, hits)) in per_radius.iter().enumerate() {
-        let area = lines.r(j) * lines.dr * lines.dphi;
+        let area = lines.r(j) * lines.dr * lines.dphi(j);
         for &(k, lo, hi, sc) in hits {
             volume += (hi - lo) * area;
             first = Some(first.map_or(sc, |f: f64| f.min(sc)));

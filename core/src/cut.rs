@@ -7,7 +7,9 @@
 //! builds and in tests), every triangle away from the contour is copied with bit-identical
 //! coordinates, and vol(M1) + vol(M2) = vol(M) up to rounding.
 
-use std::collections::{BTreeMap, HashMap, HashSet};
+use std::collections::BTreeMap;
+
+use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 
 use glam::DVec3;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
@@ -39,9 +41,9 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
     let pos = |v: u32| heights[v as usize] >= 0.0;
     // 1. Output vertex ids for loop nodes.
     let mut positions = mesh.positions.clone();
-    let mut node_vertex: HashMap<Node, u32> = HashMap::new();
+    let mut node_vertex: HashMap<Node, u32> = HashMap::default();
     let mut cut_tris: Vec<u32> = Vec::new();
-    let mut contour_edges: HashSet<(u32, u32)> = HashSet::new();
+    let mut contour_edges: HashSet<(u32, u32)> = HashSet::default();
     let mut seeds: Vec<(u32, u32)> = Vec::new();
     let region_loops: Vec<_> = contour.region_loops(region).collect();
     for lp in &region_loops {
@@ -68,7 +70,18 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             seeds.push((a, b));
         }
     }
-    let crossed: HashSet<u32> = cut_tris.iter().copied().collect();
+    let mut crossed = vec![false; mesh.triangles.len()];
+    for &t in &cut_tris {
+        if let Some(c) = crossed.get_mut(t as usize) {
+            *c = true;
+        }
+    }
+    // Vertices on the contour: only edges between two of them can be contour edges.
+    let mut on_contour = vec![false; positions.len()];
+    for &(a, b) in &contour_edges {
+        on_contour[a as usize] = true;
+        on_contour[b as usize] = true;
+    }
     // 2. Split crossed triangles; keep the rest as they are.
     let node_at = |p: u32, q: u32| -> Result<u32> {
         // p positive, q negative.
@@ -83,7 +96,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
     };
     let mut tris: Vec<[u32; 3]> = Vec::with_capacity(mesh.triangles.len() + 3 * cut_tris.len());
     for (t, tri) in mesh.triangles.iter().enumerate() {
-        if !crossed.contains(&(t as u32)) {
+        if !crossed[t] {
             tris.push(*tri);
             continue;
         }
@@ -127,7 +140,10 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         let tri = tris[t as usize];
         for k in 0..3 {
             let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            if contour_edges.contains(&(a.min(b), a.max(b))) {
+            if on_contour[a as usize]
+                && on_contour[b as usize]
+                && contour_edges.contains(&(a.min(b), a.max(b)))
+            {
                 continue;
             }
             if let Some(u) = vt.with_half_edge(&tris, b, a) {
@@ -180,8 +196,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
     }
     let face_probe_mm = region_loops[0].points[0];
     let cap_triangles = cap.len();
-    let m1 = compact(&positions, t1);
-    let m2 = compact(&positions, t2);
+    let (m1, m2) = rayon::join(|| compact(&positions, t1), || compact(&positions, t2));
     Ok(CutPieces {
         m1,
         m2,

@@ -43,11 +43,30 @@ pub const SELF_X_LIMIT: usize = 1000;
 impl MeshReport {
     /// Analyses `mesh`. `check_self_intersections` runs the BVH scan (O(n log n)).
     pub fn of(mesh: &Mesh, check_self_intersections: bool, tol: &Tolerances) -> MeshReport {
-        let topo = EdgeStats::of(mesh);
-        let bbox = mesh.bbox();
+        use rayon::prelude::*;
+        // The independent passes run side by side on every core.
+        let ((topo, components), (bbox, self_intersecting_pairs)) = rayon::join(
+            || rayon::join(|| EdgeStats::of(mesh), || components(mesh)),
+            || {
+                rayon::join(
+                    || mesh.bbox(),
+                    || {
+                        if check_self_intersections {
+                            Bvh::build(mesh)
+                                .self_intersections(mesh, SELF_X_LIMIT)
+                                .len()
+                        } else {
+                            0
+                        }
+                    },
+                )
+            },
+        );
         let diag = bbox.diagonal();
         let area_tol = tol.degenerate_area_rel * diag * diag;
         let degenerate_faces = (0..mesh.triangles.len())
+            .into_par_iter()
+            .with_min_len(1 << 14)
             .filter(|&t| {
                 let tri = mesh.triangles[t];
                 if tri[0] == tri[1] || tri[1] == tri[2] || tri[0] == tri[2] {
@@ -57,19 +76,11 @@ impl MeshReport {
                 0.5 * (b - a).cross(c - a).length() <= area_tol
             })
             .count();
-        let components = components(mesh);
         let closed = topo.boundary == 0 && topo.non_manifold == 0 && topo.inconsistent == 0;
         let genus = closed.then(|| {
             let chi = topo.vertices as i64 - topo.edges as i64 + mesh.triangles.len() as i64;
             (2 * components as i64 - chi) / 2
         });
-        let self_intersecting_pairs = if check_self_intersections {
-            Bvh::build(mesh)
-                .self_intersections(mesh, SELF_X_LIMIT)
-                .len()
-        } else {
-            0
-        };
         MeshReport {
             triangles: mesh.triangles.len(),
             vertices: topo.vertices,
@@ -169,7 +180,7 @@ impl EdgeStats {
                 }
             }
         }
-        he.sort_unstable();
+        rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
         let mut s = EdgeStats {
             vertices: used.iter().filter(|&&u| u).count(),
             edges: 0,
