@@ -368,11 +368,7 @@ impl Lines {
             nphi,
         }
     }
-    /// Angle count of ring j.
-    fn nphi(&self, _j: usize) -> usize {
-        self.nphi
-    }
-    fn dphi(&self, _j: usize) -> f64 {
+    fn dphi(&self) -> f64 {
         TAU / self.nphi as f64
     }
     // A tiny irrational offset keeps the lines off the exact angles and radii of
@@ -380,18 +376,24 @@ impl Lines {
     fn r(&self, j: usize) -> f64 {
         (j as f64 + 0.5 + 1.234_567e-6) * self.dr
     }
-    fn phi(&self, j: usize, k: usize) -> f64 {
-        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi(j)
+    fn phi(&self, k: usize) -> f64 {
+        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi()
     }
     fn point(&self, j: usize, k: usize) -> DVec2 {
-        let (s, c) = self.phi(j, k).sin_cos();
+        let (s, c) = self.phi(k).sin_cos();
         DVec2::new(c, s) * self.r(j)
     }
 }
 
-/// Where a triangle lies around the axis: radius indices `j0..=j1` and the angle range
-/// `a_lo..=a_hi` (radians, unwrapped; `None` when it surrounds the axis).
-type Cover = (usize, usize, Option<(f64, f64)>);
+/// The lines a triangle covers: rings `j0..=j1`, and on each of them `span` angles from
+/// `k_start` on (wrapping round).
+#[derive(Clone, Copy)]
+struct Cover {
+    j0: usize,
+    j1: usize,
+    k_start: usize,
+    span: usize,
+}
 
 /// The rings and angles a triangle covers.
 fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
@@ -403,7 +405,12 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
         return None;
     }
     if rmin == 0.0 {
-        return Some((j0, j1, None));
+        return Some(Cover {
+            j0,
+            j1,
+            k_start: 0,
+            span: lines.nphi,
+        });
     }
     let a0 = q[0].y.atan2(q[0].x);
     let mut lo: f64 = 0.0;
@@ -419,7 +426,15 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
         lo = lo.min(d);
         hi = hi.max(d);
     }
-    Some((j0, j1, Some((a0 + lo, a0 + hi))))
+    let n = lines.nphi as i64;
+    let k0 = ((a0 + lo) / lines.dphi() - 0.5).floor() as i64;
+    let k1 = (((a0 + hi) / lines.dphi() - 0.5).ceil() as i64).min(k0 + n - 1);
+    Some(Cover {
+        j0,
+        j1,
+        k_start: k0.rem_euclid(n) as usize,
+        span: (k1 - k0) as usize + 1,
+    })
 }
 
 /// The triangles by ring (compressed rows: ring `j` owns `ids[start[j]..start[j + 1]]`),
@@ -448,7 +463,7 @@ impl RingBuckets {
             .collect();
         let mut start = vec![0u32; lines.nr + 1];
         for c in covers.iter().flatten() {
-            for j in c.0..=c.1 {
+            for j in c.j0..=c.j1 {
                 start[j + 1] += 1;
             }
         }
@@ -459,7 +474,7 @@ impl RingBuckets {
         let mut ids = vec![0u32; start[lines.nr] as usize];
         for (t, c) in covers.iter().enumerate() {
             if let Some(c) = c {
-                for j in c.0..=c.1 {
+                for j in c.j0..=c.j1 {
                     ids[fill[j] as usize] = t as u32;
                     fill[j] += 1;
                 }
@@ -470,42 +485,31 @@ impl RingBuckets {
 
     /// Ring `j`'s triangles by angle index: the triangles whose cover spans line (j, k),
     /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
-    fn ring(&self, j: usize, lines: &Lines) -> (Vec<u32>, Vec<u32>) {
-        let n = lines.nphi(j);
-        let d = lines.dphi(j);
+    fn ring(&self, j: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
         let here = &self.ids[self.start[j] as usize..self.start[j + 1] as usize];
-        let spans: Vec<(usize, usize)> = here
-            .iter()
-            .map(|&t| match self.covers[t as usize] {
-                Some((_, _, Some((lo, hi)))) => {
-                    let k0 = (lo / d - 0.5).floor() as i64;
-                    let k1 = ((hi / d - 0.5).ceil() as i64).min(k0 + n as i64 - 1);
-                    (k0.rem_euclid(n as i64) as usize, (k1 - k0) as usize + 1)
-                }
-                _ => (0, n),
-            })
-            .collect();
-        let each = |(k_start, span): (usize, usize), f: &mut dyn FnMut(usize)| {
-            let mut k = k_start;
-            for _ in 0..span {
-                f(k);
-                k += 1;
-                if k == n {
-                    k = 0;
+        let each = |t: u32, f: &mut dyn FnMut(usize)| {
+            if let Some(c) = &self.covers[t as usize] {
+                let mut k = c.k_start;
+                for _ in 0..c.span {
+                    f(k);
+                    k += 1;
+                    if k == n {
+                        k = 0;
+                    }
                 }
             }
         };
         let mut start = vec![0u32; n + 1];
-        for &sp in &spans {
-            each(sp, &mut |k| start[k + 1] += 1);
+        for &t in here {
+            each(t, &mut |k| start[k + 1] += 1);
         }
         for k in 0..n {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
         let mut ids = vec![0u32; start[n] as usize];
-        for (&t, &sp) in here.iter().zip(&spans) {
-            each(sp, &mut |k| {
+        for &t in here {
+            each(t, &mut |k| {
                 ids[fill[k] as usize] = t;
                 fill[k] += 1;
             });
@@ -606,9 +610,9 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let per_radius: Vec<RadiusResult> = (0..lines.nr)
         .into_par_iter()
         .map(|j| {
-            let nphi = lines.nphi(j);
+            let nphi = lines.nphi;
             let mut scratch = Vec::new();
-            let (s1, r1) = b1.ring(j, &lines);
+            let (s1, r1) = b1.ring(j, nphi);
             let m1_lines: Vec<Vec<(f64, f64)>> = (0..nphi)
                 .map(|k| {
                     let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
@@ -626,7 +630,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
                 return (swept_all, hits);
             }
             let band = (swept_all[0].0, swept_all[swept_all.len() - 1].1);
-            let (s2, r2) = b2.ring(j, &lines);
+            let (s2, r2) = b2.ring(j, nphi);
             for k in 0..nphi {
                 let ids = &r2[s2[k] as usize..s2[k + 1] as usize];
                 // An interval of M2 meets the sweep only if it ends above the sweep's
@@ -705,7 +709,7 @@ fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Coll
     let mut points = Vec::new();
     let mut first: Option<f64> = None;
     for (j, (_, hits)) in per_radius.iter().enumerate() {
-        let area = lines.r(j) * lines.dr * lines.dphi(j);
+        let area = lines.r(j) * lines.dr * lines.dphi();
         for &(k, lo, hi, sc) in hits {
             volume += (hi - lo) * area;
             first = Some(first.map_or(sc, |f: f64| f.min(sc)));

@@ -285,3 +285,43 @@ fn demo_arm_and_head_screw_out_freely_and_the_belly_front_collides() {
         assert!(m2_bvh.contains(&m2, *p), "{p}");
     }
 }
+
+/// The screw motion followed turn by turn: a block beside the axis screws up into a slab
+/// that covers every angle, so it first touches when its top reaches the slab, whatever
+/// angle it has turned to (to one angle step of the travel, pitch / angles), and then
+/// sweeps the whole annulus of its radii through the slab's thickness.
+#[test]
+fn a_block_screwing_up_into_a_slab_touches_when_its_top_reaches_it() {
+    use std::f64::consts::PI;
+    let block = grid_box(DVec3::new(20.0, -5.0, 0.0), DVec3::new(30.0, 5.0, 10.0), 4);
+    let slab = grid_box(
+        DVec3::new(-50.0, -50.0, 15.0),
+        DVec3::new(50.0, 50.0, 20.0),
+        4,
+    );
+    let pitch = 2.0;
+    let motion = Motion::new(
+        screwsplit_core::connector::ConnectorKind::Bolt,
+        pitch,
+        12.0,
+        Handedness::Right,
+        DVec3::ZERO,
+        DVec3::Z,
+    );
+    let s = CollisionSettings::default();
+    let c = run(&block, &slab, &motion, CollisionMethod::Revolve).report;
+    assert!(c.collides);
+    let first = c.first_contact_mm.expect("a contact");
+    let step = pitch / s.angles as f64;
+    assert!(
+        first > 5.0 && first <= 5.0 + step + 1e-9,
+        "first contact at {first} mm of travel, not within one step ({step} mm) above 5 mm"
+    );
+    let r_out = (30.0f64 * 30.0 + 5.0 * 5.0).sqrt();
+    let analytic = PI * (r_out * r_out - 20.0 * 20.0) * 5.0;
+    assert!(
+        rel(c.volume_mm3, analytic) < 0.03,
+        "{} vs {analytic} mm³",
+        c.volume_mm3
+    );
+}

@@ -45,23 +45,17 @@ impl MeshReport {
     pub fn of(mesh: &Mesh, check_self_intersections: bool, tol: &Tolerances) -> MeshReport {
         use rayon::prelude::*;
         // The independent passes run side by side on every core.
-        let ((topo, components), (bbox, self_intersecting_pairs)) = rayon::join(
+        let scan = || match check_self_intersections {
+            true => Bvh::build(mesh)
+                .self_intersections(mesh, SELF_X_LIMIT)
+                .len(),
+            false => 0,
+        };
+        let ((topo, components), self_intersecting_pairs) = rayon::join(
             || rayon::join(|| EdgeStats::of(mesh), || components(mesh)),
-            || {
-                rayon::join(
-                    || mesh.bbox(),
-                    || {
-                        if check_self_intersections {
-                            Bvh::build(mesh)
-                                .self_intersections(mesh, SELF_X_LIMIT)
-                                .len()
-                        } else {
-                            0
-                        }
-                    },
-                )
-            },
+            scan,
         );
+        let bbox = mesh.bbox();
         let diag = bbox.diagonal();
         let area_tol = tol.degenerate_area_rel * diag * diag;
         let degenerate_faces = (0..mesh.triangles.len())
