@@ -85,7 +85,8 @@ impl Default for ConnectorSpec {
 pub const DEFAULT_MAX_LENGTH_MM: f64 = 40.0;
 /// Smallest nominal diameter printed as a thread (SPEC §8: M5 and larger).
 pub const MIN_THREAD_DIAMETER_MM: f64 = 5.0;
-/// How far the bolt reaches back into its own part so the union is clean, mm.
+/// How far a Boolean solid reaches behind the cut face so the Boolean is clean, mm (less
+/// where the part is thinner there: `base_overlap`).
 pub const BASE_OVERLAP_MM: f64 = 1.0;
 /// Extra depth of a hole past the bolt's tip, before its 45° cone, mm.
 const TIP_GAP_MM: f64 = 1.0;
@@ -671,12 +672,50 @@ impl Joiner<'_> {
                 Err(Refusal(why)) => self.refusals.push(why),
             }
         }
-        let solid = place(shape.closed(-BASE_OVERLAP_MM), self.origin, dir);
+        let depth = base_overlap(part, shape, self.origin, dir, tol);
+        let solid = place(shape.closed(-depth), self.origin, dir);
         let op = match join {
             Join::Add => BoolOp::Union,
             Join::Subtract => BoolOp::Difference,
         };
         Ok((self.engine.apply(part, &solid, op)?, solid))
+    }
+}
+
+/// How far a Boolean solid reaches behind the face (into its own part for a bolt, away
+/// from the part for a hole), mm: [`BASE_OVERLAP_MM`], so that the Boolean never meets the
+/// face flush, or half the room the part leaves there when it leaves less (the exact
+/// wall proof, [`wall::free_height`], on the cylinder around the solid's base). A reach
+/// deeper than a thin carrier would poke out through its far side as a nub.
+fn base_overlap(part: &Mesh, shape: &Shape, origin: DVec3, dir: DVec3, tol: f64) -> f64 {
+    let radius = shape
+        .closed(-BASE_OVERLAP_MM)
+        .positions
+        .iter()
+        .filter(|p| p.z <= 0.0)
+        .map(|p| p.truncate().length())
+        .fold(0.0, f64::max);
+    let cyl = wall::Cylinder {
+        origin,
+        dir: -dir,
+        radius_mm: radius,
+        height_mm: BASE_OVERLAP_MM,
+    };
+    let near = wall::candidates(part, &cyl);
+    let free = wall::free_height(
+        part,
+        &near,
+        origin,
+        -dir,
+        radius,
+        BASE_OVERLAP_MM,
+        tol,
+        WALL_PRECISION_MM,
+    );
+    if free >= BASE_OVERLAP_MM {
+        BASE_OVERLAP_MM
+    } else {
+        0.5 * free
     }
 }
 

@@ -9,7 +9,7 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use screwsplit_core::boolean::ManifoldEngine;
 use screwsplit_core::collision::CollisionMethod;
-use screwsplit_core::connector::{self, BuiltBy, ConnectorKind, ConnectorSpec};
+use screwsplit_core::connector::{self, BuiltBy, ConnectorKind, ConnectorSpec, BASE_OVERLAP_MM};
 use screwsplit_core::contour::Section;
 use screwsplit_core::geom::PlaneFrame;
 use screwsplit_core::mesh::bvh::Bvh;
@@ -279,4 +279,73 @@ fn constructed_connectors_match_the_boolean_ones() {
     }
     assert!(total.0 >= 200, "only {} sections cut", total.0);
     assert!(total.1 as f64 >= 0.9 * total.0 as f64, "{total:?}");
+}
+
+/// A bolt on a thin tip of the bear (the tip stands only 1.6 mm above its cut face): the
+/// Boolean join reaches behind the face only as deep as half the room the tip leaves,
+/// so its base never pokes out through the tip (it did with the fixed 1 mm reach: a
+/// 0.12 mm³ nub, found by the property test above), and it agrees with the construction.
+#[test]
+fn the_boolean_bolt_on_a_thin_tip_does_not_poke_through_it() {
+    let tol = Tolerances::default();
+    let engine = ManifoldEngine::default();
+    let m = demo_300();
+    let s = Section::new(
+        DVec3::new(-112.38654858030986, -103.17220923316118, 39.71027781308258),
+        DVec3::new(-0.5642911987598109, -0.7152056890886364, 0.4123787886124411),
+        40.0,
+    )
+    .expect("section");
+    let mut p = CutParams::new(s);
+    p.collision = CollisionMethod::Off;
+    p.connector.kind = ConnectorKind::Bolt;
+    let o = run_cut(&m, &p, &tol, &engine).expect("cut");
+    let i = &o.info;
+    let tip = &o.split[0];
+    let height = |q: DVec3| (q - i.center_mm).dot(i.normal);
+    let top = tip
+        .positions
+        .iter()
+        .map(|&q| height(q))
+        .fold(f64::MIN, f64::max);
+    assert!(
+        top < BASE_OVERLAP_MM * 2.0,
+        "the tip stands {top} mm: not thin"
+    );
+    let boolean = connector::build_by(
+        tip,
+        &o.split[1],
+        i.center_mm,
+        i.normal,
+        i.r_inscribed_mm,
+        &p.connector,
+        &engine,
+        BuiltBy::Boolean,
+    )
+    .expect("boolean");
+    assert_solid(&boolean.m1, "the tip with its bolt, by Booleans");
+    let bvh = Bvh::build(tip);
+    let poking: Vec<DVec3> = boolean
+        .m1
+        .positions
+        .iter()
+        .copied()
+        .filter(|&q| {
+            height(q) > 1e-6
+                && !bvh.contains(tip, q)
+                && bvh
+                    .closest_point(tip, q, 1.0)
+                    .is_none_or(|c| c.distance_mm > 1e-6)
+        })
+        .collect();
+    assert!(
+        poking.is_empty(),
+        "the bolt's base pokes out of the tip at {poking:?}"
+    );
+    let (a, b) = (o.m1.signed_volume(), boolean.m1.signed_volume());
+    assert_eq!(i.connector.built_by, BuiltBy::Construction);
+    assert!(
+        rel(a, b) < 1e-9,
+        "{a} by construction vs {b} mm³ by Booleans"
+    );
 }
