@@ -123,8 +123,12 @@ impl Mesh {
     /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
     /// deterministic.
     pub fn weld_exact(&mut self) {
+        // A closed mesh has about half as many vertices as triangles; a triangle soup
+        // (STL) has six times that many positions. Sizing the table for the vertices, not
+        // the positions, keeps it in cache (it grows if a mesh shares fewer corners).
+        let expected = self.positions.len().min(self.triangles.len() / 2 + 1024);
         let mut map: HashMap<[u64; 3], u32> =
-            HashMap::with_capacity_and_hasher(self.positions.len(), Default::default());
+            HashMap::with_capacity_and_hasher(expected, Default::default());
         let mut new_pos = Vec::with_capacity(self.positions.len());
         let mut remap = vec![u32::MAX; self.positions.len()];
         let key = |p: DVec3| {
