@@ -389,7 +389,7 @@ impl Bvh {
     /// whose edges all point along its normal); k faces on one edge; k long triangles
     /// sharing no corner that pass close to each other (every such pair is a candidate,
     /// e.g. two coincident n-gons with different fans, where `limit` ends it early).
-    pub fn self_intersections(&self, mesh: &Mesh, limit: usize) -> Vec<(usize, usize)> {
+    pub fn self_intersections(mesh: &Mesh, limit: usize) -> Vec<(usize, usize)> {
         let n = mesh.triangles.len();
         if limit == 0 || n == 0 {
             return Vec::new();
@@ -1402,7 +1402,7 @@ mod tests {
     use std::time::Instant;
 
     fn scan(m: &Mesh) -> Vec<(usize, usize)> {
-        Bvh::build(m).self_intersections(m, usize::MAX)
+        Bvh::self_intersections(m, usize::MAX)
     }
 
     /// An axis-aligned cube, outward counter-clockwise faces (12 triangles).
@@ -1480,14 +1480,8 @@ mod tests {
     fn fan_of_a_100k_gon_is_clean_and_fast() {
         let m = fan(100_000);
         let t0 = Instant::now();
-        let bvh = Bvh::build(&m);
-        let built = t0.elapsed();
-        let pairs = bvh.self_intersections(&m, usize::MAX);
-        eprintln!(
-            "fan 100k: build {:.3} s, scan {:.3} s",
-            built.as_secs_f64(),
-            t0.elapsed().as_secs_f64() - built.as_secs_f64()
-        );
+        let pairs = Bvh::self_intersections(&m, usize::MAX);
+        eprintln!("fan 100k: scan {:.3} s", t0.elapsed().as_secs_f64());
         assert!(pairs.is_empty(), "{pairs:?}");
     }
 
@@ -1527,7 +1521,7 @@ mod tests {
             assert!(!scan(&two(a.clone(), &cube(off, 10.0))).is_empty(), "{off}");
         }
         // Limit: stops after that many.
-        assert_eq!(Bvh::build(&m).self_intersections(&m, 1).len(), 1);
+        assert_eq!(Bvh::self_intersections(&m, 1).len(), 1);
     }
 
     #[test]
@@ -1735,7 +1729,7 @@ mod tests {
         assert!(scan(&empty).is_empty());
         // Indices out of range are skipped.
         m.triangles.push([0, 1, 99]);
-        let _ = Bvh::build(&cube(DVec3::ZERO, 1.0)).self_intersections(&m, 10);
+        let _ = Bvh::self_intersections(&m, 10);
     }
 
     // ---- exact integer references ----

@@ -46,9 +46,7 @@ impl MeshReport {
         use rayon::prelude::*;
         // The independent passes run side by side on every core.
         let scan = || match check_self_intersections {
-            true => Bvh::build(mesh)
-                .self_intersections(mesh, SELF_X_LIMIT)
-                .len(),
+            true => Bvh::self_intersections(mesh, SELF_X_LIMIT).len(),
             false => 0,
         };
         let ((topo, components), self_intersecting_pairs) = rayon::join(
