@@ -61,13 +61,21 @@ impl ManifoldEngine {
     }
 }
 
-fn to_manifold(m: &Mesh, op: BoolOp) -> Result<Manifold> {
+fn mesh_gl(m: &Mesh) -> MeshGLP<f64, u32> {
     let mut gl: MeshGLP<f64, u32> = MeshGLP {
         num_prop: 3,
         ..Default::default()
     };
     gl.vert_properties = m.positions.iter().flat_map(|p| [p.x, p.y, p.z]).collect();
     gl.tri_verts = m.triangles.iter().flatten().copied().collect();
+    gl
+}
+
+fn to_manifold(m: &Mesh, op: BoolOp) -> Result<Manifold> {
+    import(mesh_gl(m), op)
+}
+
+fn import(mut gl: MeshGLP<f64, u32>, op: BoolOp) -> Result<Manifold> {
     gl.merge();
     let mf = Manifold::from_mesh_glp_robust(&gl);
     match mf.status() {
@@ -80,7 +88,10 @@ fn to_manifold(m: &Mesh, op: BoolOp) -> Result<Manifold> {
 }
 
 fn from_manifold(mf: &Manifold) -> Mesh {
-    let gl: MeshGLP<f64, u32> = mf.get_mesh_glp(-1);
+    mesh_of(&mf.get_mesh_glp(-1))
+}
+
+fn mesh_of(gl: &MeshGLP<f64, u32>) -> Mesh {
     let np = (gl.num_prop as usize).max(3);
     let positions = gl
         .vert_properties
@@ -129,6 +140,47 @@ impl BooleanEngine for ManifoldEngine {
 /// Errors when `m` is not a closed manifold.
 pub fn has_self_intersections(m: &Mesh) -> Result<bool> {
     Ok(to_manifold(m, BoolOp::Union)?.has_self_intersections())
+}
+
+/// [`resolve_self_intersections`] with provenance: `tags[i]` (one per triangle of `m`) is
+/// carried to every output triangle that lies on input triangle `i` (manifold-rust's face
+/// IDs), so a caller can tell which output triangles came from which input ones. Triangles
+/// of distinct tags are never merged by the rebuild's simplification.
+///
+/// Errors as [`resolve_self_intersections`], and when `tags` does not have one entry per
+/// triangle.
+pub fn rebuild_solid_tagged(m: &Mesh, tags: &[u32]) -> Result<(Mesh, Vec<u32>)> {
+    if tags.len() != m.triangles.len() {
+        return Err(Error::Boolean {
+            op: "repair",
+            reason: format!(
+                "internal: {} tags for {} triangles",
+                tags.len(),
+                m.triangles.len()
+            ),
+        });
+    }
+    let mut gl = mesh_gl(m);
+    gl.face_id = tags.to_vec();
+    let mf = import(gl, BoolOp::Union)?;
+    let r = mf.rebuild_solid(manifold_rust::types::WindingRule::Positive);
+    match r.status() {
+        MfError::NoError if !r.is_empty() => {
+            let out: MeshGLP<f64, u32> = r.get_mesh_glp(-1);
+            let mesh = mesh_of(&out);
+            if out.face_id.len() != mesh.triangles.len() {
+                return Err(Error::Boolean {
+                    op: "repair",
+                    reason: "internal: the rebuild lost the triangles' face IDs".into(),
+                });
+            }
+            Ok((mesh, out.face_id))
+        }
+        e => Err(Error::Boolean {
+            op: "repair",
+            reason: format!("{e:?}"),
+        }),
+    }
 }
 
 /// Rebuilds a closed mesh that intersects itself into a clean solid (the region of winding

@@ -55,6 +55,11 @@ impl Default for Tolerances {
 /// hundredth of the model).
 pub const CUT_FACE_REL: f64 = 1e-8;
 
+/// The local self-intersection repair (`repair::local`): a slab's plane is kept at least
+/// this times the bounding-box diagonal from every vertex (30 nm on a 300 mm model), so
+/// no piece of a clipped triangle is a sliver thinner than that.
+pub const SLAB_PLANE_CLEAR_REL: f64 = 1e-7;
+
 /// For the sampling stages (voxel fields, collision lines, marching tetrahedra): lengths
 /// below this times the geometry's size count as zero (an overlap that short is a
 /// contact, a vertex that close to a plane lies on it, an iso-value that close is

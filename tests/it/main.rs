@@ -18,6 +18,7 @@ mod paper;
 mod place;
 mod props;
 mod render;
+mod repair;
 mod slicer;
 mod support;
 mod thread;

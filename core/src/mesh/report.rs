@@ -43,13 +43,28 @@ pub const SELF_X_LIMIT: usize = 1000;
 impl MeshReport {
     /// Analyses `mesh`. `check_self_intersections` runs the BVH scan (O(n log n)).
     pub fn of(mesh: &Mesh, check_self_intersections: bool, tol: &Tolerances) -> MeshReport {
+        MeshReport::scanned(mesh, check_self_intersections, tol).0
+    }
+
+    /// [`MeshReport::of`] with the self-intersection scan, also handing back the pairs it
+    /// found (triangle indices into `mesh`, at most [`SELF_X_LIMIT`]: the list is complete
+    /// when shorter).
+    pub fn with_pairs(mesh: &Mesh, tol: &Tolerances) -> (MeshReport, Vec<(usize, usize)>) {
+        MeshReport::scanned(mesh, true, tol)
+    }
+
+    fn scanned(
+        mesh: &Mesh,
+        check_self_intersections: bool,
+        tol: &Tolerances,
+    ) -> (MeshReport, Vec<(usize, usize)>) {
         use rayon::prelude::*;
         // The independent passes run side by side on every core.
         let scan = || match check_self_intersections {
-            true => Bvh::self_intersections(mesh, SELF_X_LIMIT).len(),
-            false => 0,
+            true => Bvh::self_intersections(mesh, SELF_X_LIMIT),
+            false => Vec::new(),
         };
-        let ((topo, components), self_intersecting_pairs) = rayon::join(
+        let ((topo, components), pairs) = rayon::join(
             || rayon::join(|| EdgeStats::of(mesh), || components(mesh)),
             scan,
         );
@@ -73,7 +88,7 @@ impl MeshReport {
             let chi = topo.vertices as i64 - topo.edges as i64 + mesh.triangles.len() as i64;
             (2 * components as i64 - chi) / 2
         });
-        MeshReport {
+        let report = MeshReport {
             triangles: mesh.triangles.len(),
             vertices: topo.vertices,
             components,
@@ -84,9 +99,10 @@ impl MeshReport {
             genus,
             signed_volume_mm3: mesh.signed_volume(),
             bbox_mm: bbox,
-            self_intersecting_pairs,
+            self_intersecting_pairs: pairs.len(),
             first_bad_edges: topo.first_bad,
-        }
+        };
+        (report, pairs)
     }
 
     /// True when the mesh is a closed, consistently oriented 2-manifold.

@@ -5,8 +5,9 @@
 //! Every step is a plain function of a mesh: `clean` (merge near-coincident vertices, drop
 //! degenerate and duplicate faces, split non-manifold edges and vertices, unify each
 //! shell's orientation, turn inside-out shells, drop tiny shells and shells inside
-//! another), `holes::fill_holes`, the robust Boolean rebuild of
-//! `boolean::resolve_self_intersections`, and `solidify::solidify` (a generalized winding
+//! another), `holes::fill_holes`, the robust Boolean rebuild of self-intersections (of
+//! slabs around them, `local::resolve_locally`, falling back to the whole mesh,
+//! `boolean::resolve_self_intersections`), and `solidify::solidify` (a generalized winding
 //! number iso-surface) for inputs no local repair can close.
 
 use std::fmt;
@@ -15,12 +16,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::boolean;
 use crate::error::Result;
-use crate::mesh::report::MeshReport;
+use crate::mesh::report::{MeshReport, SELF_X_LIMIT};
 use crate::mesh::Mesh;
 use crate::tolerance::Tolerances;
 
 pub mod clean;
 pub mod holes;
+pub mod local;
 pub mod solidify;
 
 /// One fix that changed the mesh, with its counts. Zero-count fixes are never reported.
@@ -87,10 +89,17 @@ pub enum Fix {
         triangles: usize,
     },
     /// Self-intersections resolved by the robust Boolean rebuild (changes the shape:
-    /// `--repair`).
+    /// `--repair`): of slabs around them ([`local`]) when the scan found every pair and
+    /// the slabs hold under half the mesh, else of the whole mesh.
     ResolvedSelfIntersections {
         /// Intersecting triangle pairs found before (capped at the scan's limit).
         pairs: usize,
+        /// Triangles of the mesh the rebuild replaced (all of them for a whole rebuild).
+        #[serde(default)]
+        rebuilt_triangles: usize,
+        /// Triangles of the mesh before.
+        #[serde(default)]
+        of_triangles: usize,
     },
     /// The mesh replaced by the iso-surface of its generalized winding number
     /// (`--solidify`).
@@ -172,11 +181,25 @@ impl fmt::Display for Fix {
                 s(holes),
                 s(triangles)
             ),
-            Fix::ResolvedSelfIntersections { pairs } => write!(
-                f,
-                "resolved {pairs} self-intersecting triangle pair{}",
-                s(pairs)
-            ),
+            Fix::ResolvedSelfIntersections {
+                pairs,
+                rebuilt_triangles,
+                of_triangles,
+            } => {
+                write!(
+                    f,
+                    "resolved {pairs} self-intersecting triangle pair{}",
+                    s(pairs)
+                )?;
+                if rebuilt_triangles < of_triangles {
+                    write!(
+                        f,
+                        " (rebuilt {rebuilt_triangles} of {of_triangles} triangles around them)"
+                    )
+                } else {
+                    write!(f, " (rebuilt the whole mesh)")
+                }
+            }
             Fix::Solidified {
                 voxels,
                 volume_before_mm3,
@@ -219,7 +242,7 @@ impl RepairReport {
             | Fix::RemovedTinyShells { shells: n, .. }
             | Fix::RemovedInnerShells { shells: n, .. }
             | Fix::FilledHoles { holes: n, .. }
-            | Fix::ResolvedSelfIntersections { pairs: n } => n == 0,
+            | Fix::ResolvedSelfIntersections { pairs: n, .. } => n == 0,
             Fix::Solidified { .. } => false,
         };
         if !zero {
@@ -295,11 +318,22 @@ pub fn repair_reporting(
             m = c;
             report.extend(r);
         }
-        let rep = MeshReport::of(&m, true, tol);
+        let (rep, pairs) = MeshReport::with_pairs(&m, tol);
         if rep.self_intersecting_pairs > 0 && rep.require_solid().is_ok() {
-            let fixed = boolean::resolve_self_intersections(&m)?;
+            // Only a complete list of pairs bounds what the rebuild changes.
+            let complete = pairs.len() < SELF_X_LIMIT;
+            let slabs = match complete {
+                true => local::resolve_locally(&m, &pairs)?,
+                false => None,
+            };
+            let (fixed, rebuilt_triangles) = match slabs {
+                Some(l) => (l.mesh, l.rebuilt_triangles),
+                None => (boolean::resolve_self_intersections(&m)?, m.triangles.len()),
+            };
             report.push(Fix::ResolvedSelfIntersections {
                 pairs: rep.self_intersecting_pairs,
+                rebuilt_triangles,
+                of_triangles: m.triangles.len(),
             });
             let (c, r) = clean::clean(&fixed, tol);
             m = c;
