@@ -12,8 +12,10 @@
 //!   lines that do not, the sweep is followed exactly: M1's line at angle φ' passes angle
 //!   φ after turning Δ = φ' − φ and again every turn, each time raised by the travel so
 //!   far, which also times the first contact. The volume of I sums overlap length ×
-//!   r·Δr·Δφ. Each triangle is tested only on the lines its (r, φ) range covers, so the
-//!   cost is linear in the triangles (14 ms at 110k on this machine).
+//!   r·Δr·Δφ. Each triangle is tested only on the lines its (r, φ) range covers, and a
+//!   triangle whose range covers many lines (the caps, long slivers, triangles near the
+//!   axis) only on the lines of each ring's circle arcs inside it, so the cost is linear
+//!   in the triangles (8–10 ms at 110k on a 2-core machine).
 //! - [`CollisionMethod::Swept`] (the paper's): the signed distance of M1 sampled over the
 //!   motion, S its zero iso-surface (marching tetrahedra), and I = S ∩ M2 by a Boolean.
 //!
@@ -284,13 +286,14 @@ pub fn check_with(
 }
 
 /// One triangle seen in the axis frame: its corners' (x, z) in the plane ⟂ axis, their
-/// axial heights, and 1 / (twice its signed area in that plane), 0 when the triangle
-/// stands edge-on to the axis (no line crosses it).
+/// axial heights, 1 / (twice its signed area in that plane), 0 when the triangle stands
+/// edge-on to the axis (no line crosses it), and its least distance from the axis.
 #[derive(Clone, Copy)]
 struct AxTri {
     q: [DVec2; 3],
     h: [f64; 3],
     inv_area: f64,
+    r_min: f64,
 }
 
 /// A mesh seen in the axis frame: per triangle, its corners' (x, z) in the plane ⟂ axis
@@ -326,13 +329,19 @@ fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangle
             if lo.x > r_max || lo.y > r_max || hi.x < -r_max || hi.y < -r_max {
                 return None;
             }
-            if r_max.is_finite() && tri_min_radius(&q) > r_max {
+            let r_min = tri_min_radius(&q);
+            if r_min > r_max {
                 return None;
             }
             let h = [c[0].y, c[1].y, c[2].y];
             let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
             let inv_area = if area == 0.0 { 0.0 } else { 1.0 / area };
-            Some(AxTri { q, h, inv_area })
+            Some(AxTri {
+                q,
+                h,
+                inv_area,
+                r_min,
+            })
         })
         .collect();
     AxialTriangles { tris }
@@ -358,30 +367,42 @@ struct Lines {
     dr: f64,
     nr: usize,
     nphi: usize,
+    /// The unit direction of every angle.
+    dirs: Vec<DVec2>,
 }
+
+/// A line's offset from its ring's middle, in ring widths, and from its angle step's
+/// middle, in steps: a tiny irrational offset keeps the lines off the exact angles and
+/// radii of axis-aligned test geometry.
+const R_OFFSET: f64 = 0.5 + 1.234_567e-6;
+const PHI_OFFSET: f64 = 0.5 + 2.345_678e-6;
+/// Slack, in ring widths or angle steps, of a triangle's cover of lines: above the
+/// rounding of its radii and angles, far below the offsets above.
+const COVER_SLACK: f64 = 1e-9;
 
 impl Lines {
     fn new(r_max: f64, nr: usize, nphi: usize) -> Lines {
+        let dphi = TAU / nphi as f64;
         Lines {
             dr: r_max.max(1e-9) / nr as f64,
             nr,
             nphi,
+            dirs: (0..nphi)
+                .map(|k| {
+                    let (s, c) = ((k as f64 + PHI_OFFSET) * dphi).sin_cos();
+                    DVec2::new(c, s)
+                })
+                .collect(),
         }
     }
     fn dphi(&self) -> f64 {
         TAU / self.nphi as f64
     }
-    // A tiny irrational offset keeps the lines off the exact angles and radii of
-    // axis-aligned test geometry.
     fn r(&self, j: usize) -> f64 {
-        (j as f64 + 0.5 + 1.234_567e-6) * self.dr
-    }
-    fn phi(&self, k: usize) -> f64 {
-        (k as f64 + 0.5 + 2.345_678e-6) * self.dphi()
+        (j as f64 + R_OFFSET) * self.dr
     }
     fn point(&self, j: usize, k: usize) -> DVec2 {
-        let (s, c) = self.phi(k).sin_cos();
-        DVec2::new(c, s) * self.r(j)
+        self.dirs[k] * self.r(j)
     }
 }
 
@@ -395,16 +416,22 @@ struct Cover {
     span: usize,
 }
 
-/// The rings and angles a triangle covers.
-fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
-    let rmin = tri_min_radius(q);
-    let rmax = q.iter().map(|p| p.length()).fold(0.0, f64::max);
-    let j0 = ((rmin / lines.dr) - 0.5).floor().max(0.0) as usize;
-    let j1 = (((rmax / lines.dr) - 0.5).ceil().max(0.0) as usize).min(lines.nr - 1);
-    if j0 > j1 || j0 >= lines.nr {
+/// The lines a triangle can contain: the rings whose radius lies within its radii, and
+/// the angles within its angular extent (with [`COVER_SLACK`]). `r_min` is
+/// [`tri_min_radius`]`(q)`.
+fn cover(q: &[DVec2; 3], r_min: f64, lines: &Lines) -> Option<Cover> {
+    let r_max = q.iter().map(|p| p.length()).fold(0.0, f64::max);
+    // Ring j has radius (j + R_OFFSET)·dr.
+    let j0 = (r_min / lines.dr - R_OFFSET - COVER_SLACK).ceil().max(0.0) as usize;
+    let j1 = (r_max / lines.dr - R_OFFSET + COVER_SLACK).floor();
+    if j1 < 0.0 || j0 >= lines.nr {
         return None;
     }
-    if rmin == 0.0 {
+    let j1 = (j1 as usize).min(lines.nr - 1);
+    if j0 > j1 {
+        return None;
+    }
+    if r_min == 0.0 {
         return Some(Cover {
             j0,
             j1,
@@ -426,9 +453,13 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
         lo = lo.min(d);
         hi = hi.max(d);
     }
+    // Angle k is (k + PHI_OFFSET)·dphi.
     let n = lines.nphi as i64;
-    let k0 = ((a0 + lo) / lines.dphi() - 0.5).floor() as i64;
-    let k1 = (((a0 + hi) / lines.dphi() - 0.5).ceil() as i64).min(k0 + n - 1);
+    let k0 = ((a0 + lo) / lines.dphi() - PHI_OFFSET - COVER_SLACK).ceil() as i64;
+    let k1 = (((a0 + hi) / lines.dphi() - PHI_OFFSET + COVER_SLACK).floor() as i64).min(k0 + n - 1);
+    if k1 < k0 {
+        return None;
+    }
     Some(Cover {
         j0,
         j1,
@@ -437,84 +468,242 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
     })
 }
 
-/// The triangles by ring (compressed rows: ring `j` owns `ids[start[j]..start[j + 1]]`),
-/// with each one's cover; [`RingBuckets::ring`] sorts a ring's triangles into its
-/// angles when that ring is worked on, so the bucketing runs ring by ring on every core
-/// and stays in cache.
+/// A triangle whose (r, φ) box covers more lines than this is rasterized exactly, ring by
+/// ring: the cost of the circle–triangle arcs then pays for itself in line tests saved.
+const EXACT_COVER_LINES: usize = 32;
+
+/// On which lines of each ring a triangle can lie: for triangle `t`, the angles
+/// `k_start..k_start + span` (wrapping round) of ring `j`. Stored by ring (compressed
+/// rows: ring `j` owns `spans[start[j]..start[j + 1]]`); [`RingBuckets::ring`] sorts a
+/// ring's triangles into its angles when that ring is worked on, so the bucketing runs
+/// ring by ring on every core and stays in cache.
 struct RingBuckets {
-    covers: Vec<Option<Cover>>,
     start: Vec<u32>,
-    ids: Vec<u32>,
+    spans: Vec<Span>,
+}
+
+/// Triangle `t` may contain the lines `k_start..k_start + span` (wrapping) of one ring.
+#[derive(Clone, Copy, Default)]
+struct Span {
+    t: u32,
+    k_start: u16,
+    span: u16,
 }
 
 impl RingBuckets {
     fn of(tris: &AxialTriangles, lines: &Lines) -> RingBuckets {
-        let covers: Vec<Option<Cover>> = tris
+        // Per triangle its spans, as (ring, span), in parallel over blocks of triangles.
+        let per_block: Vec<Vec<(u32, Span)>> = tris
             .tris
-            .par_iter()
-            .with_min_len(1 << 12)
-            .map(|t| {
-                if t.inv_area == 0.0 {
-                    None
-                } else {
-                    cover(&t.q, lines)
+            .par_chunks(1 << 11)
+            .enumerate()
+            .map(|(b, chunk)| {
+                let mut out = Vec::new();
+                for (i, tri) in chunk.iter().enumerate() {
+                    let t = (b << 11) + i;
+                    if tri.inv_area != 0.0 {
+                        spans_of(tri, t as u32, lines, &mut out);
+                    }
                 }
+                out
             })
             .collect();
         let mut start = vec![0u32; lines.nr + 1];
-        for c in covers.iter().flatten() {
-            for j in c.j0..=c.j1 {
-                start[j + 1] += 1;
-            }
+        for (j, _) in per_block.iter().flatten() {
+            start[*j as usize + 1] += 1;
         }
         for j in 0..lines.nr {
             start[j + 1] += start[j];
         }
         let mut fill = start.clone();
-        let mut ids = vec![0u32; start[lines.nr] as usize];
-        for (t, c) in covers.iter().enumerate() {
-            if let Some(c) = c {
-                for j in c.j0..=c.j1 {
-                    ids[fill[j] as usize] = t as u32;
-                    fill[j] += 1;
+        let mut spans = vec![Span::default(); start[lines.nr] as usize];
+        for &(j, sp) in per_block.iter().flatten() {
+            spans[fill[j as usize] as usize] = sp;
+            fill[j as usize] += 1;
+        }
+        RingBuckets { start, spans }
+    }
+
+    /// Ring `j`'s triangles by angle index: the triangles that may contain line (j, k),
+    /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
+    fn ring(&self, j: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
+        let here = &self.spans[self.start[j] as usize..self.start[j + 1] as usize];
+        fn each(sp: &Span, n: usize, mut f: impl FnMut(usize)) {
+            let mut k = sp.k_start as usize;
+            for _ in 0..sp.span {
+                f(k);
+                k += 1;
+                if k == n {
+                    k = 0;
                 }
             }
         }
-        RingBuckets { covers, start, ids }
-    }
-
-    /// Ring `j`'s triangles by angle index: the triangles whose cover spans line (j, k),
-    /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
-    fn ring(&self, j: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
-        let here = &self.ids[self.start[j] as usize..self.start[j + 1] as usize];
-        let each = |t: u32, f: &mut dyn FnMut(usize)| {
-            if let Some(c) = &self.covers[t as usize] {
-                let mut k = c.k_start;
-                for _ in 0..c.span {
-                    f(k);
-                    k += 1;
-                    if k == n {
-                        k = 0;
-                    }
-                }
-            }
-        };
         let mut start = vec![0u32; n + 1];
-        for &t in here {
-            each(t, &mut |k| start[k + 1] += 1);
+        for sp in here {
+            each(sp, n, |k| start[k + 1] += 1);
         }
         for k in 0..n {
             start[k + 1] += start[k];
         }
         let mut fill = start.clone();
         let mut ids = vec![0u32; start[n] as usize];
-        for &t in here {
-            each(t, &mut |k| {
-                ids[fill[k] as usize] = t;
+        for sp in here {
+            each(sp, n, |k| {
+                ids[fill[k] as usize] = sp.t;
                 fill[k] += 1;
             });
         }
         (start, ids)
+    }
+}
+
+/// Appends triangle `t`'s spans, one or more per ring, to `out`: its (r, φ) box on every
+/// ring it spans, or, when that box covers more than [`EXACT_COVER_LINES`] lines, the
+/// angles of each ring's circle inside the triangle ([`circle_arcs`]).
+fn spans_of(tri: &AxTri, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
+    let Some(c) = cover(&tri.q, tri.r_min, lines) else {
+        return;
+    };
+    let n = lines.nphi;
+    let push = |out: &mut Vec<(u32, Span)>, j: usize, k_start: usize, span: usize| {
+        out.push((
+            j as u32,
+            Span {
+                t,
+                k_start: k_start as u16,
+                span: span as u16,
+            },
+        ));
+    };
+    if (c.j1 - c.j0 + 1) * c.span <= EXACT_COVER_LINES {
+        for j in c.j0..=c.j1 {
+            push(out, j, c.k_start, c.span);
+        }
+        return;
+    }
+    let mut arcs = Vec::new();
+    for j in c.j0..=c.j1 {
+        circle_arcs(&tri.q, tri.inv_area, lines.r(j), &mut arcs);
+        for &(a, b) in &arcs {
+            // Angle k is (k + PHI_OFFSET)·dphi; b ≥ a, b − a ≤ 2π.
+            let k0 = (a / lines.dphi() - PHI_OFFSET - ARC_SLACK).ceil() as i64;
+            let k1 =
+                ((b / lines.dphi() - PHI_OFFSET + ARC_SLACK).floor() as i64).min(k0 + n as i64 - 1);
+            if k1 >= k0 {
+                push(
+                    out,
+                    j,
+                    k0.rem_euclid(n as i64) as usize,
+                    (k1 - k0 + 1) as usize,
+                );
+            }
+        }
+    }
+}
+
+/// Slack of an exactly rasterized triangle's arcs, in angle steps: above the error of
+/// [`fast_atan2`] (at most [`FAST_ATAN2_ERR`]) and the rounding of the circle–edge crossings
+/// for the 4 to 4096 angles a ring may have (an angle step of at least 1.5e-3 rad).
+const ARC_SLACK: f64 = 2.0 * FAST_ATAN2_ERR / 1.5e-3;
+
+/// The largest error of [`fast_atan2`], rad (checked by a unit test).
+const FAST_ATAN2_ERR: f64 = 2e-5;
+
+/// `y.atan2(x)` to within [`FAST_ATAN2_ERR`] rad, without the library call: a degree-11
+/// odd minimax polynomial for atan on [−1, 1] and the octant symmetries. 0 at the origin.
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den, swap) = if ay > ax {
+        (ax, ay, true)
+    } else {
+        (ay, ax, false)
+    };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let z = num / den;
+    let z2 = z * z;
+    let mut a = z
+        * (0.999_977_26
+            + z2 * (-0.332_623_47
+                + z2 * (0.193_543_46
+                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_20)))));
+    if swap {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
+}
+
+/// The angles `[a, b]` (rad, `a ≤ b ≤ a + 2π`) at which the circle of radius `r` about the
+/// origin lies inside the triangle `q` (`inv_area` the reciprocal of its signed doubled
+/// area, non-zero), written to `out`. Every crossing of the circle with an edge is an
+/// entry or an exit (by the circle's direction against the edge's inward side); each arc
+/// runs from an entry to the next exit. A circle crossing no edge is inside the triangle
+/// whole or not at all. Near-tangent crossings count (the slack in the discriminant), so
+/// rounding can only widen the arcs, never lose one.
+fn circle_arcs(q: &[DVec2; 3], inv_area: f64, r: f64, out: &mut Vec<(f64, f64)>) {
+    out.clear();
+    let ccw = inv_area > 0.0;
+    let mut events: [(f64, bool); 6] = [(0.0, false); 6];
+    let mut n = 0;
+    for e in 0..3 {
+        let (a, b) = (q[e], q[(e + 1) % 3]);
+        let d = b - a;
+        let dd = d.length_squared();
+        let ad = a.dot(d);
+        let c = a.length_squared() - r * r;
+        let disc = ad * ad - dd * c;
+        if disc < -1e-12 * dd * r * r {
+            continue;
+        }
+        let root = disc.max(0.0).sqrt();
+        for t in [(-ad - root) / dd, (-ad + root) / dd] {
+            if !(-1e-9..=1.0 + 1e-9).contains(&t) {
+                continue;
+            }
+            let x = a + d * t;
+            // The circle runs counter-clockwise along (−y, x); it enters the triangle's
+            // side of this edge when that points inward (left of d for a CCW triangle).
+            let inward = d.perp_dot(DVec2::new(-x.y, x.x)) > 0.0;
+            events[n] = (fast_atan2(x.y, x.x), inward == ccw);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        // All inside or all outside: test one point of the circle.
+        let p = DVec2::new(r, 0.0);
+        let w0 = (q[1] - p).perp_dot(q[2] - p) * inv_area;
+        let w1 = (q[2] - p).perp_dot(q[0] - p) * inv_area;
+        if w0 >= 0.0 && w1 >= 0.0 && 1.0 - w0 - w1 >= 0.0 {
+            out.push((0.0, TAU));
+        }
+        return;
+    }
+    let ev = &mut events[..n];
+    ev.sort_by(|x, y| x.0.total_cmp(&y.0));
+    for i in 0..n {
+        if !ev[i].1 {
+            continue;
+        }
+        // The next exit after this entry, going round.
+        let a = ev[i].0;
+        let exit = (1..=n).map(|s| ev[(i + s) % n]).find(|e| !e.1);
+        let Some((b, _)) = exit else {
+            // Entries only (rounding at a corner): take the whole circle.
+            out.clear();
+            out.push((0.0, TAU));
+            return;
+        };
+        let b = if b < a { b + TAU } else { b };
+        out.push((a, b));
     }
 }
 
@@ -1223,5 +1412,78 @@ impl std::fmt::Display for CollisionReport {
                 self.method.adjective()
             )
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_atan2_is_within_its_stated_error_everywhere() {
+        let mut worst: f64 = 0.0;
+        for i in 0..200_000 {
+            let a = i as f64 / 200_000.0 * TAU - std::f64::consts::PI;
+            for r in [1e-6, 1.0, 3e4] {
+                let (y, x) = (r * a.sin(), r * a.cos());
+                worst = worst.max((fast_atan2(y, x) - y.atan2(x)).abs());
+            }
+        }
+        assert!(worst < FAST_ATAN2_ERR, "worst error {worst:e} rad");
+        assert!(worst > 1e-7, "the bound is loose: worst {worst:e} rad");
+    }
+
+    /// Every angle at which the circle is inside the triangle lies in one of the arcs (and
+    /// most angles in the arcs are inside): 400 random triangles, rings through them.
+    #[test]
+    fn circle_arcs_hold_every_angle_inside_the_triangle() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut rnd = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut arcs = Vec::new();
+        let (mut inside, mut in_arcs) = (0usize, 0usize);
+        for case in 0..400 {
+            let s = if case % 4 == 0 { 20.0 } else { 3.0 };
+            let c = DVec2::new(rnd() * 20.0 - 10.0, rnd() * 20.0 - 10.0);
+            let q = [0, 1, 2].map(|_| c + DVec2::new(rnd() - 0.5, rnd() - 0.5) * s);
+            let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
+            if area.abs() < 1e-6 {
+                continue;
+            }
+            let inv_area = 1.0 / area;
+            for ri in 0..12 {
+                let r = 0.2 + ri as f64 * 1.3;
+                circle_arcs(&q, inv_area, r, &mut arcs);
+                for k in 0..720 {
+                    let phi = (k as f64 + 0.37) / 720.0 * TAU;
+                    let p = DVec2::new(phi.cos(), phi.sin()) * r;
+                    let w0 = (q[1] - p).perp_dot(q[2] - p) * inv_area;
+                    let w1 = (q[2] - p).perp_dot(q[0] - p) * inv_area;
+                    let hit = w0 >= 0.0 && w1 >= 0.0 && 1.0 - w0 - w1 >= 0.0;
+                    let covered = arcs.iter().any(|&(a, b)| {
+                        let x = a + (phi - a).rem_euclid(TAU);
+                        x <= b + 1e-9
+                    });
+                    if hit {
+                        inside += 1;
+                        assert!(
+                            covered,
+                            "case {case}, r {r}: angle {phi} inside but in no arc of {arcs:?}"
+                        );
+                    }
+                    in_arcs += covered as usize;
+                }
+            }
+        }
+        assert!(inside > 10_000, "{inside}");
+        // Exact up to the slack: hardly any angle in the arcs is outside the triangle.
+        assert!(
+            (in_arcs as f64) < 1.01 * inside as f64,
+            "{in_arcs} in arcs, {inside} inside"
+        );
     }
 }

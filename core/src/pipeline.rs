@@ -406,9 +406,9 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
         CenterMethod::K3m => center::k3m_center(&poly, tol.k3m_resolution_px)?,
     };
     let pieces = cut::exact_cut(mesh, &contour, region)?;
-    let v1 = pieces.m1.signed_volume();
-    let v2 = pieces.m2.signed_volume();
-    let min_v = tol.min_part_volume_rel * mesh.signed_volume().abs();
+    let (v1, v2) = rayon::join(|| pieces.m1.signed_volume(), || pieces.m2.signed_volume());
+    // The exact cut conserves volume: vol(M) = v1 + v2 (to rounding), no third pass.
+    let min_v = tol.min_part_volume_rel * (v1 + v2).abs();
     if v1 <= min_v || v2 <= min_v {
         return Err(Error::Section(
             "the section only grazes the model: one side has no volume; move it into the model"
