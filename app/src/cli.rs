@@ -103,6 +103,73 @@ fn solidify_voxels(s: &str) -> std::result::Result<usize, String> {
     voxel_count(s, limits::SOLIDIFY_VOXELS, "--solidify")
 }
 
+/// How a cut's parts are joined, and the screwing check (`cut` and `fit`).
+#[derive(clap::Args, Debug, Clone)]
+struct JointArgs {
+    /// Which centre carries the bolt.
+    #[arg(long, value_enum, default_value_t = CenterArg::Inscribed)]
+    center: CenterArg,
+    /// Radial clearance between bolt and hole, mm (0–2).
+    #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::CLEARANCE_MM))]
+    clearance: Option<f64>,
+    /// Bolt radius over inscribed radius (0.2–0.8).
+    #[arg(long, value_name = "K", allow_hyphen_values = true, value_parser = ranged(limits::BOLT_RATIO))]
+    bolt_ratio: Option<f64>,
+    /// Thread pitch, mm (0.5–10; default: ISO coarse, at least 1.5).
+    #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::PITCH_MM))]
+    pitch: Option<f64>,
+    /// Thread engagement length, mm (2–200; default 1.5 × diameter, at most 40).
+    #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::LENGTH_MM))]
+    length: Option<f64>,
+    /// Least wall around the hole, mm (0–20; default 1.2).
+    #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::MIN_WALL_MM))]
+    min_wall: Option<f64>,
+    /// What joins the parts.
+    #[arg(long, value_enum, default_value_t = ConnectorArg::Bolt)]
+    connector: ConnectorArg,
+    /// The screwing collision check: the fast revolve check, the paper's swept volume,
+    /// or none.
+    #[arg(long, value_enum, default_value_t = CollisionArg::Revolve)]
+    collision: CollisionArg,
+}
+
+impl JointArgs {
+    /// The connector asked for.
+    fn spec(&self) -> ConnectorSpec {
+        let mut spec = ConnectorSpec::default();
+        if let Some(c) = self.clearance {
+            spec.clearance_mm = c;
+        }
+        if let Some(k) = self.bolt_ratio {
+            spec.bolt_ratio = k;
+        }
+        if let Some(w) = self.min_wall {
+            spec.min_wall_mm = w;
+        }
+        spec.pitch_mm = self.pitch;
+        spec.length_mm = self.length;
+        spec.kind = match self.connector {
+            ConnectorArg::Bolt => ConnectorKind::Bolt,
+            ConnectorArg::Stud => ConnectorKind::Stud,
+            ConnectorArg::Dowel => ConnectorKind::Dowel,
+        };
+        spec
+    }
+    fn center(&self) -> CenterMethod {
+        match self.center {
+            CenterArg::Inscribed => CenterMethod::Inscribed,
+            CenterArg::K3m => CenterMethod::K3m,
+        }
+    }
+    fn collision(&self) -> CollisionMethod {
+        match self.collision {
+            CollisionArg::Revolve => CollisionMethod::Revolve,
+            CollisionArg::Swept => CollisionMethod::Swept,
+            CollisionArg::Off => CollisionMethod::Off,
+        }
+    }
+}
+
 #[derive(Subcommand, Debug)]
 enum Cmd {
     /// Print a mesh report: counts, defects, genus, volume, bounding box.
@@ -130,41 +197,51 @@ enum Cmd {
         sections: Vec<String>,
         #[command(flatten)]
         scale: ScaleArgs,
-        /// Which centre carries the bolt.
-        #[arg(long, value_enum, default_value_t = CenterArg::Inscribed)]
-        center: CenterArg,
-        /// Radial clearance between bolt and hole, mm (0–2).
-        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::CLEARANCE_MM))]
-        clearance: Option<f64>,
-        /// Bolt radius over inscribed radius (0.2–0.8).
-        #[arg(long, value_name = "K", allow_hyphen_values = true, value_parser = ranged(limits::BOLT_RATIO))]
-        bolt_ratio: Option<f64>,
-        /// Thread pitch, mm (0.5–10; default: ISO coarse, at least 1.5).
-        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::PITCH_MM))]
-        pitch: Option<f64>,
-        /// Thread engagement length, mm (2–200; default 1.5 × diameter, at most 40).
-        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::LENGTH_MM))]
-        length: Option<f64>,
-        /// Least wall around the hole, mm (0–20; default 1.2).
-        #[arg(long, value_name = "MM", allow_hyphen_values = true, value_parser = ranged(limits::MIN_WALL_MM))]
-        min_wall: Option<f64>,
-        /// What joins the parts.
-        #[arg(long, value_enum, default_value_t = ConnectorArg::Bolt)]
-        connector: ConnectorArg,
+        #[command(flatten)]
+        joint: JointArgs,
         /// How to split: our exact cut, or the paper's voxel bounding volume + Booleans.
         #[arg(long, value_enum, default_value_t = MethodArg::Exact)]
         method: MethodArg,
         /// Voxels along the longest side for --method paper (8–256, default 96).
         #[arg(long, value_name = "N", allow_hyphen_values = true, value_parser = paper_voxels)]
         voxels: Option<usize>,
-        /// The screwing collision check: the fast revolve check, the paper's swept volume,
-        /// or none.
-        #[arg(long, value_enum, default_value_t = CollisionArg::Revolve)]
-        collision: CollisionArg,
         /// Replace each section that collides by the nearest collision-free one (the
         /// paper's rotation steps, then a search around it).
         #[arg(long)]
         optimize: bool,
+        /// The output folder: new, empty, or one an earlier export wrote (replaced
+        /// atomically).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Write the parts into an --out folder that holds other files (they are kept).
+        #[arg(long)]
+        force: bool,
+        /// Also save the project here (.screwsplit): a new file or an earlier project,
+        /// never the model or a file inside --out.
+        #[arg(long, value_name = "FILE")]
+        save: Option<PathBuf>,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Split to fit: plan the cuts that make every part fit the printer, each joined by a
+    /// thread (a dowel only where none fits) and screwing out freely, and export the parts.
+    Fit {
+        /// The model (OBJ, STL, PLY), or @demo for the embedded bear.
+        model: String,
+        /// The build volume, WxDxH mm (x and y on the bed, z up).
+        #[arg(long, value_name = "WxDxH", default_value = "220x220x250")]
+        printer: String,
+        /// The most parts the plan may have (1–200).
+        #[arg(long, value_name = "N", default_value_t = screwsplit_core::plan::DEFAULT_MAX_PARTS)]
+        max_parts: usize,
+        /// The least distance from a part to the build volume's walls, mm (0–10).
+        #[arg(long, value_name = "MM", default_value_t = screwsplit_core::plan::DEFAULT_MARGIN_MM)]
+        margin: f64,
+        #[command(flatten)]
+        scale: ScaleArgs,
+        #[command(flatten)]
+        joint: JointArgs,
         /// The output folder: new, empty, or one an earlier export wrote (replaced
         /// atomically).
         #[arg(long, value_name = "DIR")]
@@ -273,7 +350,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         None => {
             let _ = writeln!(
                 out,
-                "Run screwsplit with no arguments (or with a model or project file) to open the editor, or use a subcommand:\n  screwsplit info MODEL\n  screwsplit cut MODEL --section CX,CY,CZ,NX,NY,NZ[,R] --out DIR\n  screwsplit run PROJECT.screwsplit --out DIR\nTry: screwsplit cut @demo --section 85,45,5,1,0,0 --out bear-parts"
+                "Run screwsplit with no arguments (or with a model or project file) to open the editor, or use a subcommand:\n  screwsplit info MODEL\n  screwsplit cut MODEL --section CX,CY,CZ,NX,NY,NZ[,R] --out DIR\n  screwsplit fit MODEL [--printer 220x220x250] --out DIR\n  screwsplit run PROJECT.screwsplit --out DIR\nTry: screwsplit cut @demo --section 85,45,5,1,0,0 --out bear-parts"
             );
             Ok(())
         }
@@ -282,62 +359,50 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             model,
             sections,
             scale,
-            center,
-            clearance,
-            bolt_ratio,
-            pitch,
-            length,
-            min_wall,
-            connector,
+            joint,
             method,
             voxels,
-            collision,
             optimize,
             out: dir,
             force,
             save,
             json,
         }) => {
-            let mut spec = ConnectorSpec::default();
-            if let Some(c) = clearance {
-                spec.clearance_mm = c;
-            }
-            if let Some(k) = bolt_ratio {
-                spec.bolt_ratio = k;
-            }
-            if let Some(w) = min_wall {
-                spec.min_wall_mm = w;
-            }
-            spec.pitch_mm = pitch;
-            spec.length_mm = length;
-            spec.kind = match connector {
-                ConnectorArg::Bolt => ConnectorKind::Bolt,
-                ConnectorArg::Stud => ConnectorKind::Stud,
-                ConnectorArg::Dowel => ConnectorKind::Dowel,
-            };
-            let center = match center {
-                CenterArg::Inscribed => CenterMethod::Inscribed,
-                CenterArg::K3m => CenterMethod::K3m,
-            };
             let settings = CutSettings {
-                center,
-                spec,
+                center: joint.center(),
+                spec: joint.spec(),
                 method: match method {
                     MethodArg::Exact => SegmentationMethod::Exact,
                     MethodArg::Paper => SegmentationMethod::Paper,
                 },
                 voxels,
-                collision: match collision {
-                    CollisionArg::Revolve => CollisionMethod::Revolve,
-                    CollisionArg::Swept => CollisionMethod::Swept,
-                    CollisionArg::Off => CollisionMethod::Off,
-                },
+                collision: joint.collision(),
                 optimize,
             };
             let outputs = Outputs { dir, save, force };
             cut(
                 &model, &sections, &scale, &settings, &outputs, json, out, err,
             )
+        }
+        Some(Cmd::Fit {
+            model,
+            printer,
+            max_parts,
+            margin,
+            scale,
+            joint,
+            out: dir,
+            force,
+            save,
+            json,
+        }) => {
+            let outputs = Outputs { dir, save, force };
+            let ask = FitAsk {
+                printer: &printer,
+                max_parts,
+                margin_mm: margin,
+            };
+            fit(&model, &scale, &joint, ask, &outputs, json, out, err)
         }
         Some(Cmd::Bench {
             models,
@@ -394,7 +459,7 @@ pub fn unknown_word(word: &str) -> Option<String> {
 }
 
 /// The command line's subcommands.
-pub const SUBCOMMANDS: [&str; 5] = ["info", "cut", "run", "bench", "help"];
+pub const SUBCOMMANDS: [&str; 6] = ["info", "cut", "fit", "run", "bench", "help"];
 
 fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
     Ok(match (s.scale_to, s.scale) {
@@ -617,6 +682,118 @@ fn cut(
             .with_context(|| format!("section {}", i + 1))?;
     }
     finish(&session, outputs, &inputs, json, &optimized, out, err)?;
+    if let Some(p) = &outputs.save {
+        session.project().save(p)?;
+    }
+    Ok(())
+}
+
+/// What `fit` was asked for, besides the model and the joint.
+struct FitAsk<'a> {
+    printer: &'a str,
+    max_parts: usize,
+    margin_mm: f64,
+}
+
+/// `screwsplit fit`: plan the cuts (core::plan), apply them as one undo step of ordinary
+/// cuts, export as `cut` does, and say what the plan is.
+#[allow(clippy::too_many_arguments)]
+fn fit(
+    model: &str,
+    s: &ScaleArgs,
+    joint: &JointArgs,
+    ask: FitAsk,
+    outputs: &Outputs,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    use screwsplit_core::plan::{self, FitSettings};
+    let build = limits::parse_build_volume(ask.printer)?;
+    let inputs = model_file(model);
+    outputs.check(&inputs)?;
+    let (mesh, source) = load_model(model, s)?;
+    let tol = Tolerances::default();
+    let (mesh, _rep, fixes) = document::prepare_source(mesh, &source, &tol)?;
+    if !fixes.is_empty() {
+        writeln!(err, "screwsplit: repaired the model: {fixes}")?;
+    }
+    let mut session =
+        Session::new(Project::new(source), mesh, Evaluator::default())?.with_repair_report(fixes);
+    let mut printer = session.project().printer;
+    printer.build_volume_mm = build;
+    let template = CutParams {
+        section: Section::new(glam::DVec3::ZERO, glam::DVec3::Z, 1.0)?,
+        center_method: joint.center(),
+        method: SegmentationMethod::Exact,
+        connector: joint.spec(),
+        voxel_resolution: None,
+        collision: joint.collision(),
+    };
+    let settings = FitSettings {
+        build_volume_mm: build,
+        margin_mm: ask.margin_mm,
+        max_parts: ask.max_parts,
+        template,
+    };
+    let t = std::time::Instant::now();
+    let plan = plan::plan(
+        session.project(),
+        session.source(),
+        &settings,
+        &Progress::new(),
+    )?;
+    let seconds = t.elapsed().as_secs_f64();
+    // One undo step: the printer and every planned cut.
+    let key = document::MergeKey::fresh();
+    session.apply_merging(Command::SetPrinter(printer), Some(key))?;
+    for (i, c) in plan.cuts.iter().enumerate() {
+        session
+            .apply_merging(
+                Command::AddCut {
+                    params: c.params,
+                    target: Some(c.target),
+                },
+                Some(key),
+            )
+            .with_context(|| format!("planned cut {}", i + 1))?;
+    }
+    for why in &plan.unmet {
+        writeln!(err, "screwsplit: warning: {why}")?;
+    }
+    let summary = format!(
+        "planned {} cut{} in {seconds:.1} s: {} parts (at least {} by volume), {} threaded, {} dowel{}{}",
+        plan.cuts.len(),
+        if plan.cuts.len() == 1 { "" } else { "s" },
+        plan.parts,
+        plan.lower_bound,
+        plan.threads,
+        plan.dowels,
+        if plan.dowels == 1 { "" } else { "s" },
+        if plan.complete { "" } else { "; not every part fits" },
+    );
+    let extra = json!({
+        "plan": {
+            "cuts": plan.cuts.len(), "parts": plan.parts, "lower_bound": plan.lower_bound,
+            "threads": plan.threads, "dowels": plan.dowels, "cut_area_mm2": plan.cut_area_mm2,
+            "complete": plan.complete, "unmet": plan.unmet, "screened": plan.screened,
+            "evaluated": plan.evaluated, "seconds": seconds, "printer_mm": build,
+            "margin_mm": ask.margin_mm,
+        }
+    });
+    if !json {
+        writeln!(out, "{summary}")?;
+    }
+    finish_with(
+        &session,
+        outputs,
+        &inputs,
+        json,
+        &BTreeMap::new(),
+        Some(extra),
+        out,
+        err,
+    )?;
     if let Some(p) = &outputs.save {
         session.project().save(p)?;
     }
@@ -868,6 +1045,21 @@ fn finish(
     out: &mut dyn Write,
     err: &mut dyn Write,
 ) -> Result<()> {
+    finish_with(session, outputs, inputs, json, optimized, None, out, err)
+}
+
+/// [`finish`], with `extra`'s fields added to the JSON object.
+#[allow(clippy::too_many_arguments)]
+fn finish_with(
+    session: &Session,
+    outputs: &Outputs,
+    inputs: &[PathBuf],
+    json: bool,
+    optimized: &BTreeMap<CutId, Optimized>,
+    extra: Option<serde_json::Value>,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
     let tree = session.tree();
     let summary = export::export_folder(
         session.project(),
@@ -939,11 +1131,11 @@ fn finish(
                 })
             })
             .collect();
-        writeln!(
-            out,
-            "{}",
-            json!({ "folder": summary.folder, "parts": parts, "cuts": cuts })
-        )?;
+        let mut obj = json!({ "folder": summary.folder, "parts": parts, "cuts": cuts });
+        if let (Some(o), Some(serde_json::Value::Object(e))) = (obj.as_object_mut(), extra) {
+            o.extend(e);
+        }
+        writeln!(out, "{obj}")?;
     } else {
         writeln!(
             out,

@@ -44,7 +44,7 @@ impl Section {
         }
         Ok(Section {
             center_mm,
-            normal: normal / len,
+            normal: crate::geom::unit_once(normal, len),
             radius_mm: radius_mm.max(0.0),
         })
     }

@@ -226,3 +226,14 @@ impl RigidMotion {
         )
     }
 }
+
+/// `n` (of length `len > 0`) as a unit vector, idempotently: a vector already of unit
+/// length to within [`crate::tolerance::UNIT_LENGTH_SLACK`] comes back bit-identical, so a
+/// normal checked again (a project reopened, a command re-applied) never moves by an ulp.
+pub fn unit_once(n: DVec3, len: f64) -> DVec3 {
+    if (len - 1.0).abs() <= crate::tolerance::UNIT_LENGTH_SLACK {
+        n
+    } else {
+        n / len
+    }
+}

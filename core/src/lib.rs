@@ -36,6 +36,7 @@ pub mod optimize;
 pub mod paper;
 pub mod pipeline;
 pub mod place;
+pub mod plan;
 pub mod preview;
 pub mod progress;
 pub mod repair;

@@ -112,6 +112,15 @@ pub const BUILD_VOLUME_MM: Range = Range {
     max: 10_000.0,
     unit: "mm",
 };
+/// Split to fit: the least distance from a part to the build volume's walls, mm.
+pub const FIT_MARGIN_MM: Range = Range {
+    name: "fit margin",
+    min: 0.0,
+    max: 10.0,
+    unit: "mm",
+};
+/// Split to fit: the most parts a plan may have.
+pub const FIT_MAX_PARTS: std::ops::RangeInclusive<usize> = 1..=200;
 /// Nozzle diameter, mm.
 pub const NOZZLE_MM: Range = Range {
     name: "nozzle diameter",
@@ -174,7 +183,7 @@ pub fn normal(n: DVec3) -> Result<DVec3> {
                 .into(),
         ));
     }
-    Ok(n / len)
+    Ok(crate::geom::unit_once(n, len))
 }
 
 /// A section with its normal made unit length, its centre and brush radius checked.
@@ -214,6 +223,40 @@ pub fn cut_params(p: CutParams) -> Result<CutParams> {
         connector: connector(p.connector)?,
         ..p
     })
+}
+
+/// A build volume written `WxDxH` (mm; `x`, `X`, `×` or `,` between the sides, spaces
+/// allowed): the CLI's `--printer` and the editor's field. Each side checked against
+/// [`BUILD_VOLUME_MM`].
+pub fn parse_build_volume(text: &str) -> Result<[f64; 3]> {
+    let parts: Vec<&str> = text.split(['x', 'X', '×', ',']).map(str::trim).collect();
+    let bad = || {
+        Error::Invalid(format!(
+            "{}: write the build volume as WIDTHxDEPTHxHEIGHT in mm, such as 220x220x250",
+            crate::error::quote(text)
+        ))
+    };
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut out = [0.0; 3];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        let v: f64 = p.parse().map_err(|_| bad())?;
+        *o = BUILD_VOLUME_MM.check(v)?;
+    }
+    Ok(out)
+}
+
+/// The most parts of a plan, checked against [`FIT_MAX_PARTS`].
+pub fn fit_max_parts(n: usize) -> Result<usize> {
+    if FIT_MAX_PARTS.contains(&n) {
+        return Ok(n);
+    }
+    Err(Error::Invalid(format!(
+        "at most {n} parts is out of range; give {} to {} parts",
+        FIT_MAX_PARTS.start(),
+        FIT_MAX_PARTS.end()
+    )))
 }
 
 /// The printer's settings, each checked.

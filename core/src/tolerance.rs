@@ -60,6 +60,10 @@ pub const CUT_FACE_REL: f64 = 1e-8;
 /// no piece of a clipped triangle is a sliver thinner than that.
 pub const SLAB_PLANE_CLEAR_REL: f64 = 1e-7;
 
+/// A direction whose length is within this of 1 is already a unit vector and is kept as
+/// it is (normalizing it again could move its last bit: see `geom::unit_once`).
+pub const UNIT_LENGTH_SLACK: f64 = 4.0 * f64::EPSILON;
+
 /// For the sampling stages (voxel fields, collision lines, marching tetrahedra): lengths
 /// below this times the geometry's size count as zero (an overlap that short is a
 /// contact, a vertex that close to a plane lies on it, an iso-value that close is

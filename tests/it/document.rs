@@ -357,3 +357,44 @@ fn the_subdivided_demo_opens_and_its_project_reopens_at_the_same_size() {
         assert!(e.contains("@demo"), "{bad}: {e}");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, ..Default::default() })]
+
+    /// A project's floats come back from its JSON bit for bit (serde_json's
+    /// `float_roundtrip`): without it a section could reopen one ulp off, and every part
+    /// after it with different bytes.
+    #[test]
+    fn a_projects_floats_survive_its_json_bit_for_bit(
+        c in proptest::array::uniform3(-1e4f64..1e4),
+        n in proptest::array::uniform3(-1.0f64..1.0),
+        r in 1e-3f64..1e3,
+        clearance in 0.0f64..2.0,
+    ) {
+        let n = DVec3::from_array(n);
+        proptest::prop_assume!(n.length() > 1e-3);
+        let (_, src) = load_300("bear", false);
+        let mut project = Project::new(src);
+        let mut params = CutParams::new(Section::new(DVec3::from_array(c), n, r).unwrap());
+        params.connector.clearance_mm = clearance;
+        project.cuts.push(document::Cut {
+            id: CutId(1),
+            target: PartId::Root,
+            params,
+        });
+        project.next_cut_id = 2;
+        let back = Project::from_json(&project.to_json().unwrap()).unwrap();
+        let (a, b) = (&project.cuts[0].params, &back.cuts[0].params);
+        for (x, y) in a.section.center_mm.to_array().iter().zip(b.section.center_mm.to_array()) {
+            proptest::prop_assert_eq!(x.to_bits(), y.to_bits());
+        }
+        for (x, y) in a.section.normal.to_array().iter().zip(b.section.normal.to_array()) {
+            proptest::prop_assert_eq!(x.to_bits(), y.to_bits());
+        }
+        proptest::prop_assert_eq!(a.section.radius_mm.to_bits(), b.section.radius_mm.to_bits());
+        proptest::prop_assert_eq!(
+            a.connector.clearance_mm.to_bits(),
+            b.connector.clearance_mm.to_bits()
+        );
+    }
+}

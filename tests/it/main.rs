@@ -9,6 +9,7 @@ mod cut;
 mod document;
 mod editor;
 mod files;
+mod fit;
 mod fuzz_corpus;
 mod gui;
 mod host;
