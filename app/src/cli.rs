@@ -273,6 +273,11 @@ enum Cmd {
         /// Voxels along the longest side for the paper's bounding volume (8–256).
         #[arg(long, default_value_t = screwsplit_core::paper::DEFAULT_RESOLUTION, value_parser = paper_voxels)]
         voxels: usize,
+        /// Also plan split to fit on each model up to 200k triangles, into 220×220×250 and
+        /// 180×180×180 mm, beside the planes-only (Chopper-style) search (one run each:
+        /// seconds to a minute per model).
+        #[arg(long)]
+        fit: bool,
         /// Print one JSON object instead of the table.
         #[arg(long)]
         json: bool,
@@ -409,8 +414,9 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             section,
             runs,
             voxels,
+            fit,
             json,
-        }) => bench(&models, section.as_deref(), runs, voxels, json, out),
+        }) => bench(&models, section.as_deref(), runs, voxels, fit, json, out),
         Some(Cmd::Run {
             project,
             out: dir,
@@ -735,6 +741,7 @@ fn fit(
         margin_mm: ask.margin_mm,
         max_parts: ask.max_parts,
         template,
+        necks: true,
     };
     let t = std::time::Instant::now();
     let plan = plan::plan(
@@ -820,6 +827,7 @@ fn bench(
     section: Option<&str>,
     runs: usize,
     voxels: usize,
+    fit: bool,
     json: bool,
     out: &mut dyn Write,
 ) -> Result<()> {
@@ -844,6 +852,23 @@ fn bench(
         let label = format!("{name} ({}k triangles)", mesh.triangle_count() / 1000);
         clicks.push(bench::bench_click(&label, &mesh, sec, runs)?);
     }
+    // Split to fit, ours and the planes-only baseline, on the models up to 200k triangles.
+    let mut fits = Vec::new();
+    for name in models.iter().filter(|_| fit) {
+        let (m, src) = open::load_model(name, None, false)?;
+        let (m, _, _) = document::prepare_source(m, &src, &Tolerances::default())?;
+        if m.triangle_count() > screwsplit_core::bench::FIT_BENCH_MAX_TRIANGLES {
+            continue;
+        }
+        let label = format!("{name} ({}k triangles)", m.triangle_count() / 1000);
+        let project = Project::new(src);
+        let source = std::sync::Arc::new(m);
+        for printer in screwsplit_core::bench::FIT_BENCH_PRINTERS {
+            fits.push(screwsplit_core::bench::bench_fit(
+                &label, &project, &source, printer,
+            )?);
+        }
+    }
     // The frame after a rename, on the largest click model (skipped without off-screen GL).
     let frame = match click_models.last() {
         Some(name) => {
@@ -863,12 +888,13 @@ fn bench(
             "{}",
             serde_json::to_string(&json!({
                 "runs": runs, "voxels": voxels, "models": results, "click": clicks,
-                "rename_frame": frame,
+                "rename_frame": frame, "fit": fits,
             }))?
         )?;
         return Ok(());
     }
     print_bench(out, runs, &results, &clicks)?;
+    print_fit_bench(out, &fits)?;
     match frame {
         Ok(f) => print_rename_frame(out, &f),
         Err(why) => Ok(writeln!(out, "\nframe after a rename: skipped ({why})")?),
@@ -901,6 +927,41 @@ fn print_rename_frame(out: &mut dyn Write, f: &crate::frame_bench::RenameFrame) 
 }
 
 /// The benchmark as tables: every stage beside the paper's Table 1, then click placement.
+fn print_fit_bench(out: &mut dyn Write, fits: &[screwsplit_core::bench::FitBench]) -> Result<()> {
+    if fits.is_empty() {
+        return Ok(());
+    }
+    writeln!(
+        out,
+        "\nsplit to fit (one run each; ours: necks + planes; baseline: planes only, Chopper-style)"
+    )?;
+    writeln!(
+        out,
+        "  {:<26} {:>13} {:>6} {:>10} {:>7} {:>11} {:>13} {:>7}",
+        "model", "printer mm", "bound", "ours s", "parts", "dowels", "planes-only s", "parts"
+    )?;
+    for f in fits {
+        let [w, d, h] = f.printer_mm;
+        let parts = |r: &screwsplit_core::bench::FitRun| {
+            format!("{}{}", r.parts, if r.complete { "" } else { "*" })
+        };
+        writeln!(
+            out,
+            "  {:<26} {:>13} {:>6} {:>10.1} {:>7} {:>11} {:>13.1} {:>7}",
+            f.model,
+            format!("{w:.0}×{d:.0}×{h:.0}"),
+            f.lower_bound,
+            f.ours.ms / 1e3,
+            parts(&f.ours),
+            f.ours.dowels,
+            f.planes_only.ms / 1e3,
+            parts(&f.planes_only),
+        )?;
+    }
+    writeln!(out, "  (* not every part fits)")?;
+    Ok(())
+}
+
 fn print_bench(
     out: &mut dyn Write,
     runs: usize,

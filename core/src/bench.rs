@@ -10,7 +10,9 @@
 //! - bolt placement (BP) → `connector::build` (sizing, exact wall proof, the connector by
 //!   construction), beside the same connector joined by Booleans (M1 ∪ B, M2 − H) in the
 //!   same run;
-//! - a whole threaded cut (contour, centre, split, connector; collision off).
+//! - a whole threaded cut (contour, centre, split, connector; collision off);
+//! - split to fit ([`bench_fit`]): the planner, and its planes-only (Chopper-style)
+//!   baseline, per model and printer.
 
 use std::time::Instant;
 
@@ -403,4 +405,84 @@ pub fn demo_section() -> Section {
         normal: DVec3::X,
         radius_mm: 20.0,
     }
+}
+
+/// `screwsplit bench` plans the models up to this many triangles (the planner's target is
+/// 30 s for 200k on a 2-core machine).
+pub const FIT_BENCH_MAX_TRIANGLES: usize = 200_000;
+/// The printers `screwsplit bench` plans for, mm.
+pub const FIT_BENCH_PRINTERS: [[f64; 3]; 2] = [[220.0, 220.0, 250.0], [180.0, 180.0, 180.0]];
+
+/// One planner run of [`bench_fit`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitRun {
+    /// Planning time, ms (one run: a plan takes seconds).
+    pub ms: f64,
+    /// Parts of the plan.
+    pub parts: usize,
+    /// Did every part fit.
+    pub complete: bool,
+    /// Threaded cuts and dowel cuts.
+    pub threads: usize,
+    /// Cuts joined by a dowel.
+    pub dowels: usize,
+    /// Total cut area, mm².
+    pub cut_area_mm2: f64,
+}
+
+/// Split to fit on one model and printer: ours (necks and planes) and the Chopper-style
+/// planes-only beam search, in the same run, beside ⌈model volume / build volume⌉.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FitBench {
+    /// The model's name.
+    pub model: String,
+    /// Its triangles.
+    pub triangles: usize,
+    /// The build volume, mm.
+    pub printer_mm: [f64; 3],
+    /// ⌈model volume / build volume⌉.
+    pub lower_bound: usize,
+    /// The planner as `screwsplit fit` runs it.
+    pub ours: FitRun,
+    /// The same search with plane candidates only.
+    pub planes_only: FitRun,
+}
+
+/// Plans `project` (on `source`, prepared) for `printer_mm` both ways ([`FitBench`]).
+pub fn bench_fit(
+    name: &str,
+    project: &crate::document::Project,
+    source: &std::sync::Arc<Mesh>,
+    printer_mm: [f64; 3],
+) -> Result<FitBench> {
+    use crate::plan::{self, FitSettings};
+    let template = crate::pipeline::CutParams::new(Section::new(DVec3::ZERO, DVec3::Z, 1.0)?);
+    let mut s = FitSettings::new(&project.printer, template);
+    s.build_volume_mm = printer_mm;
+    let run = |s: &FitSettings| -> Result<(FitRun, usize)> {
+        let t = Instant::now();
+        let p = plan::plan(project, source, s, &crate::progress::Progress::new())?;
+        Ok((
+            FitRun {
+                ms: t.elapsed().as_secs_f64() * 1e3,
+                parts: p.parts,
+                complete: p.complete,
+                threads: p.threads,
+                dowels: p.dowels,
+                cut_area_mm2: p.cut_area_mm2,
+            },
+            p.lower_bound,
+        ))
+    };
+    let (ours, lower_bound) = run(&s)?;
+    s.necks = false;
+    let (planes_only, _) = run(&s)?;
+    Ok(FitBench {
+        model: name.to_string(),
+        triangles: source.triangle_count(),
+        printer_mm,
+        lower_bound,
+        ours,
+        planes_only,
+    })
 }

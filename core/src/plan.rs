@@ -101,6 +101,9 @@ pub struct FitSettings {
     /// The cut every planned cut copies, but for its section: centre method, segmentation,
     /// connector (kind, clearance, …) and collision check (revolve unless off).
     pub template: CutParams,
+    /// Propose the click placement's necks as well as planes (`false`: planes only, the
+    /// Chopper-style baseline `screwsplit bench` compares against).
+    pub necks: bool,
 }
 
 impl FitSettings {
@@ -112,6 +115,7 @@ impl FitSettings {
             margin_mm: DEFAULT_MARGIN_MM,
             max_parts: DEFAULT_MAX_PARTS,
             template,
+            necks: true,
         }
     }
 
@@ -261,7 +265,7 @@ pub fn plan(
             let Some(part) = worst_leaf(&st.tree, settings) else {
                 continue;
             };
-            let cands = candidates(part, &tol, usable)?;
+            let cands = candidates(part, &tol, usable, settings.necks)?;
             screened += cands.len();
             let mut made = 0;
             let mut why: Option<String> = None;
@@ -472,7 +476,7 @@ struct Candidate {
 }
 
 /// The sections proposed through `part`, best screened first (see the module docs).
-fn candidates(part: &Part, tol: &Tolerances, usable: DVec3) -> Result<Vec<Candidate>> {
+fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Result<Vec<Candidate>> {
     let mesh = &*part.mesh;
     let volume = mesh.signed_volume().abs();
     let mut sections: Vec<Section> = Vec::new();
@@ -481,7 +485,8 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3) -> Result<Vec<Candid
     let bbox = mesh.bbox();
     let c = bbox.center();
     let reach = bbox.diagonal().max(1.0);
-    for d in DIRECTIONS.iter().flat_map(|d| {
+    let rays = if necks { &DIRECTIONS[..] } else { &[] };
+    for d in rays.iter().flat_map(|d| {
         let d = DVec3::from_array(*d).normalize();
         [d, -d]
     }) {

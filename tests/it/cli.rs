@@ -379,3 +379,41 @@ fn bench_prints_every_stage_beside_the_papers_table() {
     assert_eq!(code, 1);
     assert!(err.contains("@demo:N"), "{err}");
 }
+
+#[test]
+fn bench_fit_plans_beside_the_planes_only_baseline() {
+    // The dino at 300 mm, written out: the bench takes models as they are.
+    let dir = tmp("bench-fit");
+    std::fs::create_dir_all(&dir).unwrap();
+    let dino = dir.join("dino-300.stl");
+    let (m, _) = load_300("dino_cgal_7828t.stl", false);
+    screwsplit_core::mesh::io::save(&m, &dino).unwrap();
+    let (code, out, err) = cli(&[
+        "bench",
+        s(&dino),
+        "--section",
+        "0,0,0,1,0,0",
+        "--runs",
+        "1",
+        "--voxels",
+        "16",
+        "--fit",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let v: Value = serde_json::from_str(&out).unwrap();
+    let fits = v["fit"].as_array().unwrap();
+    assert_eq!(fits.len(), 2, "{v}");
+    for f in fits {
+        let (ours, planes) = (&f["ours"], &f["planes_only"]);
+        assert_eq!(ours["complete"], true, "{f}");
+        assert!(ours["parts"].as_u64().unwrap() >= 2, "{f}");
+        assert!(ours["ms"].as_f64().unwrap() > 0.0);
+        assert!(
+            ours["parts"].as_u64().unwrap() <= planes["parts"].as_u64().unwrap(),
+            "{f}"
+        );
+        assert!(f["lower_bound"].as_u64().unwrap() >= 1);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
