@@ -780,13 +780,14 @@ fn messages_stay_on_one_short_line_whatever_the_input() {
     let missing = refused(&["info", "/nonexistent/model.stl"], "no such file");
     assert_eq!(missing.matches("No such file").count(), 1, "{missing}");
     // A mistyped subcommand is not taken for a model.
-    let why = screwsplit_app::cli::unknown_word("fit").expect("fit is no file");
+    let why = screwsplit_app::cli::unknown_word("fitt").expect("fitt is no file");
     assert!(
         why.contains("no such file or subcommand") && why.contains("cut"),
         "{why}"
     );
     assert!(screwsplit_app::cli::unknown_word("@demo").is_none());
     assert!(screwsplit_app::cli::unknown_word("cut").is_none());
+    assert!(screwsplit_app::cli::unknown_word("fit").is_none());
 }
 
 /// Random bytes and random damage (truncation, flipped bytes) of valid files in every
