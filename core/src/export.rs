@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DVec3};
+use glam::{DMat3, DVec2, DVec3};
 use serde::Serialize;
 
 use crate::connector::ConnectorKind;
@@ -145,6 +145,26 @@ struct Manifest<'a> {
     parts: &'a [ExportedPart],
     tree: TreeNode,
     mates: Vec<Mating>,
+    plates: Vec<ManifestPlate>,
+}
+
+/// One build plate of the export: its 3MF and where each part lies on the bed.
+#[derive(Clone, Debug, Serialize)]
+struct ManifestPlate {
+    file: String,
+    parts: Vec<ManifestPlaced>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+struct ManifestPlaced {
+    /// The part's STL.
+    part: String,
+    /// Its footprint's lower corner on the bed, mm.
+    min_mm: DVec2,
+    /// Turned a quarter turn about the vertical.
+    rotated: bool,
+    /// Larger than the bed.
+    oversize: bool,
 }
 
 /// Summary of an export.
@@ -227,6 +247,9 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     let mut c = Cursor::new(Vec::new());
     write_3mf(&objs, &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
     files.push(("assembly.3mf".into(), c.into_inner()));
+    // Build plates: the parts in print orientation packed onto the bed, one 3MF each, every
+    // part placed where it prints (slice with the slicer's arrange off).
+    let plates = plates_of(&oriented, &project.printer, &parts, &mut files)?;
     // Manifest and steps.
     let file_of = |id: PartId| {
         let id = id.to_string();
@@ -358,12 +381,89 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             Error::Project("the parts tree has no root; open the model again".into())
         })?,
         mates,
+        plates: plates.clone(),
     };
+    let _ = writeln!(steps, "\n## Plates\n");
+    for (k, p) in plates.iter().enumerate() {
+        let names: Vec<&str> = p.parts.iter().map(|x| x.part.as_str()).collect();
+        let _ = writeln!(
+            steps,
+            "{}. `{}`: {}{}",
+            k + 1,
+            p.file,
+            names.join(", "),
+            if p.parts.iter().any(|x| x.oversize) {
+                " (larger than the bed: cut it further)"
+            } else {
+                ""
+            }
+        );
+    }
     let json = serde_json::to_string_pretty(&manifest)
         .map_err(|e| Error::Project(format!("cannot write assembly.json: {e}")))?;
     files.push(("assembly.json".into(), json.into_bytes()));
     files.push(("ASSEMBLY.md".into(), steps.into_bytes()));
     Ok((files, parts))
+}
+
+/// Packs the oriented parts onto plates of `printer`'s bed ([`crate::arrange`]) and adds a
+/// `plate-NN.3mf` per plate to `files`, each part moved to its place on the bed (turned a
+/// quarter turn about z where the packing turned it, exactly: the turn swaps x and y).
+fn plates_of(
+    oriented: &[(String, Mesh)],
+    printer: &PrinterSettings,
+    parts: &[ExportedPart],
+    files: &mut Vec<ExportFile>,
+) -> Result<Vec<ManifestPlate>> {
+    use crate::arrange::{arrange, PLATE_EDGE_MM, PLATE_SPACING_MM};
+    let [bw, bd, _] = printer.build_volume_mm;
+    let footprints: Vec<DVec2> = oriented
+        .iter()
+        .map(|(_, m)| {
+            let s = m.bbox().size();
+            DVec2::new(s.x, s.y)
+        })
+        .collect();
+    let quarter = DMat3::from_cols(DVec3::Y, -DVec3::X, DVec3::Z);
+    let mut out = Vec::new();
+    for (k, plate) in arrange(
+        &footprints,
+        DVec2::new(bw, bd),
+        PLATE_SPACING_MM,
+        PLATE_EDGE_MM,
+    )
+    .iter()
+    .enumerate()
+    {
+        let file = format!("plate-{:02}.3mf", k + 1);
+        let mut placed = Vec::new();
+        let mut list = Vec::new();
+        for it in &plate.items {
+            let (name, m) = &oriented[it.item];
+            let mut m = m.clone();
+            if it.rotated {
+                m.transform(quarter, DVec3::ZERO);
+            }
+            let b = m.bbox();
+            m.transform(
+                DMat3::IDENTITY,
+                DVec3::new(it.min_mm.x - b.min.x, it.min_mm.y - b.min.y, -b.min.z),
+            );
+            placed.push((name.clone(), m));
+            list.push(ManifestPlaced {
+                part: parts[it.item].file.clone(),
+                min_mm: it.min_mm,
+                rotated: it.rotated,
+                oversize: it.oversize,
+            });
+        }
+        let objs: Vec<(String, &Mesh)> = placed.iter().map(|(n, m)| (n.clone(), m)).collect();
+        let mut c = Cursor::new(Vec::new());
+        write_3mf(&objs, &mut c).map_err(|e| Error::io(&file, e))?;
+        files.push((file.clone(), c.into_inner()));
+        out.push(ManifestPlate { file, parts: list });
+    }
+    Ok(out)
 }
 
 /// The file every export folder holds: the names of the files that export wrote (JSON),

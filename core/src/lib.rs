@@ -14,6 +14,7 @@
 //! Front ends reach the document through [`host`]: one `Session` on a worker thread,
 //! commands in, immutable snapshots out.
 
+pub mod arrange;
 pub mod bench;
 pub mod boolean;
 pub mod center;

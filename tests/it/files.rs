@@ -130,7 +130,8 @@ fn an_export_replaces_only_a_folder_of_its_own() {
             "01-demo-bear.stl",
             "ASSEMBLY.md",
             "assembly.3mf",
-            "assembly.json"
+            "assembly.json",
+            "plate-01.3mf"
         ]
     );
     // An earlier export's folder is replaced.

@@ -262,3 +262,111 @@ fn repaired_broken_models_cut_into_print_ready_parts() {
         let _ = std::fs::remove_dir_all(&out);
     }
 }
+
+/// The extruding moves' x and y range of a G-code file, mm.
+fn extrusion_range(gcode: &str) -> ((f64, f64), (f64, f64), usize) {
+    let (mut x, mut y) = (
+        (f64::INFINITY, f64::NEG_INFINITY),
+        (f64::INFINITY, f64::NEG_INFINITY),
+    );
+    let mut n = 0;
+    for l in gcode
+        .lines()
+        .filter(|l| l.starts_with("G1 ") && l.contains(" E"))
+    {
+        for w in l.split_whitespace() {
+            if let Some(v) = w.strip_prefix('X').and_then(|v| v.parse::<f64>().ok()) {
+                x = (x.0.min(v), x.1.max(v));
+            }
+            if let Some(v) = w.strip_prefix('Y').and_then(|v| v.parse::<f64>().ok()) {
+                y = (y.0.min(v), y.1.max(v));
+            }
+        }
+        n += 1;
+    }
+    (x, y, n)
+}
+
+#[test]
+fn every_plate_slices_where_it_lies_inside_the_bed() {
+    let slicer = tool("prusa-slicer");
+    let out = tmp("plates");
+    let args: Vec<String> = [
+        "screwsplit",
+        "cut",
+        "@demo",
+        "--section",
+        "85,45,5,1,0,0",
+        "--section",
+        "-85,45,-9,-1,0,0,30",
+        "--section",
+        "0,75,0,0,1,0,60",
+        "--section",
+        "85,-40,11,1,0,0,30",
+        "--section",
+        "-85,-41,14,-1,0,0,30",
+        "--out",
+        out.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let (mut so, mut se) = (Vec::new(), Vec::new());
+    assert_eq!(
+        screwsplit_app::cli::run(&args, &mut so, &mut se),
+        0,
+        "{}",
+        String::from_utf8_lossy(&se)
+    );
+    let j: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("assembly.json")).unwrap()).unwrap();
+    let plates = j["plates"].as_array().unwrap();
+    // Six parts on 220 × 220 plates: the five limbs and head share plates.
+    let on_plates: usize = plates
+        .iter()
+        .map(|p| p["parts"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(on_plates, 6);
+    assert!(plates.len() < 6, "{} plates for 6 parts", plates.len());
+    for p in plates {
+        let file = out.join(p["file"].as_str().unwrap());
+        let gcode = file.with_extension("gcode");
+        let o = Command::new(&slicer)
+            .arg("--export-gcode")
+            .arg(&file)
+            .args([
+                "--dont-arrange",
+                "--bed-shape",
+                "0x0,220x0,220x220,0x220",
+                "--max-print-height",
+                "250",
+            ])
+            .arg("--output")
+            .arg(&gcode)
+            .output()
+            .expect("run prusa-slicer");
+        assert!(
+            o.status.success(),
+            "{}: {}{}",
+            file.display(),
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let ((x0, x1), (y0, y1), n) = extrusion_range(&std::fs::read_to_string(&gcode).unwrap());
+        assert!(n > 1000, "{}: {n} extrusions", file.display());
+        assert!(
+            x0 >= 0.0 && x1 <= 220.0 && y0 >= 0.0 && y1 <= 220.0,
+            "{}: prints over x {x0}..{x1}, y {y0}..{y1}",
+            file.display()
+        );
+        // Not re-arranged: the first part prints where the plate put it.
+        let first = &p["parts"][0]["min_mm"];
+        let (fx, fy) = (first[0].as_f64().unwrap(), first[1].as_f64().unwrap());
+        assert!(
+            x0 <= fx + 3.0 && y0 <= fy + 3.0,
+            "{}: the first part at ({fx}, {fy}) but printing starts at ({x0}, {y0})",
+            file.display()
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
