@@ -97,36 +97,23 @@ pub fn arrange(footprints: &[DVec2], bed_mm: DVec2, spacing_mm: f64, edge_mm: f6
             ));
             continue;
         }
-        let mut done = false;
-        for (plate, free) in plates.iter_mut() {
-            if let Some((r, rotated)) = best_fit(free, &sizes) {
-                place(free, r);
-                plate.items.push(Placed {
-                    item: i,
-                    min_mm: DVec2::new(edge_mm + r.x, edge_mm + r.y),
-                    rotated,
-                    oversize: false,
-                });
-                done = true;
-                break;
-            }
-        }
-        if !done {
-            let mut free = vec![bed];
-            if let Some((r, rotated)) = best_fit(&free, &sizes) {
-                place(&mut free, r);
-                plates.push((
-                    Plate {
-                        items: vec![Placed {
-                            item: i,
-                            min_mm: DVec2::new(edge_mm + r.x, edge_mm + r.y),
-                            rotated,
-                            oversize: false,
-                        }],
-                    },
-                    free,
-                ));
-            }
+        // The first plate with room, else a new one (where it always fits).
+        let at = plates
+            .iter()
+            .position(|(_, free)| best_fit(free, &sizes).is_some())
+            .unwrap_or_else(|| {
+                plates.push((Plate::default(), vec![bed]));
+                plates.len() - 1
+            });
+        let (plate, free) = &mut plates[at];
+        if let Some((r, rotated)) = best_fit(free, &sizes) {
+            place(free, r);
+            plate.items.push(Placed {
+                item: i,
+                min_mm: DVec2::new(edge_mm + r.x, edge_mm + r.y),
+                rotated,
+                oversize: false,
+            });
         }
     }
     plates.into_iter().map(|(p, _)| p).collect()

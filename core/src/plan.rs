@@ -198,12 +198,12 @@ struct Score {
 }
 
 impl Score {
-    fn key(&self) -> (usize, usize, f64) {
-        (self.parts, self.dowels, self.area_mm2)
-    }
-    fn better(&self, o: &Score) -> bool {
-        let (a, b) = (self.key(), o.key());
-        (a.0, a.1) < (b.0, b.1) || ((a.0, a.1) == (b.0, b.1) && a.2 < b.2)
+    /// Better first.
+    fn cmp(&self, o: &Score) -> std::cmp::Ordering {
+        self.parts
+            .cmp(&o.parts)
+            .then(self.dowels.cmp(&o.dowels))
+            .then(self.area_mm2.total_cmp(&o.area_mm2))
     }
 }
 
@@ -248,15 +248,8 @@ pub fn plan(
     let max_cuts = settings.max_parts.saturating_sub(1);
     progress.begin(max_cuts as u32);
     for _depth in 0..max_cuts {
-        if let Some(done) = best_complete(&beam) {
-            return Ok(finish(
-                done,
-                existing,
-                lower_bound,
-                Vec::new(),
-                screened,
-                evaluated,
-            ));
+        if best_complete(&beam).is_some() {
+            break;
         }
         let mut children: Vec<State> = Vec::new();
         unmet.clear();
@@ -360,13 +353,7 @@ pub fn check_settings(s: &FitSettings) -> Result<()> {
 /// The ranking of states: better score first, else equal (a stable sort keeps the order
 /// they were made in).
 fn rank(a: &State, b: &State) -> std::cmp::Ordering {
-    if a.score.better(&b.score) {
-        std::cmp::Ordering::Less
-    } else if b.score.better(&a.score) {
-        std::cmp::Ordering::Greater
-    } else {
-        std::cmp::Ordering::Equal
-    }
+    a.score.cmp(&b.score)
 }
 
 /// The plan of state `st`: its cuts after the project's first `existing`.

@@ -34,32 +34,30 @@ fn field(report: &str, label: &str) -> Vec<f64> {
         .collect()
 }
 
+/// The README's five cuts of the demo (six parts that fit 220 × 220 × 250), exported to
+/// `out`: the command line's arguments.
+fn readme_six_parts(out: &std::path::Path) -> Vec<String> {
+    let mut a: Vec<String> = ["screwsplit", "cut", "@demo"].map(String::from).to_vec();
+    for s in [
+        "85,45,5,1,0,0",
+        "-85,45,-9,-1,0,0,30",
+        "0,75,0,0,1,0,60",
+        "85,-40,11,1,0,0,30",
+        "-85,-41,14,-1,0,0,30",
+    ] {
+        a.extend(["--section".to_string(), s.to_string()]);
+    }
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
 #[test]
 fn every_exported_part_slices_and_passes_admesh() {
     let slicer = tool("prusa-slicer");
     let admesh = tool("admesh");
     let out = tmp("slice");
-    let args: Vec<String> = [
-        "screwsplit",
-        "cut",
-        "@demo",
-        "--section",
-        "85,45,5,1,0,0",
-        "--section",
-        "-85,45,-9,-1,0,0,30",
-        "--section",
-        "0,75,0,0,1,0,60",
-        "--section",
-        "85,-40,11,1,0,0,30",
-        "--section",
-        "-85,-41,14,-1,0,0,30",
-        "--json",
-        "--out",
-        out.to_str().unwrap(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let mut args = readme_six_parts(&out);
+    args.push("--json".into());
     let mut so = Vec::new();
     let mut se = Vec::new();
     assert_eq!(
@@ -291,26 +289,7 @@ fn extrusion_range(gcode: &str) -> ((f64, f64), (f64, f64), usize) {
 fn every_plate_slices_where_it_lies_inside_the_bed() {
     let slicer = tool("prusa-slicer");
     let out = tmp("plates");
-    let args: Vec<String> = [
-        "screwsplit",
-        "cut",
-        "@demo",
-        "--section",
-        "85,45,5,1,0,0",
-        "--section",
-        "-85,45,-9,-1,0,0,30",
-        "--section",
-        "0,75,0,0,1,0,60",
-        "--section",
-        "85,-40,11,1,0,0,30",
-        "--section",
-        "-85,-41,14,-1,0,0,30",
-        "--out",
-        out.to_str().unwrap(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
+    let args = readme_six_parts(&out);
     let (mut so, mut se) = (Vec::new(), Vec::new());
     assert_eq!(
         screwsplit_app::cli::run(&args, &mut so, &mut se),
