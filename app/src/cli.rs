@@ -14,14 +14,19 @@ use screwsplit_core::center::CenterMethod;
 use screwsplit_core::collision::CollisionMethod;
 use screwsplit_core::connector::{ConnectorKind, ConnectorSpec};
 use screwsplit_core::contour::Section;
+use screwsplit_core::coupon::CouponSpec;
+use screwsplit_core::document::PrinterSettings;
 use screwsplit_core::document::{self, Command, Evaluator, Project, Scaling, Session};
 use screwsplit_core::export;
 use screwsplit_core::ids::CutId;
 use screwsplit_core::mesh::report::MeshReport;
 use screwsplit_core::optimize::{self, FoundBy, OptimizeSettings, Optimized};
+use screwsplit_core::picture::{Painter, Unavailable};
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
 use screwsplit_core::progress::Progress;
 use screwsplit_core::tolerance::Tolerances;
+use screwsplit_render::picture::ThreadPainter;
+use std::cell::RefCell;
 
 use screwsplit_core::{demo, limits, open};
 
@@ -93,6 +98,20 @@ fn voxel_count(
         )
     })?;
     limits::voxels(v, range, what).map_err(|e| e.to_string())
+}
+
+fn thread_size(s: &str) -> std::result::Result<f64, String> {
+    limits::parse_thread_size(s).map_err(|e| e.to_string())
+}
+
+/// A list of clearances, mm (one clap value).
+#[derive(Clone, Debug)]
+struct Clearances(Vec<f64>);
+
+fn clearances(s: &str) -> std::result::Result<Clearances, String> {
+    limits::parse_clearances(s)
+        .map(Clearances)
+        .map_err(|e| e.to_string())
 }
 
 fn paper_voxels(s: &str) -> std::result::Result<usize, String> {
@@ -216,6 +235,9 @@ enum Cmd {
         /// Write the parts into an --out folder that holds other files (they are kept).
         #[arg(long)]
         force: bool,
+        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
+        #[arg(long)]
+        no_pictures: bool,
         /// Also save the project here (.screwsplit): a new file or an earlier project,
         /// never the model or a file inside --out.
         #[arg(long, value_name = "FILE")]
@@ -249,6 +271,9 @@ enum Cmd {
         /// Write the parts into an --out folder that holds other files (they are kept).
         #[arg(long)]
         force: bool,
+        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
+        #[arg(long)]
+        no_pictures: bool,
         /// Also save the project here (.screwsplit): a new file or an earlier project,
         /// never the model or a file inside --out.
         #[arg(long, value_name = "FILE")]
@@ -282,6 +307,35 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Write a fit-test coupon: for each clearance a short bolt on a plate and its
+    /// threaded hole in a block, marked by notches (1 for the first clearance, 2 for the
+    /// next, …). Print it first and set the clearance that screws smoothly as --clearance.
+    Coupon {
+        /// The thread size.
+        #[arg(long, value_name = "M", default_value = "M12", value_parser = thread_size)]
+        size: f64,
+        /// The clearances to try, mm, comma-separated (1–8 of them, each 0–2).
+        #[arg(long, value_name = "LIST", default_value = "0.1,0.2,0.3,0.4", value_parser = clearances)]
+        clearances: Clearances,
+        /// Smallest pitch the printer prints, mm.
+        #[arg(long, value_name = "MM", value_parser = ranged(limits::MIN_PITCH_MM))]
+        min_pitch: Option<f64>,
+        /// The build volume, WxDxH mm (the plates are packed onto its bed).
+        #[arg(long, value_name = "WxDxH", default_value = "220x220x250")]
+        printer: String,
+        /// The output folder: new, empty, or one an earlier export wrote.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Write into an --out folder that holds other files (they are kept).
+        #[arg(long)]
+        force: bool,
+        /// Leave out the plates' thumbnails.
+        #[arg(long)]
+        no_pictures: bool,
+        /// Print one JSON object on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Recompute a saved project and export its parts folder.
     Run {
         /// The project file.
@@ -293,6 +347,9 @@ enum Cmd {
         /// Write the parts into an --out folder that holds other files (they are kept).
         #[arg(long)]
         force: bool,
+        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
+        #[arg(long)]
+        no_pictures: bool,
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -370,6 +427,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             optimize,
             out: dir,
             force,
+            no_pictures,
             save,
             json,
         }) => {
@@ -384,7 +442,12 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 collision: joint.collision(),
                 optimize,
             };
-            let outputs = Outputs { dir, save, force };
+            let outputs = Outputs {
+                dir,
+                save,
+                force,
+                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
+            };
             cut(
                 &model, &sections, &scale, &settings, &outputs, json, out, err,
             )
@@ -398,10 +461,16 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             joint,
             out: dir,
             force,
+            no_pictures,
             save,
             json,
         }) => {
-            let outputs = Outputs { dir, save, force };
+            let outputs = Outputs {
+                dir,
+                save,
+                force,
+                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
+            };
             let ask = FitAsk {
                 printer: &printer,
                 max_parts,
@@ -417,16 +486,42 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             fit,
             json,
         }) => bench(&models, section.as_deref(), runs, voxels, fit, json, out),
-        Some(Cmd::Run {
-            project,
+        Some(Cmd::Coupon {
+            size,
+            clearances,
+            min_pitch,
+            printer,
             out: dir,
             force,
+            no_pictures,
             json,
         }) => {
             let outputs = Outputs {
                 dir,
                 save: None,
                 force,
+                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
+            };
+            let spec = CouponSpec {
+                nominal_diameter_mm: size,
+                clearances_mm: clearances.0,
+                min_pitch_mm: min_pitch.unwrap_or(CouponSpec::default().min_pitch_mm),
+                ..CouponSpec::default()
+            };
+            coupon(&spec, &printer, &outputs, json, out, err)
+        }
+        Some(Cmd::Run {
+            project,
+            out: dir,
+            force,
+            no_pictures,
+            json,
+        }) => {
+            let outputs = Outputs {
+                dir,
+                save: None,
+                force,
+                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
             };
             run_project(&project, &outputs, json, out, err)
         }
@@ -465,7 +560,7 @@ pub fn unknown_word(word: &str) -> Option<String> {
 }
 
 /// The command line's subcommands.
-pub const SUBCOMMANDS: [&str; 6] = ["info", "cut", "fit", "run", "bench", "help"];
+pub const SUBCOMMANDS: [&str; 7] = ["info", "cut", "fit", "coupon", "run", "bench", "help"];
 
 fn scaling(s: &ScaleArgs, is_demo: bool) -> Result<Scaling> {
     Ok(match (s.scale_to, s.scale) {
@@ -573,6 +668,9 @@ struct Outputs {
     dir: PathBuf,
     save: Option<PathBuf>,
     force: bool,
+    /// Paints the export's pictures, started with the command so its GL context is ready
+    /// by the export (`None`: `--no-pictures`).
+    pictures: Option<RefCell<ThreadPainter>>,
 }
 
 impl Outputs {
@@ -1069,6 +1167,99 @@ fn model_path(model: &str) -> Option<PathBuf> {
     (!model.starts_with(open::DEMO_ARG)).then(|| PathBuf::from(model))
 }
 
+fn coupon(
+    spec: &CouponSpec,
+    printer: &str,
+    outputs: &Outputs,
+    json: bool,
+    out: &mut dyn Write,
+    err: &mut dyn Write,
+) -> Result<()> {
+    let printer = PrinterSettings {
+        build_volume_mm: limits::parse_build_volume(printer)?,
+        ..PrinterSettings::default()
+    };
+    outputs.check(&[])?;
+    let made = screwsplit_core::coupon::make(spec)?;
+    let mut no_pictures = Unavailable("--no-pictures".into());
+    let mut painter = outputs.pictures.as_ref().map(|p| p.borrow_mut());
+    let summary = export::export_coupon(
+        &made,
+        &printer,
+        &outputs.dir,
+        &outputs.guard(&[]),
+        Some(match painter.as_deref_mut() {
+            Some(p) => p as &mut dyn Painter,
+            None => &mut no_pictures,
+        }),
+    )?;
+    drop(painter);
+    if let Some(why) = summary
+        .pictures_skipped
+        .as_ref()
+        .filter(|_| outputs.pictures.is_some())
+    {
+        writeln!(err, "screwsplit: the coupon has no thumbnails: {why}")?;
+    }
+    if json {
+        let pairs: Vec<_> = made
+            .pairs
+            .iter()
+            .map(|p| {
+                json!({
+                    "clearance_mm": p.clearance_mm, "notches": p.notches,
+                    "nominal_diameter_mm": p.connector.nominal_diameter_mm,
+                    "pitch_mm": p.connector.pitch_mm, "length_mm": p.connector.length_mm,
+                    "connector_built_by": p.connector.built_by,
+                })
+            })
+            .collect();
+        let parts: Vec<_> = summary
+            .parts
+            .iter()
+            .map(|p| {
+                json!({
+                    "file": p.file, "volume_mm3": p.volume_mm3, "triangles": p.triangles,
+                    "closed": p.closed, "bbox_mm": p.bbox_mm, "fits": p.fits,
+                })
+            })
+            .collect();
+        writeln!(
+            out,
+            "{}",
+            json!({ "folder": summary.folder, "pairs": pairs, "parts": parts,
+                    "pictures_skipped": summary.pictures_skipped })
+        )?;
+    } else {
+        writeln!(
+            out,
+            "wrote the {} coupon ({} pairs) to {}",
+            export_label(&made),
+            made.pairs.len(),
+            summary.folder.display()
+        )?;
+        for p in &made.pairs {
+            writeln!(
+                out,
+                "  {} notch{}: clearance {:.2} mm",
+                p.notches,
+                if p.notches == 1 { "" } else { "es" },
+                p.clearance_mm
+            )?;
+        }
+    }
+    Ok(())
+}
+
+fn export_label(c: &screwsplit_core::coupon::Coupon) -> String {
+    c.pairs.first().map_or_else(String::new, |p| {
+        screwsplit_core::connector::thread_label(
+            p.connector.nominal_diameter_mm,
+            p.connector.pitch_mm,
+        )
+    })
+}
+
 fn run_project(
     path: &Path,
     outputs: &Outputs,
@@ -1122,12 +1313,26 @@ fn finish_with(
     err: &mut dyn Write,
 ) -> Result<()> {
     let tree = session.tree();
+    let mut no_pictures = Unavailable("--no-pictures".into());
+    let mut painter = outputs.pictures.as_ref().map(|p| p.borrow_mut());
     let summary = export::export_folder(
         session.project(),
         tree,
         &outputs.dir,
         &outputs.guard(inputs),
+        Some(match painter.as_deref_mut() {
+            Some(p) => p as &mut dyn Painter,
+            None => &mut no_pictures,
+        }),
     )?;
+    drop(painter);
+    if let Some(why) = summary
+        .pictures_skipped
+        .as_ref()
+        .filter(|_| outputs.pictures.is_some())
+    {
+        writeln!(err, "screwsplit: the export has no pictures: {why}")?;
+    }
     for (id, o) in &tree.cuts {
         for w in &o.info.connector.warnings {
             writeln!(err, "screwsplit: cut {id}: {w}")?;
@@ -1192,7 +1397,10 @@ fn finish_with(
                 })
             })
             .collect();
-        let mut obj = json!({ "folder": summary.folder, "parts": parts, "cuts": cuts });
+        let mut obj = json!({
+            "folder": summary.folder, "parts": parts, "cuts": cuts,
+            "pictures_skipped": summary.pictures_skipped,
+        });
         if let (Some(o), Some(serde_json::Value::Object(e))) = (obj.as_object_mut(), extra) {
             o.extend(e);
         }

@@ -15,8 +15,11 @@ use serde::Serialize;
 /// The gap between two parts on a plate, mm.
 pub const PLATE_SPACING_MM: f64 = 5.0;
 /// The gap between a part and the bed's edge, mm: room for the slicer's skirt
-/// (PrusaSlicer's default loop runs about 2.5 mm outside the parts).
-pub const PLATE_EDGE_MM: f64 = 5.0;
+/// (PrusaSlicer's default loop runs 6 mm outside the parts' first layer, 6.6 mm to the
+/// outside of its line: measured on a plate of boxes), and no more, so four 100 mm
+/// squares still share a 220 mm bed. A part that fits the bed but not inside this margin
+/// gets a plate of its own, centred.
+pub const PLATE_EDGE_MM: f64 = 7.0;
 
 /// One footprint placed on a plate.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -84,13 +87,21 @@ pub fn arrange(footprints: &[DVec2], bed_mm: DVec2, spacing_mm: f64, edge_mm: f6
         let sizes = [(f.x + s, f.y + s, false), (f.y + s, f.x + s, true)];
         let fits_empty = sizes.iter().any(|&(w, h, _)| w <= bed.w && h <= bed.h);
         if !fits_empty {
+            // Alone on a plate: centred where it fits the bed itself, else overhanging.
+            let turned = f.x > bed_mm.x || f.y > bed_mm.y;
+            let g = if turned { DVec2::new(f.y, f.x) } else { f };
+            let fits_bed = g.x <= bed_mm.x && g.y <= bed_mm.y;
             plates.push((
                 Plate {
                     items: vec![Placed {
                         item: i,
-                        min_mm: DVec2::splat(edge_mm),
-                        rotated: false,
-                        oversize: true,
+                        min_mm: if fits_bed {
+                            (bed_mm - g) * 0.5
+                        } else {
+                            DVec2::splat(edge_mm)
+                        },
+                        rotated: turned && fits_bed,
+                        oversize: !fits_bed,
                     }],
                 },
                 Vec::new(),
@@ -228,6 +239,12 @@ mod tests {
                 if it.oversize {
                     continue;
                 }
+                if p.items.len() == 1 && (lo.x < PLATE_EDGE_MM || lo.y < PLATE_EDGE_MM) {
+                    // Alone and larger than the bed less its edges: centred on the bed.
+                    assert!(lo.x >= 0.0 && lo.y >= 0.0 && hi.x <= bed.x && hi.y <= bed.y);
+                    assert!(((lo + *hi) * 0.5 - bed * 0.5).length() < 1e-9, "centred");
+                    continue;
+                }
                 assert!(lo.x >= PLATE_EDGE_MM - 1e-9 && lo.y >= PLATE_EDGE_MM - 1e-9);
                 assert!(
                     hi.x <= bed.x - PLATE_EDGE_MM + 1e-9 && hi.y <= bed.y - PLATE_EDGE_MM + 1e-9
@@ -260,6 +277,20 @@ mod tests {
         let plates = arrange(&fp, bed, PLATE_SPACING_MM, PLATE_EDGE_MM);
         check(&fp, bed, &plates);
         assert_eq!(plates.len(), 2);
+    }
+
+    #[test]
+    fn a_part_that_fits_the_bed_but_not_its_edges_is_centred_alone() {
+        // 215 mm fits a 220 mm bed only inside the skirt's margin: a plate of its own.
+        let fp = vec![DVec2::new(60.0, 215.0), DVec2::new(30.0, 30.0)];
+        let bed = DVec2::new(220.0, 180.0);
+        let plates = arrange(&fp, bed, PLATE_SPACING_MM, PLATE_EDGE_MM);
+        check(&fp, bed, &plates);
+        assert_eq!(plates.len(), 2);
+        let alone = plates.iter().find(|p| p.items[0].item == 0).unwrap();
+        assert_eq!(alone.items.len(), 1);
+        assert!(alone.items[0].rotated && !alone.items[0].oversize);
+        assert_eq!(alone.items[0].min_mm, DVec2::new(2.5, 60.0));
     }
 
     #[test]

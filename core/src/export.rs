@@ -16,6 +16,9 @@ use crate::ids::{CutId, PartId, PartRole};
 use crate::mesh::io::{write_3mf, write_stl};
 use crate::mesh::report::MeshReport;
 use crate::mesh::Mesh;
+use crate::picture::{
+    assembly_shot, laid_out_shot, palette, step_shot, Painter, Pictures, Pose, ShotItem,
+};
 use crate::tolerance::Tolerances;
 
 /// How a part is placed for printing.
@@ -174,6 +177,9 @@ pub struct ExportSummary {
     pub folder: PathBuf,
     /// The parts.
     pub parts: Vec<ExportedPart>,
+    /// Why the pictures were skipped (`None`: every 3MF has its thumbnail and
+    /// `ASSEMBLY.md` its pictures).
+    pub pictures_skipped: Option<String>,
 }
 
 fn slug(s: &str) -> String {
@@ -204,8 +210,29 @@ fn tree_node(tree: &PartsTree, id: PartId) -> Option<TreeNode> {
 /// One file of an export: (name inside the folder, bytes).
 pub type ExportFile = (String, Vec<u8>);
 
-/// The files of an export, in memory: (file name, bytes). Deterministic.
-pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, Vec<ExportedPart>)> {
+/// An export in memory.
+pub struct Rendered {
+    /// The files, in the order written.
+    pub files: Vec<ExportFile>,
+    /// The parts.
+    pub parts: Vec<ExportedPart>,
+    /// Why the pictures were skipped (`None`: every picture is there).
+    pub pictures_skipped: Option<String>,
+}
+
+/// Why an export made without a painter has no pictures.
+pub const NO_PAINTER: &str = "this export was made without a renderer";
+
+/// The files of an export, in memory: (file name, bytes). Deterministic for a given
+/// painter. With `painter`, every 3MF carries a thumbnail and `ASSEMBLY.md` shows the
+/// assembly and each step ([`crate::picture`]); without one, or when painting fails, the
+/// files are the same less the pictures and `ASSEMBLY.md` says why they were skipped.
+pub fn render(
+    project: &Project,
+    tree: &PartsTree,
+    painter: Option<&mut dyn Painter>,
+) -> Result<Rendered> {
+    let mut pictures = Pictures::new(painter, NO_PAINTER);
     let tol = Tolerances::default();
     let mut files = Vec::new();
     let mut parts = Vec::new();
@@ -213,6 +240,10 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
     let leaves = tree.leaves();
     for (i, p) in leaves.iter().enumerate() {
         let (m, placement) = print_orientation(p);
+        let pose = Pose {
+            rotation: DMat3::from_cols_array_2d(&placement.rotation).transpose(),
+            offset_mm: placement.translation_mm,
+        };
         let rep = MeshReport::of(&m, false, &tol);
         let file = format!("{:02}-{}.stl", i + 1, slug(&p.name));
         let mut buf = Vec::new();
@@ -231,25 +262,46 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             fits: fits(bbox.size(), &project.printer),
             placement,
         });
-        oriented.push((p.name.clone(), m));
+        oriented.push(Oriented {
+            name: p.name.clone(),
+            mesh: m,
+            shown: ShotItem {
+                mesh: p.mesh.clone(),
+                key: p.key,
+                pose,
+                color: palette(i),
+            },
+        });
     }
     // The 3MF: every part as its own object, laid out in a row with 10 mm gaps.
     let mut x = 0.0;
     let mut laid = Vec::new();
-    for (name, m) in &oriented {
-        let mut m = m.clone();
+    let mut laid_shown = Vec::new();
+    for o in &oriented {
+        let mut m = o.mesh.clone();
         let b = m.bbox();
-        m.transform(DMat3::IDENTITY, DVec3::new(x - b.min.x, 0.0, 0.0));
+        let shift = DVec3::new(x - b.min.x, 0.0, 0.0);
+        m.transform(DMat3::IDENTITY, shift);
         x += b.size().x + 10.0;
-        laid.push((name.clone(), m));
+        laid.push((o.name.clone(), m));
+        laid_shown.push(o.shown_then(DMat3::IDENTITY, shift));
     }
     let objs: Vec<(String, &Mesh)> = laid.iter().map(|(n, m)| (n.clone(), m)).collect();
+    let thumb = pictures.paint(|| Some(laid_out_shot(laid_shown)));
     let mut c = Cursor::new(Vec::new());
-    write_3mf(&objs, &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
+    write_3mf(&objs, thumb.as_deref(), &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
     files.push(("assembly.3mf".into(), c.into_inner()));
     // Build plates: the parts in print orientation packed onto the bed, one 3MF each, every
     // part placed where it prints (slice with the slicer's arrange off).
-    let plates = plates_of(&oriented, &project.printer, &parts, &mut files)?;
+    let plates = plates_of(
+        &oriented,
+        &project.printer,
+        &parts,
+        &mut pictures,
+        &mut files,
+    )?;
+    let up = crate::picture::model_up(&source_label(&project.source));
+    let assembly_png = pictures.paint(|| Some(assembly_shot(tree, up)));
     // Manifest and steps.
     let file_of = |id: PartId| {
         let id = id.to_string();
@@ -277,7 +329,11 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             if p.fits { "yes" } else { "**no**" }
         );
     }
-    let _ = writeln!(steps, "\n## Steps\n\nJoin the parts in this order (the reverse of the cutting order, smallest pieces last is also fine):\n");
+    if let Some(png) = assembly_png {
+        files.push(("assembly.png".into(), png));
+        let _ = writeln!(steps, "\n![The parts, exploded](assembly.png)");
+    }
+    let _ = writeln!(steps, "\n## Steps\n\nJoin the parts in this order (the reverse of the cutting order, smallest pieces last is also fine). In each picture the part that goes on is red.\n");
     for (k, (cut_id, out)) in tree.cuts.iter().enumerate().rev() {
         let rep = &out.info.connector;
         let n = out.info.normal;
@@ -329,6 +385,11 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
                     name(&hole)
                 );
             }
+        }
+        if let Some(png) = pictures.paint(|| step_shot(tree, *cut_id, up)) {
+            let file = format!("step-{step_no:02}.png");
+            let _ = writeln!(steps, "\n   ![Step {step_no}]({file})\n");
+            files.push((file, png));
         }
         if let Some(c) = out.info.collision.as_ref().filter(|c| c.collides) {
             let _ = writeln!(
@@ -399,28 +460,36 @@ pub fn render(project: &Project, tree: &PartsTree) -> Result<(Vec<ExportFile>, V
             }
         );
     }
+    if let Some(why) = &pictures.skipped {
+        let _ = writeln!(steps, "\nPictures were skipped: {why}.");
+    }
     let json = serde_json::to_string_pretty(&manifest)
         .map_err(|e| Error::Project(format!("cannot write assembly.json: {e}")))?;
     files.push(("assembly.json".into(), json.into_bytes()));
     files.push(("ASSEMBLY.md".into(), steps.into_bytes()));
-    Ok((files, parts))
+    Ok(Rendered {
+        files,
+        parts,
+        pictures_skipped: pictures.skipped,
+    })
 }
 
 /// Packs the oriented parts onto plates of `printer`'s bed ([`crate::arrange`]) and adds a
 /// `plate-NN.3mf` per plate to `files`, each part moved to its place on the bed (turned a
 /// quarter turn about z where the packing turned it, exactly: the turn swaps x and y).
 fn plates_of(
-    oriented: &[(String, Mesh)],
+    oriented: &[Oriented],
     printer: &PrinterSettings,
     parts: &[ExportedPart],
+    pictures: &mut Pictures,
     files: &mut Vec<ExportFile>,
 ) -> Result<Vec<ManifestPlate>> {
     use crate::arrange::{arrange, PLATE_EDGE_MM, PLATE_SPACING_MM};
     let [bw, bd, _] = printer.build_volume_mm;
     let footprints: Vec<DVec2> = oriented
         .iter()
-        .map(|(_, m)| {
-            let s = m.bbox().size();
+        .map(|o| {
+            let s = o.mesh.bbox().size();
             DVec2::new(s.x, s.y)
         })
         .collect();
@@ -437,19 +506,18 @@ fn plates_of(
     {
         let file = format!("plate-{:02}.3mf", k + 1);
         let mut placed = Vec::new();
+        let mut shown = Vec::new();
         let mut list = Vec::new();
         for it in &plate.items {
-            let (name, m) = &oriented[it.item];
-            let mut m = m.clone();
-            if it.rotated {
-                m.transform(quarter, DVec3::ZERO);
-            }
+            let o = &oriented[it.item];
+            let mut m = o.mesh.clone();
+            let turn = if it.rotated { quarter } else { DMat3::IDENTITY };
+            m.transform(turn, DVec3::ZERO);
             let b = m.bbox();
-            m.transform(
-                DMat3::IDENTITY,
-                DVec3::new(it.min_mm.x - b.min.x, it.min_mm.y - b.min.y, -b.min.z),
-            );
-            placed.push((name.clone(), m));
+            let shift = DVec3::new(it.min_mm.x - b.min.x, it.min_mm.y - b.min.y, -b.min.z);
+            m.transform(DMat3::IDENTITY, shift);
+            placed.push((o.name.clone(), m));
+            shown.push(o.shown_then(turn, shift));
             list.push(ManifestPlaced {
                 part: parts[it.item].file.clone(),
                 min_mm: it.min_mm,
@@ -458,12 +526,41 @@ fn plates_of(
             });
         }
         let objs: Vec<(String, &Mesh)> = placed.iter().map(|(n, m)| (n.clone(), m)).collect();
+        let thumb = pictures.paint(|| Some(laid_out_shot(shown)));
         let mut c = Cursor::new(Vec::new());
-        write_3mf(&objs, &mut c).map_err(|e| Error::io(&file, e))?;
+        write_3mf(&objs, thumb.as_deref(), &mut c).map_err(|e| Error::io(&file, e))?;
         files.push((file.clone(), c.into_inner()));
         out.push(ManifestPlate { file, parts: list });
     }
     Ok(out)
+}
+
+/// A leaf in print orientation: its name, the oriented mesh the files get, and how the
+/// pictures show it (its own mesh and the orientation's pose).
+struct Oriented {
+    name: String,
+    mesh: Mesh,
+    shown: ShotItem,
+}
+
+impl Oriented {
+    /// How a picture shows the part moved further by `p ↦ rotation · p + offset_mm`.
+    fn shown_then(&self, rotation: DMat3, offset_mm: DVec3) -> ShotItem {
+        ShotItem {
+            pose: self.shown.pose.then(rotation, offset_mm),
+            ..self.shown.clone()
+        }
+    }
+}
+
+/// The source as [`crate::picture::model_up`] reads it: the demo's argument or the file's
+/// path.
+fn source_label(source: &crate::document::SourceModel) -> String {
+    match (&source.builtin, &source.path) {
+        (Some(_), _) => crate::open::DEMO_ARG.to_string(),
+        (None, Some(p)) => p.display().to_string(),
+        (None, None) => String::new(),
+    }
 }
 
 /// The file every export folder holds: the names of the files that export wrote (JSON),
@@ -580,14 +677,33 @@ pub fn check_folder(out: &Path, guard: &ExportGuard) -> Result<Vec<String>> {
 /// folder that then replaces `out`. A folder holding anything else is refused unless
 /// `guard.force`, which writes the export's files into it one by one (each atomically),
 /// keeping everything else. A folder that is or holds a protected file is always refused.
+/// `painter` paints the pictures ([`render`]).
 pub fn export_folder(
     project: &Project,
     tree: &PartsTree,
     out: &Path,
     guard: &ExportGuard,
+    painter: Option<&mut dyn Painter>,
 ) -> Result<ExportSummary> {
+    check_folder(out, guard)?;
+    let Rendered {
+        files,
+        parts,
+        pictures_skipped,
+    } = render(project, tree, painter)?;
+    write_files(out, guard, files)?;
+    Ok(ExportSummary {
+        folder: out.to_path_buf(),
+        parts,
+        pictures_skipped,
+    })
+}
+
+/// Writes `files` and the [`MARKER`] that lists them into the export folder `out`, by the
+/// rules of [`export_folder`] (atomic replacement of a folder of our own; `guard.force`
+/// writes beside other files; a protected file is never touched).
+pub fn write_files(out: &Path, guard: &ExportGuard, mut files: Vec<ExportFile>) -> Result<()> {
     let foreign = check_folder(out, guard)?;
-    let (mut files, parts) = render(project, tree)?;
     let marker = Marker {
         files: files.iter().map(|(f, _)| f.clone()).collect(),
     };
@@ -595,13 +711,146 @@ pub fn export_folder(
         .map_err(|e| Error::Project(format!("cannot write {MARKER}: {e}")))?;
     files.push((MARKER.into(), marker));
     if foreign.is_empty() {
-        replace_folder(out, &files)?;
+        replace_folder(out, &files)
     } else {
-        write_beside(out, &files)?;
+        write_beside(out, &files)
     }
+}
+
+/// Writes the fit-test coupon's folder (SPEC's parts folder, for a coupon): one STL per
+/// part in print orientation (the bolt standing up on its plate, the hole opening up),
+/// the parts packed onto `printer`'s bed as `plate-NN.3mf` (thumbnails by `painter`),
+/// `coupon.json` and `COUPON.md`, which says which notches mean which clearance and how
+/// to use it. The folder rules are [`export_folder`]'s.
+pub fn export_coupon(
+    coupon: &crate::coupon::Coupon,
+    printer: &PrinterSettings,
+    out: &Path,
+    guard: &ExportGuard,
+    painter: Option<&mut dyn Painter>,
+) -> Result<ExportSummary> {
+    check_folder(out, guard)?;
+    let mut pictures = Pictures::new(painter, NO_PAINTER);
+    let tol = Tolerances::default();
+    let mut files = Vec::new();
+    let mut parts = Vec::new();
+    let mut oriented = Vec::new();
+    for (i, p) in coupon.parts.iter().enumerate() {
+        let flip = match p.role {
+            crate::coupon::CouponRole::Bolt => DMat3::from_rotation_x(std::f64::consts::PI),
+            crate::coupon::CouponRole::Hole => DMat3::IDENTITY,
+        };
+        let mut m = p.mesh.clone();
+        m.transform(flip, DVec3::ZERO);
+        let b = m.bbox();
+        let t = DVec3::new(-b.center().x, -b.center().y, -b.min.z);
+        m.transform(DMat3::IDENTITY, t);
+        let rep = MeshReport::of(&m, false, &tol);
+        let file = format!("{:02}-{}.stl", i + 1, p.name);
+        let mut buf = Vec::new();
+        write_stl(&m, &mut buf).map_err(|e| Error::io(&file, e))?;
+        files.push((file.clone(), buf));
+        let bbox = m.bbox();
+        parts.push(ExportedPart {
+            file,
+            id: p.name.clone(),
+            name: p.name.clone(),
+            kind: PartKind::Piece,
+            volume_mm3: rep.signed_volume_mm3,
+            triangles: rep.triangles,
+            closed: rep.is_closed_manifold(),
+            bbox_mm: bbox,
+            fits: fits(bbox.size(), printer),
+            placement: PrintPlacement {
+                rule: match p.role {
+                    crate::coupon::CouponRole::Bolt => "bolt up, axis vertical",
+                    crate::coupon::CouponRole::Hole => "hole up, axis vertical",
+                },
+                rotation: flip.transpose().to_cols_array_2d(),
+                translation_mm: t,
+            },
+        });
+        let mesh = std::sync::Arc::new(p.mesh.clone());
+        oriented.push(Oriented {
+            name: p.name.clone(),
+            mesh: m,
+            shown: ShotItem {
+                key: mesh.key(),
+                mesh,
+                pose: Pose {
+                    rotation: flip,
+                    offset_mm: t,
+                },
+                color: palette(p.pair),
+            },
+        });
+    }
+    let plates = plates_of(&oriented, printer, &parts, &mut pictures, &mut files)?;
+    let mut md = String::new();
+    let d = coupon
+        .pairs
+        .first()
+        .map_or(0.0, |p| p.connector.nominal_diameter_mm);
+    let pitch = coupon.pairs.first().map_or(0.0, |p| p.connector.pitch_mm);
+    let _ = writeln!(
+        md,
+        "# Fit-test coupon, {}\n\nPrint this before a big model, with the settings you will print it with. Screw each bolt into the hole with the same number of notches. Take the smallest clearance that screws in smoothly by hand, all the way, and set it as the project's default clearance (`--clearance`, or Printer → Default clearance in the editor).\n",
+        crate::connector::thread_label(d, pitch)
+    );
+    let _ = writeln!(
+        md,
+        "| notches | clearance (mm) | bolt | hole | thread length (mm) |\n|---|---|---|---|---|"
+    );
+    for (k, pair) in coupon.pairs.iter().enumerate() {
+        let file = |role| {
+            coupon
+                .parts
+                .iter()
+                .zip(&parts)
+                .find(|(c, _)| c.pair == k && c.role == role)
+                .map_or("?", |(_, e)| e.file.as_str())
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {:.2} | {} | {} | {:.1} |",
+            pair.notches,
+            pair.clearance_mm,
+            file(crate::coupon::CouponRole::Bolt),
+            file(crate::coupon::CouponRole::Hole),
+            pair.connector.length_mm
+        );
+    }
+    let _ = writeln!(md, "\n## Plates\n");
+    for (k, p) in plates.iter().enumerate() {
+        let names: Vec<&str> = p.parts.iter().map(|x| x.part.as_str()).collect();
+        let _ = writeln!(md, "{}. `{}`: {}", k + 1, p.file, names.join(", "));
+    }
+    if let Some(why) = &pictures.skipped {
+        let _ = writeln!(md, "\nPictures were skipped: {why}.");
+    }
+    #[derive(Serialize)]
+    struct CouponManifest<'a> {
+        generator: &'static str,
+        printer: &'a PrinterSettings,
+        pairs: &'a [crate::coupon::CouponPair],
+        parts: &'a [ExportedPart],
+        plates: &'a [ManifestPlate],
+    }
+    let json = serde_json::to_string_pretty(&CouponManifest {
+        generator: concat!("screwsplit ", env!("CARGO_PKG_VERSION")),
+        printer,
+        pairs: &coupon.pairs,
+        parts: &parts,
+        plates: &plates,
+    })
+    .map_err(|e| Error::Project(format!("cannot write coupon.json: {e}")))?;
+    files.push(("coupon.json".into(), json.into_bytes()));
+    files.push(("COUPON.md".into(), md.into_bytes()));
+    write_files(out, guard, files)?;
     Ok(ExportSummary {
         folder: out.to_path_buf(),
         parts,
+        pictures_skipped: pictures.skipped,
     })
 }
 

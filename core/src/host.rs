@@ -270,6 +270,9 @@ pub struct HostConfig {
     pub recovery_file: Option<PathBuf>,
     /// Test-only fault injection (see [`FaultHook`]).
     pub fault: Option<FaultHook>,
+    /// Makes the painter of an export's pictures, on the worker thread, once per export
+    /// (`None`: exports go without pictures and say so).
+    pub painter: Option<crate::picture::PainterFactory>,
 }
 
 type Waker = Box<dyn Fn() + Send + Sync>;
@@ -800,7 +803,18 @@ impl Worker {
                     protect: s.project().source.path.iter().cloned().collect(),
                     force: false,
                 };
-                let summary = export::export_folder(s.project(), s.tree(), &folder, &guard)?;
+                let mut painter = self.config.painter.as_ref().map(|make| {
+                    make().unwrap_or_else(|why| Box::new(crate::picture::Unavailable(why)))
+                });
+                let summary = export::export_folder(
+                    s.project(),
+                    s.tree(),
+                    &folder,
+                    &guard,
+                    painter
+                        .as_mut()
+                        .map(|p| &mut **p as &mut dyn crate::picture::Painter),
+                )?;
                 Ok(Outcome::Exported(summary))
             }
             Request::Optimize { part, params } => {

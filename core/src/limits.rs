@@ -268,3 +268,51 @@ pub fn printer(p: PrinterSettings) -> Result<PrinterSettings> {
     CLEARANCE_MM.check(p.default_clearance_mm)?;
     Ok(p)
 }
+
+/// `d_mm` when it is an ISO coarse nominal diameter the connector prints as a thread
+/// (M5 to M64).
+pub fn thread_size(d_mm: f64) -> Result<f64> {
+    let ok = d_mm >= crate::connector::MIN_THREAD_DIAMETER_MM
+        && crate::thread::ISO_COARSE.iter().any(|(d, _)| *d == d_mm);
+    if ok {
+        return Ok(d_mm);
+    }
+    let sizes: Vec<String> = crate::thread::ISO_COARSE
+        .iter()
+        .filter(|(d, _)| *d >= crate::connector::MIN_THREAD_DIAMETER_MM)
+        .map(|(d, _)| format!("M{d}"))
+        .collect();
+    Err(Error::Invalid(format!(
+        "thread size M{} is not one the connector makes; give one of {}",
+        shown(d_mm),
+        sizes.join(", ")
+    )))
+}
+
+/// A thread size as the user writes it, `M12` (or `12`), checked by [`thread_size`].
+pub fn parse_thread_size(text: &str) -> Result<f64> {
+    let t = text.trim();
+    let digits = t.strip_prefix(['M', 'm']).unwrap_or(t);
+    let d: f64 = digits.parse().map_err(|_| {
+        Error::Invalid(format!(
+            "thread size \"{text}\" is not a size; write it as M12"
+        ))
+    })?;
+    thread_size(d)
+}
+
+/// A comma-separated list of clearances, mm (`0.1,0.2,0.3`), each checked by
+/// [`CLEARANCE_MM`].
+pub fn parse_clearances(text: &str) -> Result<Vec<f64>> {
+    text.split(',')
+        .map(|v| {
+            let c: f64 = v.trim().parse().map_err(|_| {
+                Error::Invalid(format!(
+                    "clearance \"{}\" is not a number; write the list as 0.1,0.2,0.3",
+                    v.trim()
+                ))
+            })?;
+            CLEARANCE_MM.check(c)
+        })
+        .collect()
+}

@@ -12,6 +12,7 @@
 pub mod framebuffer;
 pub mod headless;
 pub mod mesh;
+pub mod picture;
 pub mod renderer;
 pub mod scene;
 pub mod style;

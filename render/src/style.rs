@@ -3,17 +3,8 @@
 
 use crate::scene::Rgba;
 
-/// Part colours, sRGB, in tree order (leaf index).
-pub const PALETTE: [[u8; 3]; 8] = [
-    [86, 156, 214],
-    [230, 159, 0],
-    [0, 158, 115],
-    [204, 121, 167],
-    [240, 228, 66],
-    [213, 94, 0],
-    [120, 190, 240],
-    [150, 150, 150],
-];
+/// Part colours, sRGB, in tree order (leaf index): core's, which the export's pictures use.
+pub use screwsplit_core::picture::PALETTE;
 
 /// The colour of the `index`-th leaf part; toward red when it does not fit the printer.
 pub fn part_color(index: usize, fits: bool) -> Rgba {

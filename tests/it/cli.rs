@@ -6,7 +6,7 @@ use serde_json::Value;
 
 use crate::support::*;
 
-fn cli(args: &[&str]) -> (i32, String, String) {
+pub(crate) fn cli(args: &[&str]) -> (i32, String, String) {
     let mut a = vec!["screwsplit".to_string()];
     a.extend(args.iter().map(|s| s.to_string()));
     let mut out = Vec::new();

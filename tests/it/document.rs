@@ -25,7 +25,7 @@ fn demo_session() -> Session {
 
 /// All export files as bytes.
 fn files(s: &Session) -> Vec<(String, Vec<u8>)> {
-    export::render(s.project(), s.tree()).unwrap().0
+    export::render(s.project(), s.tree(), None).unwrap().files
 }
 
 #[test]

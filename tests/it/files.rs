@@ -121,7 +121,7 @@ fn an_export_replaces_only_a_folder_of_its_own() {
     let dir = tmp("export");
     let s = screwsplit_core::open::open_model("@demo", None, Default::default()).unwrap();
     let out = dir.join("parts");
-    export_folder(s.project(), s.tree(), &out, &ExportGuard::default()).unwrap();
+    export_folder(s.project(), s.tree(), &out, &ExportGuard::default(), None).unwrap();
     let first = names(&out);
     assert_eq!(
         first,
@@ -135,12 +135,12 @@ fn an_export_replaces_only_a_folder_of_its_own() {
         ]
     );
     // An earlier export's folder is replaced.
-    export_folder(s.project(), s.tree(), &out, &ExportGuard::default()).unwrap();
+    export_folder(s.project(), s.tree(), &out, &ExportGuard::default(), None).unwrap();
     assert_eq!(names(&out), first);
     // A folder holding anything else — a project file, the user's notes — is refused,
     // and nothing in it is touched.
     std::fs::write(out.join("bear.screwsplit"), b"the user's project").unwrap();
-    let e = export_folder(s.project(), s.tree(), &out, &ExportGuard::default())
+    let e = export_folder(s.project(), s.tree(), &out, &ExportGuard::default(), None)
         .unwrap_err()
         .to_string();
     assert!(
@@ -154,14 +154,14 @@ fn an_export_replaces_only_a_folder_of_its_own() {
     let mine = dir.join("mine");
     std::fs::create_dir(&mine).unwrap();
     std::fs::write(mine.join("notes.txt"), b"keep").unwrap();
-    assert!(export_folder(s.project(), s.tree(), &mine, &ExportGuard::default()).is_err());
+    assert!(export_folder(s.project(), s.tree(), &mine, &ExportGuard::default(), None).is_err());
     assert_eq!(names(&mine), vec!["notes.txt"]);
     // A folder of files that look like an export's but that no export marked is refused
     // too (screwsplit did not write them).
     let look = dir.join("lookalike");
     std::fs::create_dir(&look).unwrap();
     std::fs::write(look.join("01-demo-bear.stl"), b"someone else's").unwrap();
-    assert!(export_folder(s.project(), s.tree(), &look, &ExportGuard::default()).is_err());
+    assert!(export_folder(s.project(), s.tree(), &look, &ExportGuard::default(), None).is_err());
     assert_eq!(
         std::fs::read(look.join("01-demo-bear.stl")).unwrap(),
         b"someone else's"
@@ -172,7 +172,7 @@ fn an_export_replaces_only_a_folder_of_its_own() {
         force: true,
         ..ExportGuard::default()
     };
-    export_folder(s.project(), s.tree(), &mine, &force).unwrap();
+    export_folder(s.project(), s.tree(), &mine, &force, None).unwrap();
     assert_eq!(std::fs::read(mine.join("notes.txt")).unwrap(), b"keep");
     assert!(names(&mine).contains(&"01-demo-bear.stl".to_string()));
     // A folder holding a protected file (the model, the project) is refused even so.
@@ -180,7 +180,7 @@ fn an_export_replaces_only_a_folder_of_its_own() {
         protect: vec![mine.join("notes.txt")],
         force: true,
     };
-    let e = export_folder(s.project(), s.tree(), &mine, &guard)
+    let e = export_folder(s.project(), s.tree(), &mine, &guard, None)
         .unwrap_err()
         .to_string();
     assert!(

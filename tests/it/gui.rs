@@ -148,7 +148,7 @@ pub(crate) fn artifacts(name: &str) -> PathBuf {
     d
 }
 
-fn hue(p: &[u8]) -> Option<f64> {
+pub(crate) fn hue(p: &[u8]) -> Option<f64> {
     let (r, g, b) = (p[0] as f64, p[1] as f64, p[2] as f64);
     let max = r.max(g).max(b);
     let min = r.min(g).min(b);

@@ -82,6 +82,7 @@ fn a_panicking_command_is_caught_and_the_host_stays_usable() {
     let host = demo_host(HostConfig {
         recovery_file: Some(recovery.clone()),
         fault: Some(fault),
+        ..HostConfig::default()
     });
     let mut h = host.handle();
     assert!(matches!(
@@ -247,6 +248,7 @@ fn cancel_stops_the_running_request_and_changes_nothing() {
     let host = demo_host(HostConfig {
         recovery_file: None,
         fault: Some(fault),
+        ..HostConfig::default()
     });
     let mut h = host.handle();
     let before = h.snapshot();
@@ -309,6 +311,7 @@ fn the_editor_is_not_stuck_after_a_panicking_command() {
         HostConfig {
             recovery_file: None,
             fault: Some(fault),
+            ..HostConfig::default()
         },
     );
     let mut ed = Editor::with_doc(doc, Files::default(), None);

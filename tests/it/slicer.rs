@@ -349,3 +349,65 @@ fn every_plate_slices_where_it_lies_inside_the_bed() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The fit-test coupon is print-ready: its plate slices in place inside the bed, and a
+/// bolt and a hole part slice and pass admesh with nothing to fix.
+#[test]
+fn the_coupon_plate_slices_inside_the_bed_and_its_parts_pass_admesh() {
+    let slicer = tool("prusa-slicer");
+    let admesh = tool("admesh");
+    let out = tmp("coupon-slice");
+    let (mut so, mut se) = (Vec::new(), Vec::new());
+    let args = [
+        "screwsplit",
+        "coupon",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ];
+    assert_eq!(
+        screwsplit_app::cli::run(&args.map(String::from), &mut so, &mut se),
+        0,
+        "{}",
+        String::from_utf8_lossy(&se)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&so).unwrap();
+    for p in j["parts"].as_array().unwrap().iter().take(2) {
+        let stl = out.join(p["file"].as_str().unwrap());
+        print_ready(
+            &stl,
+            p["volume_mm3"].as_f64().unwrap(),
+            &slicer,
+            &admesh,
+            200,
+        );
+    }
+    let plate = out.join("plate-01.3mf");
+    let gcode = plate.with_extension("gcode");
+    let o = Command::new(&slicer)
+        .arg("--export-gcode")
+        .arg(&plate)
+        .args([
+            "--dont-arrange",
+            "--bed-shape",
+            "0x0,220x0,220x220,0x220",
+            "--max-print-height",
+            "250",
+        ])
+        .arg("--output")
+        .arg(&gcode)
+        .output()
+        .expect("run prusa-slicer");
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let ((x0, x1), (y0, y1), n) = extrusion_range(&std::fs::read_to_string(&gcode).unwrap());
+    assert!(n > 1000, "{n} extrusions");
+    assert!(
+        x0 >= 0.0 && x1 <= 220.0 && y0 >= 0.0 && y1 <= 220.0,
+        "the coupon prints over x {x0}..{x1}, y {y0}..{y1}"
+    );
+}

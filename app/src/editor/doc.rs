@@ -47,6 +47,7 @@ impl Doc {
             HostConfig {
                 recovery_file,
                 fault: None,
+                painter: Some(screwsplit_render::picture::painter_factory()),
             },
         )
     }

@@ -326,9 +326,12 @@ impl Editor {
         match reply.result {
             Ok(outcome) => match (purpose, outcome) {
                 (Purpose::Export, Outcome::Exported(s)) => self.info(format!(
-                    "exported {} parts to {}",
+                    "exported {} parts to {}{}",
                     s.parts.len(),
-                    s.folder.display()
+                    s.folder.display(),
+                    s.pictures_skipped
+                        .as_ref()
+                        .map_or_else(String::new, |why| format!(" (no pictures: {why})"))
                 )),
                 (Purpose::Optimize(target, sent), Outcome::Optimized(o)) => {
                     self.optimized(&o, target, sent)

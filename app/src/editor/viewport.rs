@@ -146,13 +146,11 @@ impl Viewport {
         if self.framed.as_ref() == Some(&key) {
             return;
         }
-        let model = ed.model().to_ascii_lowercase();
-        self.camera.up =
-            if model.ends_with(".obj") || model.starts_with(screwsplit_core::open::DEMO_ARG) {
-                UpAxis::Y
-            } else {
-                UpAxis::Z
-            };
+        self.camera.up = if screwsplit_core::picture::model_up(ed.model()) == DVec3::Y {
+            UpAxis::Y
+        } else {
+            UpAxis::Z
+        };
         self.frame_all(ed);
         self.framed = Some(key);
     }

@@ -688,9 +688,12 @@ pub fn write_obj(mesh: &Mesh, out: &mut impl Write) -> std::io::Result<()> {
     Ok(())
 }
 
-/// Writes a 3MF package with one object per `(name, mesh)` (unit mm), each a build item.
+/// Writes a 3MF package with one object per `(name, mesh)` (unit mm), each a build item,
+/// and `thumbnail` (PNG bytes) as `Metadata/thumbnail.png` where given, related to the
+/// package as PrusaSlicer relates its thumbnail.
 pub fn write_3mf(
     objects: &[(String, &Mesh)],
+    thumbnail: Option<&[u8]>,
     out: &mut (impl Write + std::io::Seek),
 ) -> std::io::Result<()> {
     use zip::write::SimpleFileOptions;
@@ -708,6 +711,7 @@ pub fn write_3mf(
 <Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">
  <Default Extension="rels" ContentType="application/vnd.openxmlformats-package.relationships+xml"/>
  <Default Extension="model" ContentType="application/vnd.ms-package.3dmanufacturing-3dmodel+xml"/>
+ <Default Extension="png" ContentType="image/png"/>
 </Types>
 "#,
     )?;
@@ -715,8 +719,17 @@ pub fn write_3mf(
     zip.write_all(br#"<?xml version="1.0" encoding="UTF-8"?>
 <Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">
  <Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/>
-</Relationships>
 "#)?;
+    if thumbnail.is_some() {
+        zip.write_all(br#" <Relationship Target="/Metadata/thumbnail.png" Id="rel1" Type="http://schemas.openxmlformats.org/package/2006/relationships/metadata/thumbnail"/>
+"#)?;
+    }
+    zip.write_all(b"</Relationships>\n")?;
+    if let Some(png) = thumbnail {
+        zip.start_file("Metadata/thumbnail.png", opts)
+            .map_err(to_io)?;
+        zip.write_all(png)?;
+    }
     zip.start_file("3D/3dmodel.model", opts).map_err(to_io)?;
     let mut s = String::new();
     s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n");
@@ -776,7 +789,7 @@ pub fn save(mesh: &Mesh, path: &Path) -> Result<()> {
                 .and_then(|s| s.to_str())
                 .unwrap_or("part")
                 .to_string();
-            let r = write_3mf(&[(name, mesh)], &mut c);
+            let r = write_3mf(&[(name, mesh)], None, &mut c);
             buf = c.into_inner();
             r
         }
