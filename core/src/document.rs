@@ -449,6 +449,13 @@ pub enum Command {
     },
     /// Changes the printer.
     SetPrinter(PrinterSettings),
+    /// Scales the model (uniformly about the origin, file units → mm) by `factor` instead
+    /// of its current scale; the cuts' sections move and grow with it. The source is
+    /// loaded again at that scale exactly as reopening the saved project would.
+    SetScale {
+        /// The new factor from the file's coordinates to mm ([`limits::SCALE`]).
+        factor: f64,
+    },
 }
 
 impl Command {
@@ -460,6 +467,7 @@ impl Command {
             Command::RemoveCut { id } => format!("Remove cut {id}"),
             Command::RenamePart { name, .. } => format!("Rename part to {name}"),
             Command::SetPrinter(_) => "Printer settings".into(),
+            Command::SetScale { factor } => format!("Size ×{factor:.4}"),
         }
     }
 }
@@ -503,6 +511,18 @@ impl History {
     }
 }
 
+/// Sources a session keeps loaded at other scales (for undo and redo of a resize).
+pub const KEPT_SOURCES: usize = 3;
+
+/// The source at one scale.
+#[derive(Clone)]
+struct ScaledSource {
+    scale_bits: u64,
+    mesh: Arc<Mesh>,
+    key: MeshKey,
+    repair: Arc<RepairReport>,
+}
+
 /// A project, its source mesh, its history and its evaluated parts tree.
 ///
 /// Invariant (what makes a panicking or failing command harmless): every method computes
@@ -512,6 +532,10 @@ pub struct Session {
     project: Project,
     source: Arc<Mesh>,
     source_key: MeshKey,
+    /// Loads the source at another scale (`Command::SetScale`), and the sources loaded so
+    /// far by scale (for undo), the current one included.
+    resize: Option<Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>>,
+    sources: Vec<ScaledSource>,
     history: History,
     evaluator: Evaluator,
     tree: PartsTree,
@@ -531,6 +555,8 @@ impl Session {
             project,
             source,
             source_key,
+            resize: None,
+            sources: Vec::new(),
             history: History::default(),
             evaluator,
             tree,
@@ -542,6 +568,65 @@ impl Session {
     pub fn with_repair_report(mut self, report: RepairReport) -> Session {
         self.repair = Arc::new(report);
         self
+    }
+    /// The session able to take `Command::SetScale`: `load` gives the source at a scale
+    /// (file units → mm), loaded, repaired and checked exactly as opening a project at that
+    /// scale does (so a resized document saved and reopened is bit-identical).
+    pub fn with_resize(
+        mut self,
+        load: Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>,
+    ) -> Session {
+        self.resize = Some(load);
+        self.sources = vec![ScaledSource {
+            scale_bits: self.project.source.scale.to_bits(),
+            mesh: self.source.clone(),
+            key: self.source_key,
+            repair: self.repair.clone(),
+        }];
+        self
+    }
+    /// The source at `scale`: the current one, one loaded before, or loaded now. Keeps
+    /// at most [`KEPT_SOURCES`].
+    fn source_at(&mut self, scale: f64) -> Result<ScaledSource> {
+        let bits = scale.to_bits();
+        if bits == self.project.source.scale.to_bits() || self.resize.is_none() {
+            return Ok(ScaledSource {
+                scale_bits: bits,
+                mesh: self.source.clone(),
+                key: self.source_key,
+                repair: self.repair.clone(),
+            });
+        }
+        if let Some(s) = self.sources.iter().find(|s| s.scale_bits == bits) {
+            return Ok(s.clone());
+        }
+        let load = self.resize.as_ref().ok_or_else(|| {
+            Error::Project("this document cannot be resized; open the model from its file".into())
+        })?;
+        let (mesh, repair) = load(scale)?;
+        MeshReport::of(&mesh, false, self.evaluator.tolerances()).require_solid()?;
+        let s = ScaledSource {
+            scale_bits: bits,
+            key: mesh.key(),
+            mesh: Arc::new(mesh),
+            repair: Arc::new(repair),
+        };
+        if self.sources.len() >= KEPT_SOURCES {
+            let current = self.project.source.scale.to_bits();
+            if let Some(i) = self.sources.iter().position(|x| x.scale_bits != current) {
+                self.sources.remove(i);
+            }
+        }
+        self.sources.push(s.clone());
+        Ok(s)
+    }
+    /// Makes `project` current with `tree`, and its scale's source.
+    fn commit(&mut self, project: Project, tree: PartsTree, source: ScaledSource) -> Project {
+        self.source = source.mesh;
+        self.source_key = source.key;
+        self.repair = source.repair;
+        self.tree = tree;
+        std::mem::replace(&mut self.project, project)
     }
     /// What the repair on load did.
     pub fn repair_report(&self) -> &Arc<RepairReport> {
@@ -573,9 +658,10 @@ impl Session {
         self.evaluator.set_progress(progress);
     }
 
-    fn evaluate(&mut self, project: &Project) -> Result<PartsTree> {
-        self.evaluator
-            .evaluate(project, &self.source, self.source_key)
+    fn evaluate(&mut self, project: &Project) -> Result<(PartsTree, ScaledSource)> {
+        let source = self.source_at(project.source.scale)?;
+        let tree = self.evaluator.evaluate(project, &source.mesh, source.key)?;
+        Ok((tree, source))
     }
 
     /// Applies `cmd` as a new undo step.
@@ -640,6 +726,21 @@ impl Session {
                 next.names.insert(*part, name.to_string());
             }
             Command::SetPrinter(p) => next.printer = limits::printer(*p)?,
+            Command::SetScale { factor } => {
+                let factor = limits::SCALE.check(*factor)?;
+                if self.resize.is_none() {
+                    return Err(Error::Project(
+                        "this document cannot be resized (it was made from a mesh in memory); open the model from its file".into(),
+                    ));
+                }
+                let ratio = factor / next.source.scale;
+                next.source.scale = factor;
+                for c in &mut next.cuts {
+                    let s = &mut c.params.section;
+                    s.center_mm *= ratio;
+                    s.radius_mm *= ratio;
+                }
+            }
         }
         Ok(next)
     }
@@ -648,9 +749,8 @@ impl Session {
     /// one step (a drag: every intermediate command shares the drag's key).
     pub fn apply_merging(&mut self, cmd: Command, merge_key: Option<MergeKey>) -> Result<()> {
         let next = self.next_project(&cmd)?;
-        let tree = self.evaluate(&next)?;
-        let before = std::mem::replace(&mut self.project, next);
-        self.tree = tree;
+        let (tree, source) = self.evaluate(&next)?;
+        let before = self.commit(next, tree, source);
         let merge = merge_key.is_some()
             && self
                 .history
@@ -674,12 +774,11 @@ impl Session {
             return Ok(false);
         };
         let before = step.before.clone();
-        let tree = self.evaluate(&before)?;
+        let (tree, source) = self.evaluate(&before)?;
         let Some(step) = self.history.undo.pop() else {
             return Ok(false);
         };
-        let cur = std::mem::replace(&mut self.project, step.before);
-        self.tree = tree;
+        let cur = self.commit(step.before, tree, source);
         self.history.redo.push((step.label, cur));
         Ok(true)
     }
@@ -691,12 +790,11 @@ impl Session {
             return Ok(false);
         };
         let next = next.clone();
-        let tree = self.evaluate(&next)?;
+        let (tree, source) = self.evaluate(&next)?;
         let Some((label, next)) = self.history.redo.pop() else {
             return Ok(false);
         };
-        let cur = std::mem::replace(&mut self.project, next);
-        self.tree = tree;
+        let cur = self.commit(next, tree, source);
         self.history.undo.push(Step {
             label,
             before: cur,

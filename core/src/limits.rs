@@ -316,3 +316,96 @@ pub fn parse_clearances(text: &str) -> Result<Vec<f64>> {
         })
         .collect()
 }
+
+/// What the model's size field asks for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SizeAsk {
+    /// The longest extent, mm (`300`, `300 mm`, `30 cm`, `12 in`).
+    ExtentMm(f64),
+    /// A factor from the file's coordinates (`x2`, `2x`, `×2`).
+    Factor(f64),
+    /// The file's units, as millimetres per unit (`mm` 1, `cm` 10, `inch` 25.4).
+    Units(f64),
+}
+
+impl SizeAsk {
+    /// The scale factor (file units → mm) this asks for, for a model whose longest extent
+    /// in file units is `extent_file_units`; checked by [`SCALE`] (and an extent first by
+    /// [`SCALE_TO_MM`]).
+    pub fn factor(self, extent_file_units: f64) -> Result<f64> {
+        let f = match self {
+            SizeAsk::ExtentMm(mm) => {
+                SCALE_TO_MM.check(mm)?;
+                if !(extent_file_units > 0.0) {
+                    return Err(Error::BadMesh(
+                        "the model is flat: its extent is zero".into(),
+                    ));
+                }
+                mm / extent_file_units
+            }
+            SizeAsk::Factor(f) | SizeAsk::Units(f) => f,
+        };
+        SCALE.check(f)
+    }
+}
+
+/// Parses the size field: a length (mm unless `cm` or `in`/`inch` follows), a factor
+/// (`x2`, `2x`, `×2`), or a unit alone (`mm`, `cm`, `inch`) for the file's units.
+pub fn parse_size(text: &str) -> Result<SizeAsk> {
+    let t = text.trim().to_ascii_lowercase().replace('×', "x");
+    let unit = |u: &str| match u.trim() {
+        "" | "mm" => Some(1.0),
+        "cm" => Some(10.0),
+        "in" | "inch" | "inches" | "\"" => Some(25.4),
+        _ => None,
+    };
+    let bad = || {
+        Error::Invalid(format!(
+            "size \"{}\" is not a size; write 300 (mm), 30 cm, 12 in, x2 (a factor) or cm (the file's units)",
+            text.trim()
+        ))
+    };
+    if let Some(f) = t.strip_prefix('x').or_else(|| t.strip_suffix('x')) {
+        let f: f64 = f.trim().parse().map_err(|_| bad())?;
+        return Ok(SizeAsk::Factor(f));
+    }
+    if t.chars().next().is_some_and(|c| c.is_ascii_alphabetic()) {
+        return unit(&t).map(SizeAsk::Units).ok_or_else(bad);
+    }
+    let split = t
+        .find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+' || c == 'e'))
+        .unwrap_or(t.len());
+    let (num, u) = t.split_at(split);
+    let v: f64 = num.trim().parse().map_err(|_| bad())?;
+    let per = unit(u).ok_or_else(bad)?;
+    Ok(SizeAsk::ExtentMm(v * per))
+}
+
+#[cfg(test)]
+mod size_tests {
+    use super::*;
+
+    #[test]
+    fn the_size_field_reads_lengths_factors_and_units() {
+        assert_eq!(parse_size("300").unwrap(), SizeAsk::ExtentMm(300.0));
+        assert_eq!(parse_size(" 300 mm ").unwrap(), SizeAsk::ExtentMm(300.0));
+        assert_eq!(parse_size("30cm").unwrap(), SizeAsk::ExtentMm(300.0));
+        assert_eq!(parse_size("12 in").unwrap(), SizeAsk::ExtentMm(12.0 * 25.4));
+        assert_eq!(parse_size("x2").unwrap(), SizeAsk::Factor(2.0));
+        assert_eq!(parse_size("1.5×").unwrap(), SizeAsk::Factor(1.5));
+        assert_eq!(parse_size("cm").unwrap(), SizeAsk::Units(10.0));
+        assert_eq!(parse_size("inch").unwrap(), SizeAsk::Units(25.4));
+        for bad in ["", "big", "12 furlongs", "x"] {
+            let e = parse_size(bad).unwrap_err().to_string();
+            assert!(e.contains("is not a size"), "{bad}: {e}");
+        }
+        assert_eq!(SizeAsk::ExtentMm(600.0).factor(300.0).unwrap(), 2.0);
+        let e = SizeAsk::ExtentMm(0.0)
+            .factor(300.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("scaled size 0 mm is out of range"), "{e}");
+        let e = SizeAsk::Factor(-1.0).factor(300.0).unwrap_err().to_string();
+        assert!(e.contains("scale factor -1 is out of range"), "{e}");
+    }
+}

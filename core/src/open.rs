@@ -3,12 +3,13 @@
 //! files and project files the same way.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use crate::demo;
 use crate::document::{self, Evaluator, Project, Scaling, Session, SourceModel};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::repair::RepairOptions;
+use crate::repair::{RepairOptions, RepairReport};
 use crate::tolerance::Tolerances;
 
 /// The name that stands for the embedded demo model on the command line.
@@ -89,24 +90,41 @@ pub fn open_model(model: &str, scaling: Option<Scaling>, repair: RepairOptions) 
     source.solidify_voxels = repair.solidify_voxels;
     let tol = Tolerances::default();
     let (mesh, _rep, fixes) = document::prepare_source(mesh, &source, &tol)?;
-    Ok(Session::new(Project::new(source), mesh, Evaluator::default())?.with_repair_report(fixes))
+    let load = loader(&source, Path::new(""))?;
+    Ok(
+        Session::new(Project::new(source), mesh, Evaluator::default())?
+            .with_repair_report(fixes)
+            .with_resize(load),
+    )
 }
 
 /// Opens `project` whose relative model path is relative to `base`: reads its model, checks
 /// that the file is the one the project was made on (SHA-256), and evaluates every cut.
 pub fn open_project(project: Project, base: &Path) -> Result<Session> {
-    let demo_n = project
-        .source
+    let load = loader(&project.source, base)?;
+    let (mesh, fixes) = load(project.source.scale)?;
+    Ok(Session::new(project, mesh, Evaluator::default())?
+        .with_repair_report(fixes)
+        .with_resize(load))
+}
+
+/// Loads a source's model at a scale: its bytes read once, then at each call scaled,
+/// subdivided (`@demo:N`), checked against the source's SHA-256 and repaired as the source
+/// says, exactly as opening a project at that scale does.
+pub type Loader = Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>;
+
+/// The [`Loader`] of `source`, whose relative path is relative to `base`. Errors when the
+/// model cannot be read or is a built-in model this build does not have.
+pub fn loader(source: &SourceModel, base: &Path) -> Result<Loader> {
+    let demo_n = source
         .builtin
         .as_deref()
         .and_then(|b| (0..=MAX_DEMO_SUBDIVISIONS).find(|n| demo_builtin(*n) == b));
     let builtin_name = demo_n.map(demo_builtin);
-    let (bytes, name, builtin) = match (&project.source.builtin, &project.source.path) {
-        (Some(_), _) if demo_n.is_some() => (
-            demo::BEAR_OBJ.to_vec(),
-            PathBuf::from("demo-bear.obj"),
-            builtin_name.as_deref(),
-        ),
+    let (bytes, name): (Arc<[u8]>, PathBuf) = match (&source.builtin, &source.path) {
+        (Some(_), _) if demo_n.is_some() => {
+            (Arc::from(demo::BEAR_OBJ), PathBuf::from("demo-bear.obj"))
+        }
         (Some(b), _) => {
             return Err(Error::Project(format!(
                 "the project uses a built-in model {b:?} this screwsplit does not have; update screwsplit"
@@ -119,7 +137,7 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
                 base.join(p)
             };
             let bytes = std::fs::read(&p).map_err(|e| Error::io(&p, e))?;
-            (bytes, p, None)
+            (Arc::from(bytes), p)
         }
         (None, None) => {
             return Err(Error::Project(
@@ -127,26 +145,29 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
             ))
         }
     };
-    let (mut mesh, mut source) = document::source_from_bytes(
-        &bytes,
-        &name,
-        builtin,
-        Scaling::Factor(project.source.scale),
-    )?;
-    for _ in 0..demo_n.unwrap_or(0) {
-        mesh = mesh.subdivided();
-    }
-    if source.sha256 != project.source.sha256 {
-        return Err(Error::Project(format!(
-            "the model file {} changed since the project was saved; open the model and place the cuts again",
-            name.display()
-        )));
-    }
-    source.repair = project.source.repair;
-    source.solidify_voxels = project.source.solidify_voxels;
-    let tol = Tolerances::default();
-    let (mesh, _, fixes) = document::prepare_source(mesh, &source, &tol)?;
-    Ok(Session::new(project, mesh, Evaluator::default())?.with_repair_report(fixes))
+    let want = source.clone();
+    Ok(Arc::new(move |scale: f64| {
+        let (mut mesh, mut got) = document::source_from_bytes(
+            &bytes,
+            &name,
+            builtin_name.as_deref(),
+            Scaling::Factor(scale),
+        )?;
+        for _ in 0..demo_n.unwrap_or(0) {
+            mesh = mesh.subdivided();
+        }
+        if got.sha256 != want.sha256 {
+            return Err(Error::Project(format!(
+                "the model file {} changed since the project was saved; open the model and place the cuts again",
+                name.display()
+            )));
+        }
+        got.repair = want.repair;
+        got.solidify_voxels = want.solidify_voxels;
+        let tol = Tolerances::default();
+        let (mesh, _, fixes) = document::prepare_source(mesh, &got, &tol)?;
+        Ok((mesh, fixes))
+    }))
 }
 
 /// Opens the project file at `path` (see [`open_project`]).

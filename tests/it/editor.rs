@@ -551,3 +551,119 @@ fn a_broken_model_opens_with_the_offer_to_repair_it_and_the_repair_is_shown() {
     h.run_steps(2);
     assert!(h.query_by_label_contains("filled 171 holes").is_some());
 }
+
+/// The model's Size field (issue 13): typing a size resizes the model and its parts, the
+/// fit status follows, undo restores the old size, and the saved project reopens at the
+/// new size with the same parts.
+#[test]
+fn typing_a_size_resizes_the_parts_and_undo_and_a_saved_project_keep_it() {
+    use screwsplit_app::editor::DialogKind;
+    let dir = std::env::temp_dir().join(format!("ss-editor-size-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut h = harness();
+    h.run_steps(2);
+    // One cut through the right arm, so there are parts to follow the size.
+    h.state_mut().ed.new_section(
+        screwsplit_core::contour::Section::new(
+            glam::DVec3::new(85.0, 45.0, 5.0),
+            glam::DVec3::X,
+            30.0,
+        )
+        .unwrap(),
+    );
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    settle(&mut h);
+    let before = h.state().ed.leaf_summary();
+    assert_eq!(before.len(), 2);
+    let size = |h: &Harness<'static, EditorApp>| h.state().ed.snap().model_size_mm;
+    let fits_all = |h: &Harness<'static, EditorApp>| {
+        let s = h.state().ed.snap();
+        s.tree
+            .leaves()
+            .iter()
+            .all(|p| s.facts.get(&p.id).is_some_and(|f| f.fits))
+    };
+    assert!((size(&h) - 300.0).abs() < 1e-6);
+    assert!(
+        !fits_all(&h),
+        "the 300 mm body does not fit 220 × 220 × 250"
+    );
+
+    // Type 200 mm into the Size field (in the Model facts) and press Enter: one
+    // undoable resize.
+    h.get_by_label("Model").click();
+    h.run_steps(2);
+    type_into(&mut h, "Size", "200 mm");
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    assert!((size(&h) - 200.0).abs() < 1e-6, "{}", size(&h));
+    let after = h.state().ed.leaf_summary();
+    assert_eq!(after.len(), 2, "the cut follows the model");
+    let k3 = (200.0f64 / 300.0).powi(3);
+    for (a, b) in after.iter().zip(&before) {
+        assert!(
+            (a.4 / b.4 - k3).abs() < 0.01,
+            "{}: {} vs {}",
+            a.0,
+            a.4,
+            b.4 * k3
+        );
+    }
+    assert!(fits_all(&h), "at 200 mm every part fits");
+    h.get_by_label_contains("200 mm across");
+
+    // Undo: the old size and parts come back.
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    settle(&mut h);
+    assert!((size(&h) - 300.0).abs() < 1e-6);
+    assert_eq!(h.state().ed.leaf_summary(), before);
+    assert!(!fits_all(&h));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Y);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(h.state().ed.leaf_summary(), after);
+
+    // A size that is none is refused with why, and nothing changes.
+    type_into(&mut h, "Size", "huge");
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    settle(&mut h);
+    assert!(
+        errors(&h).iter().any(|e| e.contains("is not a size")),
+        "{:?}",
+        errors(&h)
+    );
+    assert_eq!(h.state().ed.leaf_summary(), after);
+
+    // Saved and reopened: at the new size, with bit-identical parts.
+    let proj = dir.join("small-bear.screwsplit");
+    h.state_mut().file_chosen(DialogKind::SaveAs, proj.clone());
+    let reopened = screwsplit_core::open::open_project_file(&proj).unwrap();
+    assert!(
+        (reopened
+            .tree()
+            .root()
+            .unwrap()
+            .mesh
+            .bbox()
+            .size()
+            .max_element()
+            - 200.0)
+            .abs()
+            < 1e-6
+    );
+    let ours = h.state().ed.snap().tree.clone();
+    for p in reopened.tree().leaves() {
+        assert_eq!(
+            p.mesh.content_hash(),
+            ours.parts[&p.id].mesh.content_hash(),
+            "{}: reopened part differs",
+            p.id
+        );
+    }
+}

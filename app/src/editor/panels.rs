@@ -10,6 +10,7 @@ use screwsplit_core::collision::{CollisionMethod, CollisionReport};
 use screwsplit_core::connector::{BoltSide, ConnectorKind};
 use screwsplit_core::contour::Section;
 use screwsplit_core::document::{CutId, PartId, PartKind, PrinterSettings};
+use screwsplit_core::host::Snapshot;
 use screwsplit_core::limits;
 use screwsplit_core::paper;
 use screwsplit_core::pipeline::{CutParams, SegmentationMethod};
@@ -247,6 +248,7 @@ fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 ed.doc.snap().tree.parts.get(&PartId::Root).map_or(0, |p| p.mesh.triangles.len()),
                 snap.model_size_mm
             ));
+            size_ui(ui, ed, &snap, busy);
             let repaired = if snap.repair.is_empty() {
                 "nothing to repair".to_string()
             } else {
@@ -281,6 +283,43 @@ fn model_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                     );
             }
         });
+}
+
+/// The model's size: a field for the longest extent (mm, cm, in), a factor or the file's
+/// units, set by Enter or "Set size" as one undoable command.
+fn size_ui(ui: &mut egui::Ui, ed: &mut Editor, snap: &Snapshot, busy: bool) {
+    let shown = format!("{:.1} mm", snap.model_size_mm);
+    let mut set = None;
+    ui.horizontal(|ui| {
+        let lab = ui.label("Size");
+        let (basis, text) = ed
+            .prompts
+            .sizing
+            .get_or_insert_with(|| (shown.clone(), shown.clone()));
+        let r = ui
+            .add(egui::TextEdit::singleline(text).desired_width(90.0))
+            .labelled_by(lab.id)
+            .on_hover_text("the longest side: 300 (mm), 30 cm or 12 in; a factor: x2; or the file's units: cm, inch");
+        let enter = r.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        if (ui.add_enabled(!busy, egui::Button::new("Set size")).clicked() || enter) && !busy {
+            set = Some(text.clone());
+        } else if !r.has_focus() && *basis != shown {
+            // The size changed (undo, another command) while nothing was being typed.
+            (*basis, *text) = (shown.clone(), shown.clone());
+        }
+    });
+    if let Some(t) = set {
+        if ed.set_size(&t) {
+            ed.prompts.sizing = None;
+        }
+    }
+    ui.label(
+        RichText::new(format!(
+            "scale ×{} from the file's units",
+            snap.project.source.scale
+        ))
+        .weak(),
+    );
 }
 
 /// The edited section: its text, numbers, connector, preview and buttons.

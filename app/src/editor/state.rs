@@ -60,6 +60,8 @@ pub struct Settings {
 pub struct Prompts {
     /// A part being renamed and the text typed so far.
     pub renaming: Option<(PartId, String)>,
+    /// The model's size field: the size it was filled with, and its text.
+    pub sizing: Option<(String, String)>,
     /// The quit prompt is showing (unsaved changes).
     pub quit_prompt: bool,
     /// Quit was confirmed.
@@ -516,6 +518,25 @@ impl Editor {
     /// Writes the parts folder.
     pub fn export(&mut self, folder: PathBuf) {
         self.send(Request::Export { folder }, Purpose::Export);
+    }
+    /// Resizes the model as the size field `text` asks ([`limits::parse_size`]: a length,
+    /// a factor or the file's units): one undoable command, recorded in the project. A
+    /// text that is no size is refused with why, and nothing changes.
+    pub fn set_size(&mut self, text: &str) -> bool {
+        let snap = self.doc.snap().clone();
+        let scale = snap.project.source.scale;
+        let extent_file = snap.model_size_mm / scale;
+        match screwsplit_core::limits::parse_size(text).and_then(|a| a.factor(extent_file)) {
+            Ok(factor) if factor.to_bits() == scale.to_bits() => true,
+            Ok(factor) => {
+                self.apply(Command::SetScale { factor });
+                true
+            }
+            Err(e) => {
+                self.error(format!("{e}"));
+                false
+            }
+        }
     }
     /// Changes the printer (and the clearance new sections start with).
     pub fn set_printer(&mut self, p: PrinterSettings) {
