@@ -511,6 +511,10 @@ impl History {
     }
 }
 
+/// Loads a session's source at a scale (file units → mm): read, scaled, repaired and
+/// checked as opening a project at that scale does ([`crate::open::loader`]).
+pub type SourceLoader = Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>;
+
 /// Sources a session keeps loaded at other scales (for undo and redo of a resize).
 pub const KEPT_SOURCES: usize = 3;
 
@@ -534,7 +538,7 @@ pub struct Session {
     source_key: MeshKey,
     /// Loads the source at another scale (`Command::SetScale`), and the sources loaded so
     /// far by scale (for undo), the current one included.
-    resize: Option<Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>>,
+    resize: Option<SourceLoader>,
     sources: Vec<ScaledSource>,
     history: History,
     evaluator: Evaluator,
@@ -572,10 +576,7 @@ impl Session {
     /// The session able to take `Command::SetScale`: `load` gives the source at a scale
     /// (file units → mm), loaded, repaired and checked exactly as opening a project at that
     /// scale does (so a resized document saved and reopened is bit-identical).
-    pub fn with_resize(
-        mut self,
-        load: Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>,
-    ) -> Session {
+    pub fn with_resize(mut self, load: SourceLoader) -> Session {
         self.resize = Some(load);
         self.sources = vec![ScaledSource {
             scale_bits: self.project.source.scale.to_bits(),

@@ -84,6 +84,21 @@ pub enum Request {
         /// The section and connector as edited.
         params: CutParams,
     },
+    /// Plans "Split to fit" for the document as it is (changes nothing: the plan comes
+    /// back in the reply; the front end applies it as ordinary cuts, one undo step).
+    Plan {
+        /// The printer, the part limit and the cut every planned cut copies.
+        settings: crate::plan::FitSettings,
+    },
+    /// Writes a fit-test coupon into `folder` (changes nothing in the document).
+    Coupon {
+        /// What to make.
+        spec: crate::coupon::CouponSpec,
+        /// The printer whose bed the coupon's plate is packed for.
+        printer: crate::document::PrinterSettings,
+        /// The folder to write (the export's rules).
+        folder: PathBuf,
+    },
     /// Removes the recovery file (a clean quit).
     ClearRecovery,
     /// Starts (or stops, with `None`) writing the recovery file there, writing the current
@@ -105,6 +120,8 @@ impl Request {
             Request::Open(OpenSource::Recovered(_)) => "Restore the recovered session".into(),
             Request::Export { folder } => format!("Export to {}", folder.display()),
             Request::Optimize { .. } => "Optimize section".into(),
+            Request::Plan { .. } => "Split to fit".into(),
+            Request::Coupon { folder, .. } => format!("Fit-test coupon to {}", folder.display()),
             Request::ClearRecovery => "Clear the recovery file".into(),
             Request::SetRecoveryFile(_) => "Keep a recovery file".into(),
         }
@@ -128,6 +145,10 @@ pub enum Outcome {
     Exported(ExportSummary),
     /// The optimizer's answer.
     Optimized(Box<Optimized>),
+    /// The planner's answer.
+    Planned(Box<crate::plan::Plan>),
+    /// The coupon's folder was written.
+    CouponWritten(ExportSummary),
 }
 
 /// Why a request failed. Matched by variant, never by its text.
@@ -836,6 +857,34 @@ impl Worker {
                     progress,
                 )?;
                 Ok(Outcome::Optimized(Box::new(o)))
+            }
+            Request::Plan { settings } => {
+                let plan = crate::plan::plan(s.project(), s.source(), &settings, progress)?;
+                Ok(Outcome::Planned(Box::new(plan)))
+            }
+            Request::Coupon {
+                spec,
+                printer,
+                folder,
+            } => {
+                let made = crate::coupon::make(&spec)?;
+                let mut painter = self.config.painter.as_ref().map(|make| {
+                    make().unwrap_or_else(|why| Box::new(crate::picture::Unavailable(why)))
+                });
+                let guard = export::ExportGuard {
+                    protect: s.project().source.path.iter().cloned().collect(),
+                    force: false,
+                };
+                let summary = export::export_coupon(
+                    &made,
+                    &crate::limits::printer(printer)?,
+                    &folder,
+                    &guard,
+                    painter
+                        .as_mut()
+                        .map(|p| &mut **p as &mut dyn crate::picture::Painter),
+                )?;
+                Ok(Outcome::CouponWritten(summary))
             }
             Request::SetRecoveryFile(path) => {
                 self.config.recovery_file = path;

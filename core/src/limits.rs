@@ -336,7 +336,7 @@ impl SizeAsk {
         let f = match self {
             SizeAsk::ExtentMm(mm) => {
                 SCALE_TO_MM.check(mm)?;
-                if !(extent_file_units > 0.0) {
+                if extent_file_units.is_nan() || extent_file_units <= 0.0 {
                     return Err(Error::BadMesh(
                         "the model is flat: its extent is zero".into(),
                     ));

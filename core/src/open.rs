@@ -9,7 +9,7 @@ use crate::demo;
 use crate::document::{self, Evaluator, Project, Scaling, Session, SourceModel};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::repair::{RepairOptions, RepairReport};
+use crate::repair::RepairOptions;
 use crate::tolerance::Tolerances;
 
 /// The name that stands for the embedded demo model on the command line.
@@ -111,7 +111,7 @@ pub fn open_project(project: Project, base: &Path) -> Result<Session> {
 /// Loads a source's model at a scale: its bytes read once, then at each call scaled,
 /// subdivided (`@demo:N`), checked against the source's SHA-256 and repaired as the source
 /// says, exactly as opening a project at that scale does.
-pub type Loader = Arc<dyn Fn(f64) -> Result<(Mesh, RepairReport)> + Send + Sync>;
+pub type Loader = document::SourceLoader;
 
 /// The [`Loader`] of `source`, whose relative path is relative to `base`. Errors when the
 /// model cannot be read or is a built-in model this build does not have.

@@ -667,3 +667,87 @@ fn typing_a_size_resizes_the_parts_and_undo_and_a_saved_project_keep_it() {
         );
     }
 }
+
+/// "Split to fit" in the editor (issue 13): scale first, plan, the planned sections are
+/// shown, Apply adds them as one undo step and every part fits; Discard changes nothing.
+#[test]
+fn split_to_fit_plans_shows_and_applies_the_cuts_as_one_undo_step() {
+    let mut h = harness();
+    h.run_steps(2);
+    h.get_by_label("Split to fit").click();
+    h.run_steps(2);
+    type_into(&mut h, "Scale to first", "250");
+    h.get_by_label("Plan the cuts").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    assert!((h.state().ed.snap().model_size_mm - 250.0).abs() < 1e-6);
+    let (plan, _) = h.state().ed.prompts.split.clone().expect("a plan is shown");
+    assert!(plan.complete, "{:?}", plan.unmet);
+    assert!(!plan.cuts.is_empty());
+    // Shown in the view: one disc per planned cut (no section is being edited).
+    let scene = screwsplit_app::editor::scene::build(
+        &mut h.state_mut().ed,
+        screwsplit_app::editor::camera::UpAxis::Y,
+    );
+    assert_eq!(scene.discs.len(), plan.cuts.len());
+    h.get_by_label_contains(&format!(
+        "{} cuts make {} parts",
+        plan.cuts.len(),
+        plan.parts
+    ));
+
+    // Discard: nothing changes.
+    h.get_by_label("Discard plan").click();
+    h.run_steps(2);
+    assert!(h.state().ed.prompts.split.is_none());
+    assert_eq!(leaves(&h), vec!["root"]);
+
+    // Plan again and apply: every part fits, one undo step takes all the cuts back.
+    h.get_by_label("Plan the cuts").click();
+    h.run_steps(1);
+    settle(&mut h);
+    h.get_by_label("Apply").click();
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    let snap = h.state().ed.snap().clone();
+    assert_eq!(snap.tree.leaves().len(), plan.parts);
+    assert!(snap
+        .tree
+        .leaves()
+        .iter()
+        .all(|p| snap.facts.get(&p.id).is_some_and(|f| f.fits)));
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(1);
+    settle(&mut h);
+    assert_eq!(
+        leaves(&h),
+        vec!["root"],
+        "one undo step removes every planned cut"
+    );
+    assert!(
+        (h.state().ed.snap().model_size_mm - 250.0).abs() < 1e-6,
+        "the resize is its own step"
+    );
+}
+
+/// The printer settings' "Fit-test coupon…" writes the coupon where the dialog points.
+#[test]
+fn the_coupon_button_writes_the_coupon_folder() {
+    use screwsplit_app::editor::DialogKind;
+    let dir = std::env::temp_dir().join(format!("ss-editor-coupon-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut h = harness();
+    h.run_steps(2);
+    h.get_by_label("Printer").click();
+    h.run_steps(2);
+    h.get_by_label("Fit-test coupon…");
+    h.state_mut().file_chosen(DialogKind::Coupon, dir.clone());
+    settle(&mut h);
+    assert_eq!(errors(&h), Vec::<String>::new());
+    let md = std::fs::read_to_string(dir.join("COUPON.md")).unwrap();
+    assert!(md.contains("| 4 | 0.40 |"), "{md}");
+    assert!(dir.join("plate-01.3mf").exists());
+    assert_eq!(leaves(&h), vec!["root"], "the document is unchanged");
+}

@@ -25,6 +25,8 @@ pub enum Purpose {
     Export,
     /// Optimizing the section of this edit, as it was when asked.
     Optimize(EditTarget, screwsplit_core::pipeline::CutParams),
+    /// Planning "Split to fit".
+    Plan,
     /// Removing or (re)starting the recovery file.
     ClearRecovery,
 }

@@ -40,6 +40,8 @@ pub enum DialogKind {
     SaveAs,
     /// Choose the export folder.
     Export,
+    /// Choose the fit-test coupon's folder.
+    Coupon,
 }
 
 /// UI-only state beside the editor: text being typed, dialogs, timings.
@@ -51,6 +53,8 @@ pub struct Ui {
     /// Why the section text does not parse.
     pub section_error: Option<String>,
     dialog: Option<(DialogKind, mpsc::Receiver<Option<PathBuf>>)>,
+    /// A dialog a panel asked for (opened after the panels are drawn).
+    pub want_dialog: Option<DialogKind>,
     /// A typed path, for machines without a file-dialog portal.
     pub path_prompt: Option<(DialogKind, String)>,
     /// Longest frame while a job ran, ms (the "UI stays responsive" figure).
@@ -136,6 +140,9 @@ impl EditorApp {
                 egui::ScrollArea::vertical()
                     .show(ui, |ui| panels::inspector(ui, &mut self.ed, &mut self.ui))
             });
+        if let Some(k) = self.ui.want_dialog.take() {
+            self.open_dialog(k);
+        }
         egui::CentralPanel::default()
             .frame(egui::Frame::NONE)
             .show(ui, |ui| self.view.show(ui, &mut self.ed, gpu));
@@ -242,7 +249,7 @@ impl EditorApp {
                     .add_filter("screwsplit project", &["screwsplit"])
                     .set_file_name("project.screwsplit")
                     .save_file(),
-                DialogKind::Export => d.pick_folder(),
+                DialogKind::Export | DialogKind::Coupon => d.pick_folder(),
             };
             let _ = tx.send(r);
             w();
@@ -280,6 +287,9 @@ impl EditorApp {
                 self.ed.save(Some(p));
             }
             DialogKind::Export => self.ed.export(p),
+            DialogKind::Coupon => self
+                .ed
+                .write_coupon(p, screwsplit_core::coupon::CouponSpec::default()),
         }
     }
 
@@ -333,6 +343,7 @@ impl EditorApp {
                 (DialogKind::OpenProject, "Open project"),
                 (DialogKind::SaveAs, "Save project as"),
                 (DialogKind::Export, "Export parts to folder"),
+                (DialogKind::Coupon, "Write a fit-test coupon to folder"),
             ] {
                 if ui.button(l).clicked() {
                     self.ui.path_prompt = Some((k, String::new()));

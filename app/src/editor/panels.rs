@@ -182,7 +182,70 @@ pub fn inspector(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi) {
     }
     ui.separator();
     model_ui(ui, ed, busy);
-    printer_ui(ui, ed, busy);
+    printer_ui(ui, ed, eu, busy);
+    split_ui(ui, ed, busy);
+}
+
+/// "Split to fit": plan every cut for the printer, shown in the view until Apply (one
+/// undo step) or Discard; optionally resize the model first.
+fn split_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
+    egui::CollapsingHeader::new("Split to fit")
+        .default_open(ed.prompts.split.is_some())
+        .show(ui, |ui| {
+            if ed.prompts.split_ask.0 == 0 {
+                ed.prompts.split_ask.0 = screwsplit_core::plan::DEFAULT_MAX_PARTS;
+            }
+            ui.horizontal(|ui| {
+                let l = ui.label("Most parts");
+                ui.add(egui::DragValue::new(&mut ed.prompts.split_ask.0).range(
+                    screwsplit_core::limits::FIT_MAX_PARTS,
+                ))
+                .labelled_by(l.id);
+            });
+            ui.horizontal(|ui| {
+                let l = ui.label("Scale to first");
+                ui.add(
+                    egui::TextEdit::singleline(&mut ed.prompts.split_ask.1)
+                        .desired_width(90.0)
+                        .hint_text("as it is"),
+                )
+                .labelled_by(l.id)
+                .on_hover_text("resize the model before planning: 600 (mm), 60 cm, x2");
+            });
+            if ui
+                .add_enabled(!busy, egui::Button::new("Plan the cuts"))
+                .on_hover_text("every part fits the printer, each cut threaded and screwing out freely; Cancel stops it")
+                .clicked()
+            {
+                let (n, scale) = ed.prompts.split_ask.clone();
+                ed.plan_split(n, &scale);
+            }
+            let Some((plan, _)) = ed.prompts.split.clone() else {
+                return;
+            };
+            ui.label(format!(
+                "{} cuts make {} parts (at least {} by volume), {} threaded, {} dowels",
+                plan.cuts.len(),
+                plan.parts,
+                plan.lower_bound,
+                plan.threads,
+                plan.dowels
+            ));
+            for why in &plan.unmet {
+                ui.colored_label(Color32::from_rgb(230, 120, 80), why);
+            }
+            ui.horizontal(|ui| {
+                if ui
+                    .add_enabled(!busy && !plan.cuts.is_empty(), egui::Button::new("Apply"))
+                    .on_hover_text("add the planned cuts: one undo step; each stays editable")
+                    .clicked()
+                {
+                    ed.apply_split();
+                } else if ui.button("Discard plan").clicked() {
+                    ed.discard_split();
+                }
+            });
+        });
 }
 
 /// A model that could not be opened as it is: open it with the repairs that change the
@@ -781,7 +844,7 @@ fn part_ui(ui: &mut egui::Ui, ed: &mut Editor, id: PartId) {
 }
 
 /// The printer: presets, build volume, default clearance (one command when let go).
-fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
+fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, eu: &mut EditorUi, busy: bool) {
     egui::CollapsingHeader::new("Printer")
         .default_open(false)
         .show(ui, |ui| {
@@ -822,6 +885,15 @@ fn printer_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
             });
             if p != ed.project().printer && !dragging && !busy {
                 ed.set_printer(p);
+            }
+            if ui
+                .add_enabled(!busy, egui::Button::new("Fit-test coupon…"))
+                .on_hover_text(
+                    "write bolts and holes for clearances 0.1–0.4 mm (M12) to print first",
+                )
+                .clicked()
+            {
+                eu.want_dialog = Some(super::DialogKind::Coupon);
             }
         });
 }

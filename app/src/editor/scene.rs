@@ -71,6 +71,7 @@ pub fn build(ed: &mut Editor, up: UpAxis) -> Scene {
     }
     build_volume(ed, up, &mut scene);
     section(ed, &mut scene);
+    planned_sections(ed, &mut scene);
     for p in &shown.points {
         scene.markers.push(Marker {
             center: m.apply(*p),
@@ -119,6 +120,34 @@ fn build_volume(ed: &Editor, up: UpAxis, scene: &mut Scene) {
                 });
             }
         }
+    }
+}
+
+/// "Split to fit"'s planned sections, until Apply or Discard: an orange disc and rim each.
+fn planned_sections(ed: &Editor, scene: &mut Scene) {
+    let Some((plan, _)) = &ed.prompts.split else {
+        return;
+    };
+    for c in &plan.cuts {
+        let s = c.params.section;
+        scene.discs.push(Disc {
+            center: s.center_mm,
+            normal: s.normal,
+            radius_mm: s.radius_mm,
+            color: [255, 150, 40, 70],
+        });
+        let f = PlaneFrame::new(s.center_mm, s.normal);
+        scene.lines.push(Polyline {
+            points: (0..64)
+                .map(|i| {
+                    let a = i as f64 / 64.0 * std::f64::consts::TAU;
+                    s.center_mm + (f.u * a.cos() + f.v * a.sin()) * s.radius_mm
+                })
+                .collect(),
+            closed: true,
+            color: [255, 150, 40, 255],
+            width_px: 2.0,
+        });
     }
 }
 

@@ -62,6 +62,11 @@ pub struct Prompts {
     pub renaming: Option<(PartId, String)>,
     /// The model's size field: the size it was filled with, and its text.
     pub sizing: Option<(String, String)>,
+    /// "Split to fit": the plan shown for Apply or Discard, and the document revision it
+    /// was made on.
+    pub split: Option<(Box<screwsplit_core::plan::Plan>, u64)>,
+    /// "Split to fit": the most parts, and the size to scale to first (empty: as it is).
+    pub split_ask: (usize, String),
     /// The quit prompt is showing (unsaved changes).
     pub quit_prompt: bool,
     /// Quit was confirmed.
@@ -338,6 +343,12 @@ impl Editor {
                 (Purpose::Optimize(target, sent), Outcome::Optimized(o)) => {
                     self.optimized(&o, target, sent)
                 }
+                (Purpose::Plan, Outcome::Planned(plan)) => self.planned(plan),
+                (Purpose::Export, Outcome::CouponWritten(s)) => self.info(format!(
+                    "wrote the fit-test coupon ({} parts) to {}: print it, then set the clearance that screws smoothly as Default clearance",
+                    s.parts.len(),
+                    s.folder.display()
+                )),
                 _ => {}
             },
             Err(HostError::Cancelled { label }) => {
@@ -537,6 +548,92 @@ impl Editor {
                 false
             }
         }
+    }
+    /// Plans "Split to fit" for the printer of the project, the planned cuts copying the
+    /// connector of new sections; with `scale_to` (the size field's syntax) the model is
+    /// resized first, as its own undo step. The plan is shown for Apply or Discard.
+    pub fn plan_split(&mut self, max_parts: usize, scale_to: &str) {
+        if !scale_to.trim().is_empty() && !self.set_size(scale_to) {
+            return;
+        }
+        let Ok(section) = Section::new(DVec3::ZERO, DVec3::Z, 1.0) else {
+            return;
+        };
+        let template = CutParams {
+            section,
+            connector: self.settings.new_connector,
+            ..CutParams::new(section)
+        };
+        let mut settings =
+            screwsplit_core::plan::FitSettings::new(&self.project().printer, template);
+        settings.max_parts = max_parts;
+        self.prompts.split = None;
+        self.send(Request::Plan { settings }, Purpose::Plan);
+    }
+    /// Applies the plan shown as ordinary cuts, one undo step ("Split to fit").
+    pub fn apply_split(&mut self) {
+        let Some((plan, revision)) = self.prompts.split.take() else {
+            return;
+        };
+        if revision != self.doc.snap().revision {
+            self.info("the document changed since the plan was made; press Split to fit again");
+            return;
+        }
+        let key = screwsplit_core::document::MergeKey::fresh();
+        for c in &plan.cuts {
+            self.send(
+                Request::Apply {
+                    command: Command::AddCut {
+                        params: c.params,
+                        target: Some(c.target),
+                    },
+                    merge: Some(key),
+                },
+                Purpose::Edit,
+            );
+        }
+        self.info(format!(
+            "split to fit: {} cuts, {} parts",
+            plan.cuts.len(),
+            plan.parts
+        ));
+    }
+    /// Drops the plan shown.
+    pub fn discard_split(&mut self) {
+        self.prompts.split = None;
+    }
+    fn planned(&mut self, plan: Box<screwsplit_core::plan::Plan>) {
+        let msg = format!(
+            "planned {} cuts: {} parts (at least {} by volume), {} threaded, {} dowels{}",
+            plan.cuts.len(),
+            plan.parts,
+            plan.lower_bound,
+            plan.threads,
+            plan.dowels,
+            if plan.complete {
+                String::new()
+            } else {
+                format!("; not every part fits: {}", plan.unmet.join("; "))
+            }
+        );
+        if plan.complete {
+            self.info(msg);
+        } else {
+            self.error(msg);
+        }
+        self.prompts.split = Some((plan, self.doc.snap().revision));
+    }
+    /// Writes a fit-test coupon of `spec` for the project's printer into `folder`.
+    pub fn write_coupon(&mut self, folder: PathBuf, spec: screwsplit_core::coupon::CouponSpec) {
+        let printer = self.project().printer;
+        self.send(
+            Request::Coupon {
+                spec,
+                printer,
+                folder,
+            },
+            Purpose::Export,
+        );
     }
     /// Changes the printer (and the clearance new sections start with).
     pub fn set_printer(&mut self, p: PrinterSettings) {
