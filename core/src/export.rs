@@ -32,33 +32,105 @@ pub struct PrintPlacement {
     pub translation_mm: DVec3,
 }
 
-/// The part's mesh in print orientation: rotated by the rule of SPEC §3, then centred on
-/// the origin in x/y and resting on z = 0.
-pub fn print_orientation(part: &Part) -> (Mesh, PrintPlacement) {
-    let (rot, rule) = if let Some((_, dir)) = part.axis {
-        (rotation_between(dir, DVec3::Z), "stud stands on end")
-    } else if let Some(f) = part
+/// The orientations a part may print in, preferred first: the rule of SPEC §3 (a stud
+/// stands on end, a bolt stands up, else the largest cut face down, else as modelled),
+/// then each cut face without a bolt or pin lying on the bed, largest first (for a part
+/// whose bolt-up box is larger than the printer).
+fn orientations(part: &Part) -> Vec<(DMat3, &'static str)> {
+    let mut out = Vec::new();
+    if let Some((_, dir)) = part.axis {
+        out.push((rotation_between(dir, DVec3::Z), "stud stands on end"));
+        return out;
+    }
+    let bolt = part
         .faces
         .iter()
-        .find(|f| matches!(f.feature, FaceFeature::Bolt | FaceFeature::Pin))
-    {
-        // The bolt sticks out of its face along the face's outward normal: stand it up.
-        (
-            rotation_between(f.outward, DVec3::Z),
-            "bolt up, axis vertical",
-        )
-    } else if let Some(f) = part
+        .find(|f| matches!(f.feature, FaceFeature::Bolt | FaceFeature::Pin));
+    let mut flat: Vec<_> = part
         .faces
         .iter()
-        .max_by(|a, b| a.area_mm2.total_cmp(&b.area_mm2))
-    {
-        (
-            rotation_between(f.outward, -DVec3::Z),
-            "lies on its largest cut face",
-        )
-    } else {
-        (DMat3::IDENTITY, "as modelled")
+        .filter(|f| !matches!(f.feature, FaceFeature::Bolt | FaceFeature::Pin))
+        .collect();
+    flat.sort_by(|a, b| b.area_mm2.total_cmp(&a.area_mm2));
+    match bolt {
+        Some(f) => {
+            // The bolt sticks out of its face along the face's outward normal: stand it up.
+            out.push((
+                rotation_between(f.outward, DVec3::Z),
+                "bolt up, axis vertical",
+            ));
+            out.extend(flat.iter().map(|f| {
+                (
+                    rotation_between(f.outward, -DVec3::Z),
+                    "lies on a cut face (bolt up does not fit the printer)",
+                )
+            }));
+        }
+        None => {
+            out.extend(flat.iter().enumerate().map(|(k, f)| {
+                (
+                    rotation_between(f.outward, -DVec3::Z),
+                    if k == 0 {
+                        "lies on its largest cut face"
+                    } else {
+                        "lies on a cut face (the largest does not fit the printer)"
+                    },
+                )
+            }));
+        }
+    }
+    if out.is_empty() {
+        out.push((DMat3::IDENTITY, "as modelled"));
+    }
+    out
+}
+
+/// The least distance from a part to the build volume's walls the export's orientation
+/// keeps where it can, mm (the planner's default margin).
+pub const ORIENTATION_MARGIN_MM: f64 = crate::plan::DEFAULT_MARGIN_MM;
+
+/// The part's mesh in print orientation for a printer of `build_volume_mm`: the first of
+/// [`orientations`] whose box fits the build volume less [`ORIENTATION_MARGIN_MM`] (a
+/// quarter turn about z allowed), else the first that fits the build volume, else the
+/// preferred one; then centred on the origin in x/y and resting on z = 0.
+pub fn print_orientation_for(part: &Part, build_volume_mm: [f64; 3]) -> (Mesh, PrintPlacement) {
+    let cands = orientations(part);
+    let [w, d, h] = build_volume_mm;
+    let m = ORIENTATION_MARGIN_MM;
+    let inside = |size: DVec3, v: DVec3| {
+        size.z <= v.z && ((size.x <= v.x && size.y <= v.y) || (size.y <= v.x && size.x <= v.y))
     };
+    let size_of = |rot: DMat3| {
+        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        for &p in &part.mesh.positions {
+            let q = rot * p;
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+        hi - lo
+    };
+    let (rot, rule) = if cands.len() == 1 {
+        cands[0]
+    } else {
+        let sizes: Vec<DVec3> = cands.iter().map(|c| size_of(c.0)).collect();
+        let pick = |v: DVec3| sizes.iter().position(|&s| inside(s, v));
+        let k = pick(DVec3::new(w - 2.0 * m, d - 2.0 * m, h - m))
+            .or_else(|| pick(DVec3::new(w, d, h)))
+            .unwrap_or(0);
+        cands[k]
+    };
+    oriented(part, rot, rule)
+}
+
+/// The part's mesh in the preferred print orientation (SPEC §3), whatever the printer:
+/// [`print_orientation_for`] without a printer to fit.
+pub fn print_orientation(part: &Part) -> (Mesh, PrintPlacement) {
+    let (rot, rule) = orientations(part)[0];
+    oriented(part, rot, rule)
+}
+
+/// `part` rotated by `rot`, centred on the origin in x/y and resting on z = 0.
+fn oriented(part: &Part, rot: DMat3, rule: &'static str) -> (Mesh, PrintPlacement) {
     let mut m = (*part.mesh).clone();
     m.transform(rot, DVec3::ZERO);
     let b = m.bbox();
@@ -239,7 +311,7 @@ pub fn render(
     let mut oriented = Vec::new();
     let leaves = tree.leaves();
     for (i, p) in leaves.iter().enumerate() {
-        let (m, placement) = print_orientation(p);
+        let (m, placement) = print_orientation_for(p, project.printer.build_volume_mm);
         let pose = Pose {
             rotation: DMat3::from_cols_array_2d(&placement.rotation).transpose(),
             offset_mm: placement.translation_mm,
@@ -912,4 +984,94 @@ fn write_beside(out: &Path, files: &[(String, Vec<u8>)]) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::tree::CutFace;
+
+    /// A box `size` with its min corner at the origin, outward-oriented.
+    fn cuboid(size: DVec3) -> Mesh {
+        let positions = (0..8)
+            .map(|i| {
+                DVec3::new(
+                    if i & 1 == 0 { 0.0 } else { size.x },
+                    if i & 2 == 0 { 0.0 } else { size.y },
+                    if i & 4 == 0 { 0.0 } else { size.z },
+                )
+            })
+            .collect();
+        let triangles = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Mesh {
+            positions,
+            triangles,
+        }
+    }
+
+    fn face(outward: DVec3, area_mm2: f64, feature: FaceFeature) -> CutFace {
+        CutFace {
+            cut_id: CutId(1),
+            outward,
+            center_mm: DVec3::ZERO,
+            probe_mm: DVec3::ZERO,
+            area_mm2,
+            feature,
+        }
+    }
+
+    #[test]
+    fn a_bolt_part_too_wide_standing_up_lies_on_its_other_cut_face() {
+        // 225 × 139 × 217 mm, the bolt on top: standing bolt up it is 225 mm wide, more
+        // than a 220 mm bed; lying on its hole face (+x) it is 217 × 139 × 225.
+        let mesh = cuboid(DVec3::new(225.0, 139.0, 217.0));
+        assert!(
+            crate::mesh::report::MeshReport::of(&mesh, false, &Tolerances::default())
+                .is_closed_manifold()
+        );
+        let part = Part {
+            id: PartId::Root,
+            name: "middle".into(),
+            key: mesh.key(),
+            mesh: std::sync::Arc::new(mesh),
+            parent: None,
+            children: Vec::new(),
+            kind: PartKind::Piece,
+            faces: vec![
+                face(DVec3::Z, 225.0 * 139.0, FaceFeature::Bolt),
+                face(DVec3::X, 139.0 * 217.0, FaceFeature::ThreadedHole),
+            ],
+            axis: None,
+        };
+        let (m, p) = print_orientation(&part);
+        assert_eq!(p.rule, "bolt up, axis vertical");
+        assert!(!fits(m.bbox().size(), &PrinterSettings::default()));
+        let (m, p) = print_orientation_for(&part, [220.0, 220.0, 250.0]);
+        assert_eq!(
+            p.rule,
+            "lies on a cut face (bolt up does not fit the printer)"
+        );
+        let s = m.bbox().size();
+        assert!(
+            (s.z - 225.0).abs() < 1e-9 && m.bbox().min.z.abs() < 1e-9,
+            "{s}"
+        );
+        assert!(fits(s, &PrinterSettings::default()));
+        // A printer where bolt up fits keeps bolt up.
+        let (_, p) = print_orientation_for(&part, [300.0, 300.0, 300.0]);
+        assert_eq!(p.rule, "bolt up, axis vertical");
+    }
 }

@@ -640,7 +640,8 @@ struct Worker {
     revision: u64,
     document: u64,
     generation: u64,
-    facts_cache: HashMap<MeshKey, SizeFacts>,
+    /// Print sizes by (mesh, build volume): the print orientation depends on the printer.
+    facts_cache: HashMap<(MeshKey, [u64; 3]), SizeFacts>,
     last_error: Option<HostError>,
     recovery_error: Option<String>,
     shared: Arc<Shared>,
@@ -935,15 +936,19 @@ impl Worker {
     fn facts(&mut self, tree: &PartsTree, project: &Project) -> BTreeMap<PartId, PartFacts> {
         let mut out = BTreeMap::new();
         for p in tree.leaves() {
-            let size = *self.facts_cache.entry(p.key).or_insert_with(|| {
-                let (m, _) = export::print_orientation(p);
-                SizeFacts {
-                    triangles: p.mesh.triangles.len(),
-                    volume_mm3: p.mesh.signed_volume(),
-                    bbox: p.mesh.bbox(),
-                    print_size_mm: m.bbox().size(),
-                }
-            });
+            let build = project.printer.build_volume_mm;
+            let size = *self
+                .facts_cache
+                .entry((p.key, build.map(f64::to_bits)))
+                .or_insert_with(|| {
+                    let (m, _) = export::print_orientation_for(p, build);
+                    SizeFacts {
+                        triangles: p.mesh.triangles.len(),
+                        volume_mm3: p.mesh.signed_volume(),
+                        bbox: p.mesh.bbox(),
+                        print_size_mm: m.bbox().size(),
+                    }
+                });
             out.insert(
                 p.id,
                 PartFacts {
@@ -957,7 +962,7 @@ impl Worker {
         }
         // Keep only facts of live meshes (stud parts included).
         let live: std::collections::HashSet<MeshKey> = tree.parts.values().map(|p| p.key).collect();
-        self.facts_cache.retain(|k, _| live.contains(k));
+        self.facts_cache.retain(|(k, _), _| live.contains(k));
         out
     }
 

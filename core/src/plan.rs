@@ -32,7 +32,7 @@
 //!
 //! # What is checked
 //!
-//! Fit is [`fits_print`]: the part in [`export::print_orientation`] inside the build volume
+//! Fit is [`fits_print`]: the part in [`export::print_orientation_for`] inside the build volume
 //! less a margin (on both sides in x and y, above in z), allowing a quarter turn about z as
 //! the export does. The connector's wall check and the revolve check are the cut's own.
 //! The tests check a plan independently of the planner.
@@ -40,6 +40,7 @@
 use std::sync::Arc;
 
 use glam::DVec3;
+use rayon::prelude::*;
 
 use crate::center;
 use crate::connector::ConnectorKind;
@@ -165,7 +166,7 @@ pub struct Plan {
 /// True when `part`, in its print orientation, fits the usable build volume of `s`
 /// (allowing a quarter turn about z, as the export does).
 pub fn fits_print(part: &Part, s: &FitSettings) -> bool {
-    let (m, _) = export::print_orientation(part);
+    let (m, _) = export::print_orientation_for(part, s.build_volume_mm);
     fits_size(m.bbox().size(), s.usable_mm())
 }
 
@@ -466,6 +467,8 @@ struct Candidate {
 fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Result<Vec<Candidate>> {
     let mesh = &*part.mesh;
     let volume = mesh.signed_volume().abs();
+    // Every proposal and its screening runs on all cores; each list is collected in the
+    // order proposed, so the search stays deterministic.
     let mut sections: Vec<Section> = Vec::new();
     // Necks: the click placement under rays at the centre.
     let bvh = Bvh::build(mesh);
@@ -473,74 +476,81 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Resu
     let c = bbox.center();
     let reach = bbox.diagonal().max(1.0);
     let rays = if necks { &DIRECTIONS[..] } else { &[] };
-    for d in rays.iter().flat_map(|d| {
-        let d = DVec3::from_array(*d).normalize();
-        [d, -d]
-    }) {
-        let origin = c - d * reach;
-        let Some(hit) = bvh.ray_cast(mesh, origin, d, 0.0) else {
-            continue;
-        };
-        if let Ok(p) = place::thinnest_section(mesh, &bvh, hit.point, d, tol) {
-            sections.push(p.section);
-        }
-    }
+    let dirs: Vec<DVec3> = rays
+        .iter()
+        .flat_map(|d| {
+            let d = DVec3::from_array(*d).normalize();
+            [d, -d]
+        })
+        .collect();
+    let found: Vec<Option<Section>> = dirs
+        .par_iter()
+        .map(|&d| {
+            let hit = bvh.ray_cast(mesh, c - d * reach, d, 0.0)?;
+            place::thinnest_section(mesh, &bvh, hit.point, d, tol)
+                .ok()
+                .map(|p| p.section)
+        })
+        .collect();
+    sections.extend(found.into_iter().flatten());
     // Planes: an end of the part as long as a side of the usable volume.
     let mut lengths = usable.to_array();
     lengths.sort_by(|a, b| b.total_cmp(a));
-    for d in DIRECTIONS {
-        let d = DVec3::from_array(d).normalize();
-        let (lo, hi) = mesh
-            .positions
-            .iter()
-            .map(|p| p.dot(d))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
-                (a.min(h), b.max(h))
-            });
-        for &len in &lengths {
-            // A hair inside the length, so the end piece fits after rounding.
-            let len = len * 0.995;
-            if len >= hi - lo {
-                continue;
-            }
-            for (at, n) in [(hi - len, d), (lo + len, -d)] {
-                let o = c + d * (at - c.dot(d));
-                let Ok(s) = Section::new(o, n, 0.0) else {
-                    continue;
-                };
-                let Ok(contour) = contour::compute(mesh, &s, tol) else {
-                    continue;
-                };
-                for r in 0..contour.regions.len() {
-                    if let Some(s) = region_section(&contour, r, n, tol) {
-                        sections.push(s);
-                    }
-                }
-            }
-        }
-    }
+    let planes: Vec<(DVec3, DVec3)> = DIRECTIONS
+        .iter()
+        .flat_map(|d| {
+            let d = DVec3::from_array(*d).normalize();
+            let (lo, hi) = mesh
+                .positions
+                .iter()
+                .map(|p| p.dot(d))
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+                    (a.min(h), b.max(h))
+                });
+            lengths
+                .iter()
+                // A hair inside the length, so the end piece fits after rounding.
+                .map(|&len| len * 0.995)
+                .filter(move |&len| len < hi - lo)
+                .flat_map(move |len| [(hi - len, d), (lo + len, -d)])
+                .map(move |(at, n)| (c + d * (at - c.dot(d)), n))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let per_plane: Vec<Vec<Section>> = planes
+        .par_iter()
+        .map(|&(o, n)| {
+            let Ok(s) = Section::new(o, n, 0.0) else {
+                return Vec::new();
+            };
+            let Ok(contour) = contour::compute(mesh, &s, tol) else {
+                return Vec::new();
+            };
+            (0..contour.regions.len())
+                .filter_map(|r| region_section(&contour, r, n, tol))
+                .collect()
+        })
+        .collect();
+    sections.extend(per_plane.into_iter().flatten());
     // Screening: the exact cut alone, both pieces' estimates.
-    let mut out = Vec::new();
-    for section in sections {
-        let Ok(contour) = contour::compute(mesh, &section, tol) else {
-            continue;
-        };
-        let Ok(region) = contour.pick_region(&section) else {
-            continue;
-        };
-        let Ok(pieces) = cut::exact_cut(mesh, &contour, region) else {
-            continue;
-        };
-        let (v1, v2) = (pieces.m1.signed_volume(), pieces.m2.signed_volume());
-        if v1.min(v2) < SLIVER_FRACTION * volume {
-            continue;
-        }
-        out.push(Candidate {
-            section,
-            estimate: parts_estimate(&pieces.m1, usable) + parts_estimate(&pieces.m2, usable),
-            area_mm2: pieces.cap_area_mm2,
-        });
-    }
+    let screened: Vec<Option<Candidate>> = sections
+        .par_iter()
+        .map(|section| {
+            let contour = contour::compute(mesh, section, tol).ok()?;
+            let region = contour.pick_region(section).ok()?;
+            let pieces = cut::exact_cut(mesh, &contour, region).ok()?;
+            let (v1, v2) = (pieces.m1.signed_volume(), pieces.m2.signed_volume());
+            if v1.min(v2) < SLIVER_FRACTION * volume {
+                return None;
+            }
+            Some(Candidate {
+                section: *section,
+                estimate: parts_estimate(&pieces.m1, usable) + parts_estimate(&pieces.m2, usable),
+                area_mm2: pieces.cap_area_mm2,
+            })
+        })
+        .collect();
+    let out: Vec<Candidate> = screened.into_iter().flatten().collect();
     // Best first; ties by the order proposed (necks before planes).
     let mut idx: Vec<usize> = (0..out.len()).collect();
     idx.sort_by(|&a, &b| {

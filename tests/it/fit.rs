@@ -65,7 +65,7 @@ fn check_plan(what: &str, session: &Session, plan: &Plan, s: &FitSettings) {
     let [w, d, h] = s.build_volume_mm;
     let m = s.margin_mm;
     for p in &leaves {
-        let (oriented, _) = export::print_orientation(p);
+        let (oriented, _) = export::print_orientation_for(p, s.build_volume_mm);
         let b = oriented.bbox();
         let size = b.size();
         let flat = (size.x + 2.0 * m <= w && size.y + 2.0 * m <= d)

@@ -4,6 +4,7 @@
 //!
 //! Steps: `preview:CX,CY,CZ,NX,NY,NZ[,R]` (place a section), `cut` (commit it),
 //! `optimize` (optimize the edited section), `printer:W,D,H` (the build volume, mm),
+//! `split:N` (plan Split to fit with at most N parts; the plan is shown), `apply` (apply it),
 //! `select:ID` (open cut ID), `screw:ID` (start cut ID's screwing preview), `method:M` (the
 //! edited section's collision check `swept`/`revolve`, or `paper` segmentation),
 //! `frameall` (as the F key), `vr:enter` / `vr:leave` (the VR mode), `vrframes:N` (until the headset has shown N
@@ -81,6 +82,8 @@ impl Script {
                     | "cut"
                     | "optimize"
                     | "printer"
+                    | "split"
+                    | "apply"
                     | "select"
                     | "screw"
                     | "method"
@@ -141,6 +144,12 @@ impl Script {
                     ed.error("script: optimize was refused");
                 }
             }
+            "split" => ed.plan_split(
+                arg.parse()
+                    .unwrap_or(screwsplit_core::plan::DEFAULT_MAX_PARTS),
+                "",
+            ),
+            "apply" => ed.apply_split(),
             "printer" => {
                 let v: Vec<f64> = arg
                     .split(',')
