@@ -674,6 +674,27 @@ struct Outputs {
 }
 
 impl Outputs {
+    /// Runs `export` with the command's painter (or one that says `--no-pictures`), and
+    /// reports on `err` why the pictures were skipped, unless the user asked for none.
+    fn painted(
+        &self,
+        err: &mut dyn Write,
+        export: impl FnOnce(&mut dyn Painter) -> screwsplit_core::error::Result<export::ExportSummary>,
+    ) -> Result<export::ExportSummary> {
+        let mut no_pictures = Unavailable("--no-pictures".into());
+        let summary = match &self.pictures {
+            Some(p) => export(&mut *p.borrow_mut())?,
+            None => export(&mut no_pictures)?,
+        };
+        if let Some(why) = summary
+            .pictures_skipped
+            .as_ref()
+            .filter(|_| self.pictures.is_some())
+        {
+            writeln!(err, "screwsplit: the export has no pictures: {why}")?;
+        }
+        Ok(summary)
+    }
     /// The export's guard: it must not replace or delete `inputs` (the model, the
     /// project being run) or the project being saved.
     fn guard(&self, inputs: &[PathBuf]) -> export::ExportGuard {
@@ -1181,26 +1202,15 @@ fn coupon(
     };
     outputs.check(&[])?;
     let made = screwsplit_core::coupon::make(spec)?;
-    let mut no_pictures = Unavailable("--no-pictures".into());
-    let mut painter = outputs.pictures.as_ref().map(|p| p.borrow_mut());
-    let summary = export::export_coupon(
-        &made,
-        &printer,
-        &outputs.dir,
-        &outputs.guard(&[]),
-        Some(match painter.as_deref_mut() {
-            Some(p) => p as &mut dyn Painter,
-            None => &mut no_pictures,
-        }),
-    )?;
-    drop(painter);
-    if let Some(why) = summary
-        .pictures_skipped
-        .as_ref()
-        .filter(|_| outputs.pictures.is_some())
-    {
-        writeln!(err, "screwsplit: the coupon has no thumbnails: {why}")?;
-    }
+    let summary = outputs.painted(err, |painter| {
+        export::export_coupon(
+            &made,
+            &printer,
+            &outputs.dir,
+            &outputs.guard(&[]),
+            Some(painter),
+        )
+    })?;
     if json {
         let pairs: Vec<_> = made
             .pairs
@@ -1313,26 +1323,15 @@ fn finish_with(
     err: &mut dyn Write,
 ) -> Result<()> {
     let tree = session.tree();
-    let mut no_pictures = Unavailable("--no-pictures".into());
-    let mut painter = outputs.pictures.as_ref().map(|p| p.borrow_mut());
-    let summary = export::export_folder(
-        session.project(),
-        tree,
-        &outputs.dir,
-        &outputs.guard(inputs),
-        Some(match painter.as_deref_mut() {
-            Some(p) => p as &mut dyn Painter,
-            None => &mut no_pictures,
-        }),
-    )?;
-    drop(painter);
-    if let Some(why) = summary
-        .pictures_skipped
-        .as_ref()
-        .filter(|_| outputs.pictures.is_some())
-    {
-        writeln!(err, "screwsplit: the export has no pictures: {why}")?;
-    }
+    let summary = outputs.painted(err, |painter| {
+        export::export_folder(
+            session.project(),
+            tree,
+            &outputs.dir,
+            &outputs.guard(inputs),
+            Some(painter),
+        )
+    })?;
     for (id, o) in &tree.cuts {
         for w in &o.info.connector.warnings {
             writeln!(err, "screwsplit: cut {id}: {w}")?;

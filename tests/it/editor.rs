@@ -41,6 +41,21 @@ fn settle(h: &mut Harness<'static, EditorApp>) {
     h.run_steps(4);
 }
 
+/// Places a section through the right arm and cuts it with Enter.
+fn cut_right_arm(h: &mut Harness<'static, EditorApp>) {
+    h.state_mut().ed.new_section(
+        screwsplit_core::contour::Section::new(
+            glam::DVec3::new(85.0, 45.0, 5.0),
+            glam::DVec3::X,
+            30.0,
+        )
+        .unwrap(),
+    );
+    h.key_press(Key::Enter);
+    h.run_steps(1);
+    settle(h);
+}
+
 fn type_into(h: &mut Harness<'static, EditorApp>, label: &str, text: &str) {
     h.get_by_label(label).click();
     h.run_steps(2);
@@ -248,17 +263,7 @@ fn save_open_and_export_from_the_editor() {
     std::fs::create_dir_all(&dir).unwrap();
     let mut h = harness();
     h.run_steps(2);
-    h.state_mut().ed.new_section(
-        screwsplit_core::contour::Section::new(
-            glam::DVec3::new(85.0, 45.0, 5.0),
-            glam::DVec3::X,
-            30.0,
-        )
-        .unwrap(),
-    );
-    h.key_press(Key::Enter);
-    h.run_steps(1);
-    settle(&mut h);
+    cut_right_arm(&mut h);
     assert_eq!(leaves(&h).len(), 2);
     assert!(h.state().ed.dirty());
     // Save as (what the dialog returns), then the project is clean.
@@ -564,17 +569,7 @@ fn typing_a_size_resizes_the_parts_and_undo_and_a_saved_project_keep_it() {
     let mut h = harness();
     h.run_steps(2);
     // One cut through the right arm, so there are parts to follow the size.
-    h.state_mut().ed.new_section(
-        screwsplit_core::contour::Section::new(
-            glam::DVec3::new(85.0, 45.0, 5.0),
-            glam::DVec3::X,
-            30.0,
-        )
-        .unwrap(),
-    );
-    h.key_press(Key::Enter);
-    h.run_steps(1);
-    settle(&mut h);
+    cut_right_arm(&mut h);
     let before = h.state().ed.leaf_summary();
     assert_eq!(before.len(), 2);
     let size = |h: &Harness<'static, EditorApp>| h.state().ed.snap().model_size_mm;

@@ -55,10 +55,9 @@ fn highlighted(img: &image::RgbaImage) -> f64 {
     n as f64 / (img.width() * img.height()) as f64
 }
 
-#[test]
-fn every_3mf_has_a_thumbnail_and_every_step_a_picture_with_its_part_in_red() {
-    let out = tmp("pictures");
-    let (code, _, err) = cli(&[
+/// `screwsplit cut` of the demo's right arm and head into `out`.
+fn two_cuts(out: &Path) -> (i32, String, String) {
+    cli(&[
         "cut",
         "@demo",
         "--section",
@@ -67,7 +66,13 @@ fn every_3mf_has_a_thumbnail_and_every_step_a_picture_with_its_part_in_red() {
         "0,75,0,0,1,0,60",
         "--out",
         out.to_str().unwrap(),
-    ]);
+    ])
+}
+
+#[test]
+fn every_3mf_has_a_thumbnail_and_every_step_a_picture_with_its_part_in_red() {
+    let out = tmp("pictures");
+    let (code, _, err) = two_cuts(&out);
     assert_eq!(code, 0, "{err}");
     assert!(!err.contains("no pictures"), "{err}");
     let mut threemfs = 0;
@@ -115,16 +120,7 @@ fn every_3mf_has_a_thumbnail_and_every_step_a_picture_with_its_part_in_red() {
     }
     // The pictures are part of a reproducible export: the same cut paints the same bytes.
     let again = tmp("pictures-again");
-    let (code, _, err) = cli(&[
-        "cut",
-        "@demo",
-        "--section",
-        "85,45,5,1,0,0",
-        "--section",
-        "0,75,0,0,1,0,60",
-        "--out",
-        again.to_str().unwrap(),
-    ]);
+    let (code, _, err) = two_cuts(&again);
     assert_eq!(code, 0, "{err}");
     for f in ["assembly.png", "step-01.png", "plate-01.3mf"] {
         assert!(

@@ -309,35 +309,7 @@ fn every_plate_slices_where_it_lies_inside_the_bed() {
     assert!(plates.len() < 6, "{} plates for 6 parts", plates.len());
     for p in plates {
         let file = out.join(p["file"].as_str().unwrap());
-        let gcode = file.with_extension("gcode");
-        let o = Command::new(&slicer)
-            .arg("--export-gcode")
-            .arg(&file)
-            .args([
-                "--dont-arrange",
-                "--bed-shape",
-                "0x0,220x0,220x220,0x220",
-                "--max-print-height",
-                "250",
-            ])
-            .arg("--output")
-            .arg(&gcode)
-            .output()
-            .expect("run prusa-slicer");
-        assert!(
-            o.status.success(),
-            "{}: {}{}",
-            file.display(),
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let ((x0, x1), (y0, y1), n) = extrusion_range(&std::fs::read_to_string(&gcode).unwrap());
-        assert!(n > 1000, "{}: {n} extrusions", file.display());
-        assert!(
-            x0 >= 0.0 && x1 <= 220.0 && y0 >= 0.0 && y1 <= 220.0,
-            "{}: prints over x {x0}..{x1}, y {y0}..{y1}",
-            file.display()
-        );
+        let ((x0, _), (y0, _)) = slice_in_place_inside_the_bed(&slicer, &file);
         // Not re-arranged: the first part prints where the plate put it.
         let first = &p["parts"][0]["min_mm"];
         let (fx, fy) = (first[0].as_f64().unwrap(), first[1].as_f64().unwrap());
@@ -382,11 +354,17 @@ fn the_coupon_plate_slices_inside_the_bed_and_its_parts_pass_admesh() {
             200,
         );
     }
-    let plate = out.join("plate-01.3mf");
-    let gcode = plate.with_extension("gcode");
-    let o = Command::new(&slicer)
+    slice_in_place_inside_the_bed(&slicer, &out.join("plate-01.3mf"));
+}
+
+/// Slices the plate `file` with PrusaSlicer's arrange off on a 220 × 220 × 250 printer and
+/// asserts that it slices, with more than 1000 extrusions, every one inside the bed.
+/// Returns the extrusions' x and y ranges, mm.
+fn slice_in_place_inside_the_bed(slicer: &str, file: &std::path::Path) -> ((f64, f64), (f64, f64)) {
+    let gcode = file.with_extension("gcode");
+    let o = Command::new(slicer)
         .arg("--export-gcode")
-        .arg(&plate)
+        .arg(file)
         .args([
             "--dont-arrange",
             "--bed-shape",
@@ -400,14 +378,17 @@ fn the_coupon_plate_slices_inside_the_bed_and_its_parts_pass_admesh() {
         .expect("run prusa-slicer");
     assert!(
         o.status.success(),
-        "{}{}",
+        "{}: {}{}",
+        file.display(),
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
     let ((x0, x1), (y0, y1), n) = extrusion_range(&std::fs::read_to_string(&gcode).unwrap());
-    assert!(n > 1000, "{n} extrusions");
+    assert!(n > 1000, "{}: {n} extrusions", file.display());
     assert!(
         x0 >= 0.0 && x1 <= 220.0 && y0 >= 0.0 && y1 <= 220.0,
-        "the coupon prints over x {x0}..{x1}, y {y0}..{y1}"
+        "{}: prints over x {x0}..{x1}, y {y0}..{y1}",
+        file.display()
     );
+    ((x0, x1), (y0, y1))
 }
