@@ -280,7 +280,8 @@ pub fn plan(
             }
             if made == 0 {
                 let s = part.mesh.bbox().size();
-                unmet.push(format!(
+                // Each beam state may reach the same part: say it once.
+                push_once(&mut unmet, format!(
                     "part {} ({:.0} × {:.0} × {:.0} mm) does not fit and no section through it works{}",
                     part.id,
                     s.x,
@@ -333,6 +334,12 @@ pub fn plan(
         screened,
         evaluated,
     ))
+}
+
+fn push_once(list: &mut Vec<String>, s: String) {
+    if !list.contains(&s) {
+        list.push(s);
+    }
 }
 
 /// The settings' one check (the CLI, the editor and the planner use it).

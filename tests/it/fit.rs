@@ -208,6 +208,13 @@ fn a_build_volume_too_small_for_any_thread_is_refused_or_reported() {
     assert!(p.cuts.len() <= 2);
     assert!(!p.unmet.is_empty());
     assert!(p.unmet[0].contains("does not fit"), "{:?}", p.unmet);
+    let once: std::collections::HashSet<&String> = p.unmet.iter().collect();
+    assert_eq!(
+        once.len(),
+        p.unmet.len(),
+        "each unmet part is said once: {:?}",
+        p.unmet
+    );
     // Out-of-range settings are refused with the parameter named.
     s.margin_mm = 50.0;
     let e = plan::plan(session.project(), session.source(), &s, &Progress::new())
