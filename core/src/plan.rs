@@ -279,6 +279,39 @@ pub fn plan(
                 }
             }
             if made == 0 {
+                // Every section tried collides when screwed out (or failed): tilt the best
+                // screened ones to the nearest collision-free section (the optimizer of a
+                // hand-placed cut) and try those.
+                for c in cands.iter().take(OPTIMIZED_TRIES) {
+                    progress.check()?;
+                    let mut params = settings.template;
+                    params.section = c.section;
+                    let Ok(o) = crate::optimize::optimize(
+                        &part.mesh,
+                        &params,
+                        &tol,
+                        &crate::optimize::OptimizeSettings::default(),
+                        // Its own progress: the plan's bar counts cuts (cancel is checked
+                        // before each try).
+                        &Progress::new(),
+                    ) else {
+                        continue;
+                    };
+                    if !o.collision_free || o.section == c.section {
+                        continue;
+                    }
+                    evaluated += 1;
+                    match try_cut(st, part, &o.section, settings, &mut evaluator, source, key) {
+                        Ok(child) => {
+                            children.push(child);
+                            made += 1;
+                            break;
+                        }
+                        Err(e) => why = Some(e),
+                    }
+                }
+            }
+            if made == 0 {
                 let s = part.mesh.bbox().size();
                 // Each beam state may reach the same part: say it once.
                 push_once(&mut unmet, format!(
@@ -341,6 +374,10 @@ fn push_once(list: &mut Vec<String>, s: String) {
         list.push(s);
     }
 }
+
+/// Screened sections the planner tilts with the optimizer when every section it tried
+/// through a part collides when screwed out.
+const OPTIMIZED_TRIES: usize = 3;
 
 /// The settings' one check (the CLI, the editor and the planner use it).
 pub fn check_settings(s: &FitSettings) -> Result<()> {
