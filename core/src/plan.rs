@@ -21,7 +21,10 @@
 //! [`parts_estimate`] of both pieces; the best [`FULL_EVALUATIONS`] are cut for real —
 //! connector sized with its wall proof, screwing checked by the revolve check — and a cut
 //! whose connector cannot be placed, whose piece collides while screwed out, or that
-//! leaves a sliver (a piece under [`SLIVER_FRACTION`] of the part) is dropped. States are
+//! leaves a sliver (a piece under [`SLIVER_FRACTION`] of the part) is dropped. Where every
+//! cut tried through a part is dropped, the best [`OPTIMIZED_TRIES`] screened sections are
+//! tilted by the section optimizer ([`crate::optimize`], the paper's rotation, then the
+//! nearest collision-free section) and tried again. States are
 //! ranked by (estimated parts, dowels, cut area) — fewer parts first, then threads over
 //! dowels, then the smaller seams — and the best [`BEAM`] go on (a beam search). Each
 //! cut adds one part, so the first depth with a state whose parts all fit gives the fewest
@@ -377,7 +380,7 @@ fn push_once(list: &mut Vec<String>, s: String) {
 
 /// Screened sections the planner tilts with the optimizer when every section it tried
 /// through a part collides when screwed out.
-const OPTIMIZED_TRIES: usize = 3;
+pub const OPTIMIZED_TRIES: usize = 3;
 
 /// The settings' one check (the CLI, the editor and the planner use it).
 pub fn check_settings(s: &FitSettings) -> Result<()> {
