@@ -228,16 +228,8 @@ enum Cmd {
         /// paper's rotation steps, then a search around it).
         #[arg(long)]
         optimize: bool,
-        /// The output folder: new, empty, or one an earlier export wrote (replaced
-        /// atomically).
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Write the parts into an --out folder that holds other files (they are kept).
-        #[arg(long)]
-        force: bool,
-        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
-        #[arg(long)]
-        no_pictures: bool,
+        #[command(flatten)]
+        folder: FolderArgs,
         /// Also save the project here (.screwsplit): a new file or an earlier project,
         /// never the model or a file inside --out.
         #[arg(long, value_name = "FILE")]
@@ -264,16 +256,8 @@ enum Cmd {
         scale: ScaleArgs,
         #[command(flatten)]
         joint: JointArgs,
-        /// The output folder: new, empty, or one an earlier export wrote (replaced
-        /// atomically).
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Write the parts into an --out folder that holds other files (they are kept).
-        #[arg(long)]
-        force: bool,
-        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
-        #[arg(long)]
-        no_pictures: bool,
+        #[command(flatten)]
+        folder: FolderArgs,
         /// Also save the project here (.screwsplit): a new file or an earlier project,
         /// never the model or a file inside --out.
         #[arg(long, value_name = "FILE")]
@@ -323,15 +307,8 @@ enum Cmd {
         /// The build volume, WxDxH mm (the plates are packed onto its bed).
         #[arg(long, value_name = "WxDxH", default_value = "220x220x250")]
         printer: String,
-        /// The output folder: new, empty, or one an earlier export wrote.
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Write into an --out folder that holds other files (they are kept).
-        #[arg(long)]
-        force: bool,
-        /// Leave out the plates' thumbnails.
-        #[arg(long)]
-        no_pictures: bool,
+        #[command(flatten)]
+        folder: FolderArgs,
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -340,16 +317,8 @@ enum Cmd {
     Run {
         /// The project file.
         project: PathBuf,
-        /// The output folder: new, empty, or one an earlier export wrote (replaced
-        /// atomically).
-        #[arg(long, value_name = "DIR")]
-        out: PathBuf,
-        /// Write the parts into an --out folder that holds other files (they are kept).
-        #[arg(long)]
-        force: bool,
-        /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
-        #[arg(long)]
-        no_pictures: bool,
+        #[command(flatten)]
+        folder: FolderArgs,
         /// Print one JSON object on stdout.
         #[arg(long)]
         json: bool,
@@ -425,9 +394,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             method,
             voxels,
             optimize,
-            out: dir,
-            force,
-            no_pictures,
+            folder,
             save,
             json,
         }) => {
@@ -442,12 +409,7 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
                 collision: joint.collision(),
                 optimize,
             };
-            let outputs = Outputs {
-                dir,
-                save,
-                force,
-                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
-            };
+            let outputs = folder.outputs(save);
             cut(
                 &model, &sections, &scale, &settings, &outputs, json, out, err,
             )
@@ -459,18 +421,11 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             margin,
             scale,
             joint,
-            out: dir,
-            force,
-            no_pictures,
+            folder,
             save,
             json,
         }) => {
-            let outputs = Outputs {
-                dir,
-                save,
-                force,
-                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
-            };
+            let outputs = folder.outputs(save);
             let ask = FitAsk {
                 printer: &printer,
                 max_parts,
@@ -491,17 +446,10 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
             clearances,
             min_pitch,
             printer,
-            out: dir,
-            force,
-            no_pictures,
+            folder,
             json,
         }) => {
-            let outputs = Outputs {
-                dir,
-                save: None,
-                force,
-                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
-            };
+            let outputs = folder.outputs(None);
             let spec = CouponSpec {
                 nominal_diameter_mm: size,
                 clearances_mm: clearances.0,
@@ -512,17 +460,10 @@ pub fn run(args: &[String], out: &mut dyn Write, err: &mut dyn Write) -> i32 {
         }
         Some(Cmd::Run {
             project,
-            out: dir,
-            force,
-            no_pictures,
+            folder,
             json,
         }) => {
-            let outputs = Outputs {
-                dir,
-                save: None,
-                force,
-                pictures: (!no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
-            };
+            let outputs = folder.outputs(None);
             run_project(&project, &outputs, json, out, err)
         }
     };
@@ -661,6 +602,34 @@ struct CutSettings {
     voxels: Option<usize>,
     collision: CollisionMethod,
     optimize: bool,
+}
+
+/// The output folder's arguments of every command that writes one.
+#[derive(clap::Args, Debug, Clone)]
+struct FolderArgs {
+    /// The output folder: new, empty, or one an earlier export wrote (replaced
+    /// atomically).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Write into an --out folder that holds other files (they are kept).
+    #[arg(long)]
+    force: bool,
+    /// Leave out the pictures (3MF thumbnails, the assembly and step pictures).
+    #[arg(long)]
+    no_pictures: bool,
+}
+
+impl FolderArgs {
+    /// Where the command writes, with `save` as its project file; the painter starts now,
+    /// so its context is ready by the export.
+    fn outputs(self, save: Option<PathBuf>) -> Outputs {
+        Outputs {
+            dir: self.out,
+            save,
+            force: self.force,
+            pictures: (!self.no_pictures).then(|| RefCell::new(ThreadPainter::spawn())),
+        }
+    }
 }
 
 /// Where a command writes: the parts folder, the project file, and `--force`.

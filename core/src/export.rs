@@ -516,25 +516,7 @@ pub fn render(
         mates,
         plates: plates.clone(),
     };
-    let _ = writeln!(steps, "\n## Plates\n");
-    for (k, p) in plates.iter().enumerate() {
-        let names: Vec<&str> = p.parts.iter().map(|x| x.part.as_str()).collect();
-        let _ = writeln!(
-            steps,
-            "{}. `{}`: {}{}",
-            k + 1,
-            p.file,
-            names.join(", "),
-            if p.parts.iter().any(|x| x.oversize) {
-                " (larger than the bed: cut it further)"
-            } else {
-                ""
-            }
-        );
-    }
-    if let Some(why) = &pictures.skipped {
-        let _ = writeln!(steps, "\nPictures were skipped: {why}.");
-    }
+    plates_and_pictures_md(&mut steps, &plates, &pictures);
     let json = serde_json::to_string_pretty(&manifest)
         .map_err(|e| Error::Project(format!("cannot write assembly.json: {e}")))?;
     files.push(("assembly.json".into(), json.into_bytes()));
@@ -605,6 +587,30 @@ fn plates_of(
         out.push(ManifestPlate { file, parts: list });
     }
     Ok(out)
+}
+
+/// The "## Plates" list of a folder's Markdown (each plate's file and parts, an oversize
+/// part flagged), then why the pictures were skipped, if they were.
+fn plates_and_pictures_md(md: &mut String, plates: &[ManifestPlate], pictures: &Pictures) {
+    let _ = writeln!(md, "\n## Plates\n");
+    for (k, p) in plates.iter().enumerate() {
+        let names: Vec<&str> = p.parts.iter().map(|x| x.part.as_str()).collect();
+        let _ = writeln!(
+            md,
+            "{}. `{}`: {}{}",
+            k + 1,
+            p.file,
+            names.join(", "),
+            if p.parts.iter().any(|x| x.oversize) {
+                " (larger than the bed: cut it further)"
+            } else {
+                ""
+            }
+        );
+    }
+    if let Some(why) = &pictures.skipped {
+        let _ = writeln!(md, "\nPictures were skipped: {why}.");
+    }
 }
 
 /// A leaf in print orientation: its name, the oriented mesh the files get, and how the
@@ -892,14 +898,7 @@ pub fn export_coupon(
             pair.connector.length_mm
         );
     }
-    let _ = writeln!(md, "\n## Plates\n");
-    for (k, p) in plates.iter().enumerate() {
-        let names: Vec<&str> = p.parts.iter().map(|x| x.part.as_str()).collect();
-        let _ = writeln!(md, "{}. `{}`: {}", k + 1, p.file, names.join(", "));
-    }
-    if let Some(why) = &pictures.skipped {
-        let _ = writeln!(md, "\nPictures were skipped: {why}.");
-    }
+    plates_and_pictures_md(&mut md, &plates, &pictures);
     #[derive(Serialize)]
     struct CouponManifest<'a> {
         generator: &'static str,

@@ -280,6 +280,23 @@ impl Snapshot {
     }
 }
 
+/// An export's painter, made on the calling (worker) thread by `config`'s factory; one
+/// that cannot be made paints nothing and says why.
+fn painter(config: &HostConfig) -> Option<Box<dyn crate::picture::Painter>> {
+    config
+        .painter
+        .as_ref()
+        .map(|make| make().unwrap_or_else(|why| Box::new(crate::picture::Unavailable(why))))
+}
+
+/// What a folder written from the host must not touch: the document's model file.
+fn source_guard(s: &Session) -> export::ExportGuard {
+    export::ExportGuard {
+        protect: s.project().source.path.iter().cloned().collect(),
+        force: false,
+    }
+}
+
 /// Called on the worker just before each request runs, inside the panic guard: lets tests
 /// inject a failure (panic) into a chosen request.
 pub type FaultHook = Arc<dyn Fn(&Request) + Send + Sync>;
@@ -821,18 +838,12 @@ impl Worker {
                 Ok(Outcome::Opened)
             }
             Request::Export { folder } => {
-                let guard = export::ExportGuard {
-                    protect: s.project().source.path.iter().cloned().collect(),
-                    force: false,
-                };
-                let mut painter = self.config.painter.as_ref().map(|make| {
-                    make().unwrap_or_else(|why| Box::new(crate::picture::Unavailable(why)))
-                });
+                let mut painter = painter(&self.config);
                 let summary = export::export_folder(
                     s.project(),
                     s.tree(),
                     &folder,
-                    &guard,
+                    &source_guard(s),
                     painter
                         .as_mut()
                         .map(|p| &mut **p as &mut dyn crate::picture::Painter),
@@ -869,18 +880,12 @@ impl Worker {
                 folder,
             } => {
                 let made = crate::coupon::make(&spec)?;
-                let mut painter = self.config.painter.as_ref().map(|make| {
-                    make().unwrap_or_else(|why| Box::new(crate::picture::Unavailable(why)))
-                });
-                let guard = export::ExportGuard {
-                    protect: s.project().source.path.iter().cloned().collect(),
-                    force: false,
-                };
+                let mut painter = painter(&self.config);
                 let summary = export::export_coupon(
                     &made,
                     &crate::limits::printer(printer)?,
                     &folder,
-                    &guard,
+                    &source_guard(s),
                     painter
                         .as_mut()
                         .map(|p| &mut **p as &mut dyn crate::picture::Painter),

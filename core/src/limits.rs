@@ -382,7 +382,7 @@ pub fn parse_size(text: &str) -> Result<SizeAsk> {
 }
 
 #[cfg(test)]
-mod size_tests {
+mod tests {
     use super::*;
 
     #[test]
