@@ -246,9 +246,10 @@ enum Cmd {
         /// The build volume, WxDxH mm (x and y on the bed, z up).
         #[arg(long, value_name = "WxDxH", default_value = "220x220x250")]
         printer: String,
-        /// The most parts the plan may have (1–200).
-        #[arg(long, value_name = "N", default_value_t = screwsplit_core::plan::DEFAULT_MAX_PARTS)]
-        max_parts: usize,
+        /// The most parts the plan may have (1–200; default: twice the model's box divided
+        /// into printer-sized blocks, at least 24).
+        #[arg(long, value_name = "N")]
+        max_parts: Option<usize>,
         /// The least distance from a part to the build volume's walls, mm (0–10).
         #[arg(long, value_name = "MM", default_value_t = screwsplit_core::plan::DEFAULT_MARGIN_MM)]
         margin: f64,
@@ -785,7 +786,7 @@ fn cut(
 /// What `fit` was asked for, besides the model and the joint.
 struct FitAsk<'a> {
     printer: &'a str,
-    max_parts: usize,
+    max_parts: Option<usize>,
     margin_mm: f64,
 }
 
@@ -867,6 +868,12 @@ fn fit(
         if plan.dowels == 1 { "" } else { "s" },
         if plan.complete { "" } else { "; not every part fits" },
     );
+    if let Some(why) = &plan.searched_at_print_detail {
+        writeln!(
+            err,
+            "screwsplit: the plan found on draft connectors did not hold with the printed ones ({why}); searched again on those"
+        )?;
+    }
     let extra = json!({
         "plan": {
             "cuts": plan.cuts.len(), "parts": plan.parts, "lower_bound": plan.lower_bound,
@@ -874,6 +881,7 @@ fn fit(
             "complete": plan.complete, "unmet": plan.unmet, "screened": plan.screened,
             "evaluated": plan.evaluated, "seconds": seconds, "printer_mm": build,
             "margin_mm": ask.margin_mm,
+            "searched_at_print_detail": plan.searched_at_print_detail,
         }
     });
     if !json {

@@ -262,6 +262,7 @@ pub fn bench_model(
             &spec,
             &engine,
             connector::BuiltBy::Boolean,
+            crate::connector::Detail::Print,
         )
     })?;
     let connector_volume_rel_diff = [(&conn.m1, &conn_bool.m1), (&conn.m2, &conn_bool.m2)]

@@ -248,7 +248,10 @@ fn hole_solid(
     }
 }
 
-fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness) -> Mesh {
+fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness, detail: Detail) -> Mesh {
+    if detail == Detail::Draft {
+        return thread::cylinder(draft_around(d / 2.0), -l1, l2, 0.0, DRAFT_SEGMENTS);
+    }
     let prof = IsoProfile {
         major_diameter_mm: d,
         pitch_mm: p,
@@ -267,6 +270,28 @@ fn stud_solid(d: f64, p: f64, l1: f64, l2: f64, hand: Handedness) -> Mesh {
     }
     .mesh(thread::segments_for(d))
 }
+
+/// How a connector's solids are made.
+///
+/// `Print` is what every export, project and editor cut makes. `Draft` is for the planner's
+/// search alone ([`crate::plan`]): each solid is replaced by a plain cylinder that contains
+/// it (bolts, pins and studs: a polygon around the major diameter) or that it contains
+/// (holes: a polygon inside the thread's minor diameter, with the hole's conical end), so
+/// a part carrying many connectors stays near its model's triangle count, and a draft part
+/// is never smaller where it is solid: its fit and its screwing check are never more
+/// lenient than the printed part's. The planner evaluates its plan at `Print` detail
+/// before returning it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Detail {
+    /// The printed threads: [`thread::segments_for`] around, rows every P/16.
+    #[default]
+    Print,
+    /// The planner's envelopes: [`DRAFT_SEGMENTS`] around, no thread.
+    Draft,
+}
+
+/// Segments around a draft connector's cylinders.
+pub const DRAFT_SEGMENTS: usize = 12;
 
 /// How the connector is joined to the parts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -303,11 +328,13 @@ pub fn build(
         spec,
         engine,
         BuiltBy::Construction,
+        Detail::Print,
     )
 }
 
 /// [`build`], choosing how: `BuiltBy::Boolean` skips the construction (the reference the
-/// tests and `bench` compare it with).
+/// tests and `bench` compare it with), and how finely: `Detail::Draft` for the planner's
+/// search only.
 #[allow(clippy::too_many_arguments)]
 pub fn build_by(
     m1: &Mesh,
@@ -318,6 +345,7 @@ pub fn build_by(
     spec: &ConnectorSpec,
     engine: &dyn BooleanEngine,
     how: BuiltBy,
+    detail: Detail,
 ) -> Result<Connected> {
     let (carrier_is_m1, dir) = match spec.bolt_side {
         BoltSide::M1 => (true, -normal),
@@ -345,6 +373,7 @@ pub fn build_by(
         len: length,
         clearance: c,
         hand,
+        detail,
     };
     let mut solids = ConnectorSolids::default();
     let mut joiner = Joiner {
@@ -364,7 +393,7 @@ pub fn build_by(
         }
         ConnectorKind::Stud => {
             let s = place(
-                stud_solid(sz.d_mm, sz.pitch_mm, length, length, hand),
+                stud_solid(sz.d_mm, sz.pitch_mm, length, length, hand, detail),
                 origin,
                 dir,
             );
@@ -548,6 +577,13 @@ struct Shapes {
     len: f64,
     clearance: f64,
     hand: Handedness,
+    detail: Detail,
+}
+
+/// The radius of a [`DRAFT_SEGMENTS`]-gon whose edges touch the circle of radius `r_mm`:
+/// the polygon contains the circle.
+fn draft_around(r_mm: f64) -> f64 {
+    r_mm / (std::f64::consts::PI / DRAFT_SEGMENTS as f64).cos()
 }
 
 /// A connector solid that can be made open at the face (for the construction) or closed
@@ -603,6 +639,15 @@ impl Shape {
 impl Shapes {
     /// The bolt (or dowel pin).
     fn pin(&self) -> Shape {
+        if self.detail == Detail::Draft {
+            // A flat-topped cylinder around the major diameter: contains the bolt.
+            return Shape::Cylinder {
+                radius: draft_around(self.d / 2.0),
+                top: self.len,
+                chamfer: 0.0,
+                segments: DRAFT_SEGMENTS,
+            };
+        }
         match self.kind {
             ConnectorKind::Dowel => {
                 let r = self.d / 2.0;
@@ -618,6 +663,30 @@ impl Shapes {
     }
     /// The hole for it.
     fn hole(&self) -> Shape {
+        if self.detail == Detail::Draft {
+            // Inside the hole: its least radius, and its 45° end down to 0.2 mm at the top.
+            let (r, top) = match self.kind {
+                ConnectorKind::Dowel => {
+                    let r = self.d / 2.0 + self.clearance;
+                    (r, self.len + TIP_GAP_MM + r)
+                }
+                _ => {
+                    let t = hole_solid(self.d, self.p, self.len, self.clearance, self.hand, 0.0);
+                    (
+                        t.profile.minor_diameter_mm() / 2.0 + t.radial_offset_mm,
+                        t.z_end_mm,
+                    )
+                }
+            };
+            // Inside the printed polygon too: its edges lie a sagitta inside the circle.
+            let r = r * (std::f64::consts::PI / thread::segments_for(self.d) as f64).cos();
+            return Shape::Cylinder {
+                radius: r,
+                top,
+                chamfer: (r - 0.2).max(0.0),
+                segments: DRAFT_SEGMENTS,
+            };
+        }
         match self.kind {
             ConnectorKind::Dowel => {
                 let r = self.d / 2.0 + self.clearance;

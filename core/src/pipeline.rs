@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::boolean::BooleanEngine;
 use crate::center::{self, CenterMethod, PolygonWithHoles};
 use crate::collision::{self, CollisionMethod, CollisionReport};
+use crate::connector::Detail;
 use crate::connector::{self, ConnectorReport, ConnectorSolids, ConnectorSpec};
 use crate::contour::{self, Section};
 use crate::cut;
@@ -191,16 +192,18 @@ pub fn run_cut(
     tol: &Tolerances,
     engine: &dyn BooleanEngine,
 ) -> Result<CutOutput> {
-    run_cut_with(mesh, params, tol, engine, &Progress::new())
+    run_cut_with(mesh, params, tol, engine, Detail::Print, &Progress::new())
 }
 
-/// [`run_cut`], reporting [`crate::progress::STAGES_PER_CUT`] steps to `progress` and
+/// [`run_cut`] with connector surfaces at `detail` (`Detail::Print` but for the planner's
+/// search), reporting [`crate::progress::STAGES_PER_CUT`] steps to `progress` and
 /// returning [`crate::Error::Cancelled`] between stages once it is cancelled.
 pub fn run_cut_with(
     mesh: &Mesh,
     params: &CutParams,
     tol: &Tolerances,
     engine: &dyn BooleanEngine,
+    detail: Detail,
     progress: &Progress,
 ) -> Result<CutOutput> {
     progress.check()?;
@@ -305,7 +308,7 @@ pub fn run_cut_with(
     progress.advance(1);
     progress.check()?;
     let t = Instant::now();
-    let conn = connector::build(
+    let conn = connector::build_by(
         &pieces.m1,
         &pieces.m2,
         origin,
@@ -313,6 +316,8 @@ pub fn run_cut_with(
         r,
         &params.connector,
         engine,
+        connector::BuiltBy::Construction,
+        detail,
     )?;
     timings.connector = ms(t);
     let t = Instant::now();

@@ -5,7 +5,7 @@
 //! # The search
 //!
 //! A state is a cut list (a [`Project`]'s `cuts`), evaluated by the same [`Evaluator`] the
-//! document uses, so what the planner saw is exactly what applying the plan gives. From
+//! document uses (with draft connectors, see below). From
 //! each state the planner takes its largest part that does not fit and proposes sections
 //! through it:
 //!
@@ -13,9 +13,23 @@
 //!   rays aimed at the part's centre from [`DIRECTIONS`] and their opposites — the limbs
 //!   and necks a person would cut first;
 //! - **planes**: for each of the [`DIRECTIONS`], the planes that leave an end of the part
-//!   as long as each side of the build volume (so that end can fit), every region of the
+//!   as long as each side of the build volume (so that end can fit), and the plane
+//!   through the middle where the part is longer than a side; every region of the
 //!   section a candidate (Chopper's plane set, Luo et al. 2012, cut to the offsets that
 //!   matter for fitting).
+//!
+//! The search runs on connectors of [`Detail::Draft`]: each bolt, pin or stud a 12-gon
+//! cylinder around it and each hole one inside it, so a part carrying many connectors stays
+//! near its model's triangle count (a printed M30 thread adds some 40 000 triangles) and a
+//! draft part is never smaller where it is solid — its fit and screwing checks are never
+//! more lenient than the printed part's. The plan it finds is then evaluated at print
+//! detail, exactly as applying it will be, and its counts come from that evaluation. What
+//! the draft leaves out is the helix: a cut across an earlier thread can catch on it at
+//! print detail. Such a cut is banned and the draft search runs again (up to
+//! [`DRAFT_RETRIES`] times), and only then does the search run on printed connectors. To
+//! keep that rare, sections through an earlier bolt or hole (a [`Keepout`]) rank after the
+//! equally good ones clear of them; a person would not saw through a bolt either.
+//! Candidates are remembered by their part's content, which beam states and depths share.
 //!
 //! Every candidate is first split by the exact cut alone and scored by
 //! [`parts_estimate`] of both pieces; the best [`FULL_EVALUATIONS`] are cut for real —
@@ -40,6 +54,7 @@
 //! the export does. The connector's wall check and the revolve check are the cut's own.
 //! The tests check a plan independently of the planner.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use glam::DVec3;
@@ -47,6 +62,7 @@ use rayon::prelude::*;
 
 use crate::center;
 use crate::connector::ConnectorKind;
+use crate::connector::Detail;
 use crate::contour::{self, Contour, Section};
 use crate::cut;
 use crate::document::{Cut, Evaluator, PrinterSettings, Project};
@@ -55,12 +71,12 @@ use crate::export;
 use crate::ids::{CutId, PartId};
 use crate::limits;
 use crate::mesh::bvh::Bvh;
-use crate::mesh::Mesh;
+use crate::mesh::{Mesh, MeshKey};
 use crate::pipeline::{self, CutParams};
 use crate::place;
 use crate::progress::Progress;
 use crate::tolerance::Tolerances;
-use crate::tree::{Part, PartKind, PartsTree};
+use crate::tree::{FaceFeature, Part, PartKind, PartsTree};
 
 /// States kept at each depth of the search.
 pub const BEAM: usize = 3;
@@ -71,7 +87,7 @@ pub const FULL_EVALUATIONS: usize = 6;
 pub const SLIVER_FRACTION: f64 = 0.005;
 /// The margin a part keeps from the build volume's walls by default, mm.
 pub const DEFAULT_MARGIN_MM: f64 = 1.0;
-/// The most parts a plan may have by default.
+/// The least part limit of a plan given none ([`automatic_max_parts`]).
 pub const DEFAULT_MAX_PARTS: usize = 24;
 
 /// The 13 directions of the plane candidates: the axes, the face diagonals and the body
@@ -100,8 +116,9 @@ pub struct FitSettings {
     pub build_volume_mm: [f64; 3],
     /// The least distance from a part to the build volume's walls, mm.
     pub margin_mm: f64,
-    /// The most parts the plan may have (the search stops there).
-    pub max_parts: usize,
+    /// The most parts the plan may have (the search stops there); `None`: the model's
+    /// [`automatic_max_parts`].
+    pub max_parts: Option<usize>,
     /// The cut every planned cut copies, but for its section: centre method, segmentation,
     /// connector (kind, clearance, …) and collision check (revolve unless off).
     pub template: CutParams,
@@ -117,7 +134,7 @@ impl FitSettings {
         FitSettings {
             build_volume_mm: printer.build_volume_mm,
             margin_mm: DEFAULT_MARGIN_MM,
-            max_parts: DEFAULT_MAX_PARTS,
+            max_parts: None,
             template,
             necks: true,
         }
@@ -164,6 +181,9 @@ pub struct Plan {
     pub screened: usize,
     /// Candidate cuts evaluated in full.
     pub evaluated: usize,
+    /// Why the plan found on draft connectors did not hold at print detail, when it did
+    /// not and the search ran again on printed ones (see the module docs).
+    pub searched_at_print_detail: Option<String>,
 }
 
 /// True when `part`, in its print orientation, fits the usable build volume of `s`
@@ -191,6 +211,14 @@ pub fn parts_estimate(mesh: &Mesh, usable: DVec3) -> usize {
         .map(|i| (e[i] / b[i].max(1e-9)).ceil().max(1.0))
         .product();
     n as usize
+}
+
+/// The part limit of a plan given none: twice [`parts_estimate`] of the model against the
+/// usable volume, at least [`DEFAULT_MAX_PARTS`], at most the most [`limits::FIT_MAX_PARTS`]
+/// allows. A 600 mm figure into a 180 mm cube has a box estimate of 30–40 parts; a fixed
+/// limit of 24 stopped such plans short.
+pub fn automatic_max_parts(model: &Mesh, usable: DVec3) -> usize {
+    (2 * parts_estimate(model, usable)).clamp(DEFAULT_MAX_PARTS, *limits::FIT_MAX_PARTS.end())
 }
 
 /// The ranking of a state: fewer (estimated) parts, then fewer dowels, then less cut area.
@@ -233,8 +261,147 @@ pub fn plan(
     progress: &Progress,
 ) -> Result<Plan> {
     check_settings(settings)?;
-    let tol = Tolerances::default();
+    // Search on draft connectors, then evaluate the plan as it will be applied. Where a
+    // cut does not hold at print detail (it crosses an earlier thread, whose helix the
+    // draft leaves out), the cuts before it are kept, it is banned, and the draft search
+    // goes on from there.
+    let mut kept: Vec<PlannedCut> = Vec::new();
+    let mut banned: Vec<Section> = Vec::new();
+    let (mut screened, mut evaluated) = (0, 0);
+    let mut why = String::new();
+    for _ in 0..=DRAFT_RETRIES {
+        let mut start = project.clone();
+        for c in &kept {
+            push_cut(&mut start, c);
+        }
+        let mut draft = search(&start, source, settings, progress, Detail::Draft, &banned)?;
+        screened += draft.screened;
+        evaluated += draft.evaluated;
+        draft.screened = screened;
+        draft.evaluated = evaluated;
+        draft.cuts = kept.iter().cloned().chain(draft.cuts).collect();
+        match at_print_detail(project, source, settings, &draft)? {
+            Ok(plan) => return Ok(plan),
+            Err((w, failed)) => {
+                why = w;
+                let Some(k) = failed else { break };
+                banned.push(draft.cuts[k].params.section);
+                draft.cuts.truncate(k);
+                kept = draft.cuts;
+            }
+        }
+    }
+    // Still no draft plan holds: search on the printed connectors.
+    let mut plan = search(project, source, settings, progress, Detail::Print, &[])?;
+    plan.searched_at_print_detail = Some(why);
+    Ok(plan)
+}
+
+/// Appends `c` to `project` as a cut with the next id.
+fn push_cut(project: &mut Project, c: &PlannedCut) -> CutId {
+    let id = CutId(project.next_cut_id.max(1));
+    project.next_cut_id = id.0 + 1;
+    project.cuts.push(Cut {
+        id,
+        target: c.target,
+        params: c.params,
+    });
+    id
+}
+
+/// Draft searches run again, each from the cuts that held and with one more cut banned,
+/// before the planner searches on printed connectors.
+pub const DRAFT_RETRIES: usize = 12;
+
+/// True when `a` and `b` are the same section for the planner (1 mm, 0.999 in cosine).
+fn same_section(a: &Section, b: &Section) -> bool {
+    (a.center_mm - b.center_mm).length() < 1.0 && a.normal.dot(b.normal) > 0.999
+}
+
+/// The draft plan `draft` evaluated at print detail, as applying it makes it; `Err` says
+/// why it does not hold, with the index in `draft.cuts` of the cut to blame where there is
+/// one: one of its cuts then fails, collides or leaves a sliver, or a complete draft plan
+/// no longer fits.
+fn at_print_detail(
+    project: &Project,
+    source: &Arc<Mesh>,
+    settings: &FitSettings,
+    draft: &Plan,
+) -> Result<std::result::Result<Plan, (String, Option<usize>)>> {
+    let mut p = project.clone();
+    p.printer.build_volume_mm = settings.build_volume_mm;
+    let existing = p.cuts.len();
+    for c in &draft.cuts {
+        push_cut(&mut p, c);
+    }
     let mut evaluator = Evaluator::default();
+    // Cut by cut (each evaluation reuses the cached cuts before it), so a cut that fails
+    // at print detail is known.
+    let mut prefix = p.clone();
+    let mut tree = None;
+    for k in existing..p.cuts.len() {
+        prefix.cuts = p.cuts[..=k].to_vec();
+        match evaluator.evaluate(&prefix, source, source.key()) {
+            Ok(t) => tree = Some(t),
+            Err(Error::Cancelled) => return Err(Error::Cancelled),
+            Err(e) => return Ok(Err((e.to_string(), Some(k - existing)))),
+        }
+    }
+    let tree = match tree {
+        Some(t) => t,
+        None => evaluator.evaluate(&p, source, source.key())?,
+    };
+    for (id, out) in &tree.cuts {
+        if !p.cuts[existing..].iter().any(|c| c.id == *id) {
+            continue;
+        }
+        let [v1, v2] = out.info.volume_split_mm3;
+        let at = p.cuts[existing..].iter().position(|c| c.id == *id);
+        if let Some(c) = out.info.collision.as_ref().filter(|c| c.collides) {
+            return Ok(Err((
+                format!("cut {id} collides when screwed out ({c})"),
+                at,
+            )));
+        }
+        if v1.min(v2) < SLIVER_FRACTION * (v1 + v2) {
+            return Ok(Err((format!("cut {id} leaves a sliver"), at)));
+        }
+    }
+    let st = state_of(p, tree, settings);
+    if draft.complete && !st.complete {
+        let unfit = not_fitting(&st.tree, settings);
+        let names: Vec<String> = unfit.iter().map(|p| p.id.to_string()).collect();
+        // The cut that made the first of them is to blame.
+        let at = unfit
+            .first()
+            .and_then(|u| u.id.cut())
+            .and_then(|id| st.project.cuts[existing..].iter().position(|c| c.id == id));
+        return Ok(Err((
+            format!("part {} no longer fits", names.join(", ")),
+            at,
+        )));
+    }
+    Ok(Ok(finish(
+        &st,
+        existing,
+        draft.lower_bound,
+        draft.unmet.clone(),
+        draft.screened,
+        draft.evaluated,
+    )))
+}
+
+/// The beam search of [`plan`], its cuts' connectors made at `detail`.
+fn search(
+    project: &Project,
+    source: &Arc<Mesh>,
+    settings: &FitSettings,
+    progress: &Progress,
+    detail: Detail,
+    banned: &[Section],
+) -> Result<Plan> {
+    let tol = Tolerances::default();
+    let mut evaluator = Evaluator::default().with_detail(detail);
     let key = source.key();
     let existing = project.cuts.len();
     let mut start = project.clone();
@@ -249,7 +416,12 @@ pub fn plan(
     let mut screened = 0;
     let mut evaluated = 0;
     let mut unmet: Vec<String> = Vec::new();
-    let max_cuts = settings.max_parts.saturating_sub(1);
+    // Candidates by the part's content: beam states and depths share most parts.
+    let mut proposed: HashMap<MeshKey, Arc<Vec<Candidate>>> = HashMap::new();
+    let max_parts = settings
+        .max_parts
+        .unwrap_or_else(|| automatic_max_parts(source, usable));
+    let max_cuts = max_parts.saturating_sub(1);
     progress.begin(max_cuts as u32);
     for _depth in 0..max_cuts {
         if best_complete(&beam).is_some() {
@@ -262,12 +434,23 @@ pub fn plan(
             let Some(part) = worst_leaf(&st.tree, settings) else {
                 continue;
             };
-            let cands = candidates(part, &tol, usable, settings.necks)?;
-            screened += cands.len();
+            let cands = match proposed.get(&part.key) {
+                Some(c) => c.clone(),
+                None => {
+                    let keep = keepouts(&st.tree, part);
+                    let c = Arc::new(candidates(part, &keep, &tol, usable, settings.necks)?);
+                    screened += c.len();
+                    proposed.insert(part.key, c.clone());
+                    c
+                }
+            };
             let mut made = 0;
             let mut why: Option<String> = None;
             // The best screened candidates, until FULL_EVALUATIONS of them work.
-            for c in cands.iter().take(3 * FULL_EVALUATIONS) {
+            let allowed = cands
+                .iter()
+                .filter(|c| !banned.iter().any(|b| same_section(b, &c.section)));
+            for c in allowed.take(3 * FULL_EVALUATIONS) {
                 if made == FULL_EVALUATIONS {
                     break;
                 }
@@ -300,7 +483,10 @@ pub fn plan(
                     ) else {
                         continue;
                     };
-                    if !o.collision_free || o.section == c.section {
+                    if !o.collision_free
+                        || o.section == c.section
+                        || banned.iter().any(|b| same_section(b, &o.section))
+                    {
                         continue;
                     }
                     evaluated += 1;
@@ -315,6 +501,12 @@ pub fn plan(
                 }
             }
             if made == 0 {
+                if cands.is_empty() {
+                    why = Some(
+                        "every section proposed misses it, does not separate it or leaves a sliver"
+                            .into(),
+                    );
+                }
                 let s = part.mesh.bbox().size();
                 // Each beam state may reach the same part: say it once.
                 push_once(&mut unmet, format!(
@@ -357,7 +549,7 @@ pub fn plan(
                 let s = p.mesh.bbox().size();
                 format!(
                     "part {} ({:.0} × {:.0} × {:.0} mm) does not fit within {} parts; allow more parts",
-                    p.id, s.x, s.y, s.z, settings.max_parts
+                    p.id, s.x, s.y, s.z, max_parts
                 )
             })
             .collect();
@@ -388,7 +580,9 @@ pub fn check_settings(s: &FitSettings) -> Result<()> {
         limits::BUILD_VOLUME_MM.check(side)?;
     }
     limits::FIT_MARGIN_MM.check(s.margin_mm)?;
-    limits::fit_max_parts(s.max_parts)?;
+    if let Some(n) = s.max_parts {
+        limits::fit_max_parts(n)?;
+    }
     if s.usable_mm().min_element() <= 0.0 {
         return Err(Error::Invalid(
             "the build volume less its margins is empty; give a larger printer or a smaller margin"
@@ -442,6 +636,7 @@ fn finish(
         unmet,
         screened,
         evaluated,
+        searched_at_print_detail: None,
     }
 }
 
@@ -503,15 +698,98 @@ fn state_of(project: Project, tree: PartsTree, s: &FitSettings) -> State {
     }
 }
 
+/// The space an earlier cut's bolt or hole takes in the part that carries it: a cylinder
+/// from `from_mm` to `to_mm`. Among sections screened as equally good (the same parts
+/// estimate), those clear of every keepout come first: a person would not saw through a
+/// bolt or a threaded hole, and the draft connector leaves out the helix such a cut meets,
+/// so the cut may not hold at print detail. A hard rule (never through one, or only where
+/// nothing else works) made the 600 mm bear need 42–60 parts into 180³ where this needs 37.
+struct Keepout {
+    from_mm: DVec3,
+    to_mm: DVec3,
+    radius_mm: f64,
+}
+
+/// Room kept round an earlier bolt, mm.
+const KEEPOUT_ROOM_MM: f64 = 1.0;
+
+/// Points along a keepout's axis tested against a cut face.
+const KEEPOUT_SAMPLES: usize = 32;
+
+impl Keepout {
+    /// True when the cut face of region `region` of `contour` passes through the cylinder:
+    /// a point of its axis within the cylinder's reach of the plane lies over the face, or
+    /// within the radius of its outline.
+    fn crosses(&self, contour: &Contour, region: usize) -> bool {
+        let f = &contour.frame;
+        let (a, b) = (f.height(self.from_mm), f.height(self.to_mm));
+        let axis = self.to_mm - self.from_mm;
+        let len = axis.length();
+        let tilt = axis.normalize_or_zero().dot(f.n).abs();
+        let across = self.radius_mm * (1.0 - tilt * tilt).max(0.0).sqrt();
+        if !(a.min(b) - across < 0.0 && 0.0 < a.max(b) + across) {
+            return false;
+        }
+        // Samples close enough that one lies in the band |h| ≤ across wherever the axis
+        // crosses it.
+        let band = across + 0.5 * len * tilt / KEEPOUT_SAMPLES as f64;
+        let poly = pipeline::region_polygon(contour, region);
+        (0..=KEEPOUT_SAMPLES).any(|i| {
+            let p = self.from_mm + axis * (i as f64 / KEEPOUT_SAMPLES as f64);
+            f.height(p).abs() <= band && poly.signed_distance(f.to_2d(p)) > -self.radius_mm
+        })
+    }
+}
+
+/// The bolts, pins and holes that `part` carries on its cut faces.
+fn keepouts(tree: &PartsTree, part: &Part) -> Vec<Keepout> {
+    part.faces
+        .iter()
+        .filter_map(|f| Some((f.feature, tree.cut(f.cut_id)?)))
+        .map(|(feature, out)| {
+            let c = &out.info.connector;
+            let (reach, radius) = match feature {
+                FaceFeature::Bolt | FaceFeature::Pin => (c.length_mm, c.nominal_diameter_mm / 2.0),
+                // The hole's end reaches the tip gap (1 mm) and its radius past the bolt;
+                // its countersink is 0.5 mm wider.
+                FaceFeature::ThreadedHole | FaceFeature::PinHole => {
+                    let r = c.nominal_diameter_mm / 2.0 + c.clearance_mm + 0.5;
+                    (c.length_mm + 1.0 + r, r)
+                }
+            };
+            // A stud's holes go both ways from its faces.
+            let back = if c.kind == ConnectorKind::Stud {
+                reach
+            } else {
+                0.0
+            };
+            Keepout {
+                from_mm: c.origin_mm - c.direction * (back + KEEPOUT_ROOM_MM),
+                to_mm: c.origin_mm + c.direction * (reach + KEEPOUT_ROOM_MM),
+                radius_mm: radius + KEEPOUT_ROOM_MM,
+            }
+        })
+        .collect()
+}
+
 /// A section to try, with its screening score.
 struct Candidate {
     section: Section,
     estimate: usize,
     area_mm2: f64,
+    /// It passes through an earlier bolt or hole ([`Keepout`]): ranked after the sections
+    /// with the same estimate that do not.
+    through_connector: bool,
 }
 
 /// The sections proposed through `part`, best screened first (see the module docs).
-fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Result<Vec<Candidate>> {
+fn candidates(
+    part: &Part,
+    keepouts: &[Keepout],
+    tol: &Tolerances,
+    usable: DVec3,
+    necks: bool,
+) -> Result<Vec<Candidate>> {
     let mesh = &*part.mesh;
     let volume = mesh.signed_volume().abs();
     // Every proposal and its screening runs on all cores; each list is collected in the
@@ -554,12 +832,16 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Resu
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
                     (a.min(h), b.max(h))
                 });
+            // The middle too, where the part is longer than a side: two halves, no sliver
+            // (a part a few mm too long has only slivers at the ends).
+            let middle = (hi - lo > lengths[2]).then_some((0.5 * (lo + hi), d));
             lengths
                 .iter()
                 // A hair inside the length, so the end piece fits after rounding.
                 .map(|&len| len * 0.995)
                 .filter(move |&len| len < hi - lo)
                 .flat_map(move |len| [(hi - len, d), (lo + len, -d)])
+                .chain(middle)
                 .map(move |(at, n)| (c + d * (at - c.dot(d)), n))
                 .collect::<Vec<_>>()
         })
@@ -585,6 +867,7 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Resu
         .map(|section| {
             let contour = contour::compute(mesh, section, tol).ok()?;
             let region = contour.pick_region(section).ok()?;
+            let through_connector = keepouts.iter().any(|k| k.crosses(&contour, region));
             let pieces = cut::exact_cut(mesh, &contour, region).ok()?;
             let (v1, v2) = (pieces.m1.signed_volume(), pieces.m2.signed_volume());
             if v1.min(v2) < SLIVER_FRACTION * volume {
@@ -594,6 +877,7 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Resu
                 section: *section,
                 estimate: parts_estimate(&pieces.m1, usable) + parts_estimate(&pieces.m2, usable),
                 area_mm2: pieces.cap_area_mm2,
+                through_connector,
             })
         })
         .collect();
@@ -604,6 +888,7 @@ fn candidates(part: &Part, tol: &Tolerances, usable: DVec3, necks: bool) -> Resu
         let (x, y) = (&out[a], &out[b]);
         x.estimate
             .cmp(&y.estimate)
+            .then(x.through_connector.cmp(&y.through_connector))
             .then(x.area_mm2.total_cmp(&y.area_mm2))
             .then(a.cmp(&b))
     });
@@ -668,4 +953,56 @@ fn try_cut(
         return Err("it leaves a sliver".into());
     }
     Ok(state_of(project, tree, s))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::repair::clean::tests::cube;
+
+    #[test]
+    fn the_automatic_part_limit_grows_with_the_model() {
+        let usable = DVec3::splat(178.0);
+        // 100 mm: fits whole, the least limit.
+        assert_eq!(automatic_max_parts(&cube(DVec3::ZERO, 100.0), usable), 24);
+        // 600 mm: 4 × 4 × 4 blocks, twice that.
+        assert_eq!(parts_estimate(&cube(DVec3::ZERO, 600.0), usable), 64);
+        assert_eq!(automatic_max_parts(&cube(DVec3::ZERO, 600.0), usable), 128);
+        // 2 m: capped at the most any plan may have.
+        assert_eq!(
+            automatic_max_parts(&cube(DVec3::ZERO, 2000.0), usable),
+            *limits::FIT_MAX_PARTS.end()
+        );
+    }
+
+    #[test]
+    fn a_keepout_is_crossed_only_where_the_cut_face_meets_it() {
+        // Two 100 mm cubes side by side 50 mm apart: one plane, two regions.
+        let mut m = cube(DVec3::ZERO, 100.0);
+        let other = cube(DVec3::new(150.0, 0.0, 0.0), 100.0);
+        let base = m.positions.len() as u32;
+        m.positions.extend(other.positions);
+        m.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|v| v + base)));
+        let tol = Tolerances::default();
+        let section = Section::new(DVec3::new(50.0, 50.0, 50.0), DVec3::Z, 10.0).unwrap();
+        let contour = contour::compute(&m, &section, &tol).unwrap();
+        let region = contour.pick_region(&section).unwrap();
+        // A bolt along +x in the first cube, at z = 50: the plane z = 50 runs along it.
+        let bolt = |at: DVec3, dir: DVec3| Keepout {
+            from_mm: at,
+            to_mm: at + dir * 20.0,
+            radius_mm: 6.0,
+        };
+        assert!(bolt(DVec3::new(20.0, 50.0, 50.0), DVec3::X).crosses(&contour, region));
+        // Across the plane, in the first cube.
+        assert!(bolt(DVec3::new(50.0, 50.0, 40.0), DVec3::Z).crosses(&contour, region));
+        // Wholly above or below the plane: clear.
+        assert!(!bolt(DVec3::new(50.0, 50.0, 60.0), DVec3::Z).crosses(&contour, region));
+        assert!(!bolt(DVec3::new(20.0, 50.0, 30.0), DVec3::X).crosses(&contour, region));
+        // Across the plane in the other cube: another region, clear of this cut face.
+        assert!(!bolt(DVec3::new(200.0, 50.0, 40.0), DVec3::Z).crosses(&contour, region));
+        // Just outside the face but within its radius of the outline: crossed.
+        assert!(bolt(DVec3::new(104.0, 50.0, 40.0), DVec3::Z).crosses(&contour, region));
+    }
 }

@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::boolean::{BooleanEngine, ManifoldEngine};
+use crate::connector::Detail;
 use crate::connector::{BoltSide, ConnectorKind};
 use crate::contour;
 use crate::document::{root_name, Project};
@@ -176,6 +177,7 @@ pub struct Evaluator {
     budget_bytes: usize,
     tol: Tolerances,
     engine: Box<dyn BooleanEngine>,
+    detail: Detail,
     progress: Arc<Progress>,
 }
 
@@ -202,8 +204,15 @@ impl Evaluator {
             budget_bytes: DEFAULT_CACHE_BYTES,
             tol,
             engine,
+            detail: Detail::Print,
             progress: Arc::new(Progress::new()),
         }
+    }
+    /// Makes connector surfaces at `detail` (the planner's search uses `Detail::Draft`; its
+    /// parts are never exported).
+    pub fn with_detail(mut self, detail: Detail) -> Evaluator {
+        self.detail = detail;
+        self
     }
     /// Keeps at most `bytes` of cut results (beyond the latest evaluation's).
     pub fn with_cache_budget(mut self, bytes: usize) -> Evaluator {
@@ -264,6 +273,7 @@ impl Evaluator {
             params,
             &self.tol,
             self.engine.as_ref(),
+            self.detail,
             &self.progress,
         )
         .map_err(|e| match e {

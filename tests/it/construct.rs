@@ -242,6 +242,7 @@ fn constructed_connectors_match_the_boolean_ones() {
                 &p.connector,
                 &engine,
                 BuiltBy::Boolean,
+                screwsplit_core::connector::Detail::Print,
             )
             .map_err(|e| TestCaseError::fail(format!("boolean: {e}")))?;
             prop_assert_eq!(
@@ -321,6 +322,7 @@ fn the_boolean_bolt_on_a_thin_tip_does_not_poke_through_it() {
         &p.connector,
         &engine,
         BuiltBy::Boolean,
+        screwsplit_core::connector::Detail::Print,
     )
     .expect("boolean");
     assert_solid(&boolean.m1, "the tip with its bolt, by Booleans");
@@ -348,4 +350,74 @@ fn the_boolean_bolt_on_a_thin_tip_does_not_poke_through_it() {
         rel(a, b) < 1e-9,
         "{a} by construction vs {b} mm³ by Booleans"
     );
+}
+
+/// The planner's draft connector (`Detail::Draft`): closed parts with a fraction of the
+/// printed thread's triangles, never smaller where solid than the printed parts (its bolt
+/// contains the printed bolt, its hole lies inside the printed hole), so a draft fit or
+/// screwing check is never more lenient than the printed one.
+#[test]
+fn the_draft_connector_contains_the_printed_bolt_and_lies_inside_its_hole() {
+    let m = demo_300();
+    let tol = Tolerances::default();
+    let engine = ManifoldEngine::default();
+    for kind in [
+        ConnectorKind::Bolt,
+        ConnectorKind::Dowel,
+        ConnectorKind::Stud,
+    ] {
+        let mut p = CutParams::new(Section::parse("85,45,5,1,0,0").unwrap());
+        p.collision = CollisionMethod::Off;
+        p.connector.kind = kind;
+        let o = run_cut(&m, &p, &tol, &engine).unwrap();
+        let i = &o.info;
+        let build = |detail| {
+            connector::build_by(
+                &o.split[0],
+                &o.split[1],
+                i.center_mm,
+                i.normal,
+                i.r_inscribed_mm,
+                &p.connector,
+                &engine,
+                BuiltBy::Construction,
+                detail,
+            )
+            .expect("connector")
+        };
+        let print = build(connector::Detail::Print);
+        let draft = build(connector::Detail::Draft);
+        assert_eq!(draft.report.kind, print.report.kind, "{kind:?}");
+        assert_eq!(draft.report.length_mm, print.report.length_mm, "{kind:?}");
+        for (d, pr, what) in [(&draft.m1, &print.m1, "m1"), (&draft.m2, &print.m2, "m2")] {
+            assert_solid(d, &format!("{kind:?} draft {what}"));
+            let (vd, vp) = (d.signed_volume(), pr.signed_volume());
+            // Bolt (or pin) grows, hole shrinks: the draft part holds more material.
+            assert!(
+                vd >= vp - 1e-9 * vp,
+                "{kind:?} {what}: draft {vd} < print {vp}"
+            );
+            // Not much more: the bolt's thread depth, on a 46 cm³ arm.
+            assert!(vd < vp * 1.05, "{kind:?} {what}: draft {vd} ≫ print {vp}");
+        }
+        let added = |c: &connector::Connected| {
+            c.m1.triangles.len() + c.m2.triangles.len()
+                - o.split[0].triangles.len()
+                - o.split[1].triangles.len()
+        };
+        // A thread's helix is most of its triangles; a dowel is plain cylinders either way.
+        let fewer = if kind == ConnectorKind::Dowel { 2 } else { 10 };
+        assert!(
+            fewer * added(&draft) < added(&print),
+            "{kind:?}: draft adds {} triangles, print {}",
+            added(&draft),
+            added(&print)
+        );
+        if let (Some(sd), Some(sp)) = (&draft.stud, &print.stud) {
+            assert_solid(sd, "draft stud");
+            assert!(sd.signed_volume() >= sp.signed_volume());
+            let (bd, bp) = (sd.bbox(), sp.bbox());
+            assert!(bd.min.cmple(bp.min + 1e-9).all() && bd.max.cmpge(bp.max - 1e-9).all());
+        }
+    }
 }

@@ -165,7 +165,7 @@ fn a_saved_plan_reopens_to_byte_identical_parts() {
 }
 
 /// The acceptance matrix: every closed test model at 300 mm and 600 mm, into two printers.
-/// At 600 mm the plans have many parts; the 300 mm ones run in every test run.
+/// At 600 mm the plans have 6–37 parts.
 fn matrix(sizes: &[f64]) {
     for &(name, _) in CLOSED_MODELS {
         for &size in sizes {
@@ -187,8 +187,9 @@ fn every_closed_model_at_300_mm_splits_to_fit_both_printers() {
     matrix(&[300.0]);
 }
 
+/// Six minutes in a debug build on 2 cores (draft connectors in the search made it
+/// affordable; it was 20 minutes of release-build CLI runs, four of them incomplete).
 #[test]
-#[ignore = "about 10 minutes in a debug build: run with --ignored"]
 fn every_closed_model_at_600_mm_splits_to_fit_both_printers() {
     matrix(&[600.0]);
 }
@@ -202,7 +203,7 @@ fn a_build_volume_too_small_for_any_thread_is_refused_or_reported() {
     let session = Session::new(Project::new(src), m, Evaluator::default()).expect("session");
     let mut s = FitSettings::new(&session.project().printer, template());
     s.build_volume_mm = [20.0, 20.0, 20.0];
-    s.max_parts = 3;
+    s.max_parts = Some(3);
     let p = plan::plan(session.project(), session.source(), &s, &Progress::new()).expect("plan");
     assert!(!p.complete);
     assert!(p.cuts.len() <= 2);

@@ -192,15 +192,26 @@ fn split_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
     egui::CollapsingHeader::new("Split to fit")
         .default_open(ed.prompts.split.is_some())
         .show(ui, |ui| {
-            if ed.prompts.split_ask.0 == 0 {
-                ed.prompts.split_ask.0 = screwsplit_core::plan::DEFAULT_MAX_PARTS;
-            }
             ui.horizontal(|ui| {
                 let l = ui.label("Most parts");
-                ui.add(egui::DragValue::new(&mut ed.prompts.split_ask.0).range(
-                    screwsplit_core::limits::FIT_MAX_PARTS,
-                ))
-                .labelled_by(l.id);
+                // 0 is "auto": the planner's automatic limit for the model.
+                ui.add(
+                    egui::DragValue::new(&mut ed.prompts.split_ask.0)
+                        .range(0..=*screwsplit_core::limits::FIT_MAX_PARTS.end())
+                        .custom_formatter(|n, _| {
+                            if n < 0.5 {
+                                "auto".into()
+                            } else {
+                                format!("{n:.0}")
+                            }
+                        })
+                        .custom_parser(|t| match t.trim() {
+                            "auto" | "" => Some(0.0),
+                            t => t.parse().ok(),
+                        }),
+                )
+                .labelled_by(l.id)
+                .on_hover_text("auto: twice the model's box in printer-sized blocks, at least 24");
             });
             ui.horizontal(|ui| {
                 let l = ui.label("Scale to first");
@@ -218,7 +229,7 @@ fn split_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 .clicked()
             {
                 let (n, scale) = ed.prompts.split_ask.clone();
-                ed.plan_split(n, &scale);
+                ed.plan_split((n > 0).then_some(n), &scale);
             }
             let Some((plan, _)) = ed.prompts.split.clone() else {
                 return;

@@ -144,11 +144,7 @@ impl Script {
                     ed.error("script: optimize was refused");
                 }
             }
-            "split" => ed.plan_split(
-                arg.parse()
-                    .unwrap_or(screwsplit_core::plan::DEFAULT_MAX_PARTS),
-                "",
-            ),
+            "split" => ed.plan_split(arg.parse().ok(), ""),
             "apply" => ed.apply_split(),
             "printer" => {
                 let v: Vec<f64> = arg

@@ -65,7 +65,8 @@ pub struct Prompts {
     /// "Split to fit": the plan shown for Apply or Discard, and the document revision it
     /// was made on.
     pub split: Option<(Box<screwsplit_core::plan::Plan>, u64)>,
-    /// "Split to fit": the most parts, and the size to scale to first (empty: as it is).
+    /// "Split to fit": the most parts (0: the planner's automatic limit), and the size to
+    /// scale to first (empty: as it is).
     pub split_ask: (usize, String),
     /// The quit prompt is showing (unsaved changes).
     pub quit_prompt: bool,
@@ -552,7 +553,7 @@ impl Editor {
     /// Plans "Split to fit" for the printer of the project, the planned cuts copying the
     /// connector of new sections; with `scale_to` (the size field's syntax) the model is
     /// resized first, as its own undo step. The plan is shown for Apply or Discard.
-    pub fn plan_split(&mut self, max_parts: usize, scale_to: &str) {
+    pub fn plan_split(&mut self, max_parts: Option<usize>, scale_to: &str) {
         if !scale_to.trim().is_empty() && !self.set_size(scale_to) {
             return;
         }
