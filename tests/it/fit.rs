@@ -143,11 +143,14 @@ fn the_demo_bear_at_300_mm_fits_220_by_220_by_250_in_at_most_the_readmes_six_par
         .expect("edit a planned cut");
 }
 
-#[test]
-fn a_saved_plan_reopens_to_byte_identical_parts() {
-    let (session, plan, _) = planned("dino_cgal_7828t.stl", 300.0, [180.0, 180.0, 180.0]);
-    assert!(plan.complete && plan.parts >= 2, "{plan:?}");
-    let dir = std::env::temp_dir().join(format!("ss-fit-{}", std::process::id()));
+/// Saves `session`'s project, reopens it from the file and checks that every part comes
+/// back byte for byte.
+fn assert_reopens_identical(what: &str, session: &Session) {
+    let dir = std::env::temp_dir().join(format!(
+        "ss-fit-{}-{}",
+        std::process::id(),
+        what.replace(|c: char| !c.is_ascii_alphanumeric(), "-")
+    ));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("dir");
     let file = dir.join("plan.screwsplit");
@@ -160,8 +163,15 @@ fn a_saved_plan_reopens_to_byte_identical_parts() {
             .map(|p| (p.id.to_string(), p.mesh.content_hash()))
             .collect()
     };
-    assert_eq!(hashes(&session), hashes(&reopened));
+    assert_eq!(hashes(session), hashes(&reopened), "{what}");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_saved_plan_reopens_to_byte_identical_parts() {
+    let (session, plan, _) = planned("dino_cgal_7828t.stl", 300.0, [180.0, 180.0, 180.0]);
+    assert!(plan.complete && plan.parts >= 2, "{plan:?}");
+    assert_reopens_identical("dino at 300 mm", &session);
 }
 
 /// The acceptance matrix: every closed test model at 300 mm and 600 mm, into two printers.
@@ -173,6 +183,7 @@ fn matrix(sizes: &[f64]) {
                 let what = format!("{name} at {size} mm into {build:?}");
                 let (session, plan, s) = planned(name, size, build);
                 check_plan(&what, &session, &plan, &s);
+                assert_reopens_identical(&what, &session);
                 eprintln!(
                     "{what}: {} parts (lower bound {}), {} threads, {} dowels",
                     plan.parts, plan.lower_bound, plan.threads, plan.dowels
