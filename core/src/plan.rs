@@ -897,10 +897,7 @@ fn candidates(
     let mut slots: Vec<Option<Candidate>> = out.into_iter().map(Some).collect();
     for i in idx {
         let Some(c) = slots[i].take() else { continue };
-        let dup = kept.iter().any(|k| {
-            (k.section.center_mm - c.section.center_mm).length() < 1.0
-                && k.section.normal.dot(c.section.normal) > 0.999
-        });
+        let dup = kept.iter().any(|k| same_section(&k.section, &c.section));
         if !dup {
             kept.push(c);
         }
