@@ -882,6 +882,7 @@ fn fit(
             "evaluated": plan.evaluated, "seconds": seconds, "printer_mm": build,
             "margin_mm": ask.margin_mm,
             "searched_at_print_detail": plan.searched_at_print_detail,
+            "found_by": plan.found_by,
         }
     });
     if !json {
@@ -1029,7 +1030,7 @@ fn print_fit_bench(out: &mut dyn Write, fits: &[screwsplit_core::bench::FitBench
     }
     writeln!(
         out,
-        "\nsplit to fit (one run each; ours: necks + planes; baseline: planes only, Chopper-style)"
+        "\nsplit to fit (one run each; ours: necks + planes beside planes only, the better plan; baseline: planes only, Chopper-style)"
     )?;
     writeln!(
         out,

@@ -44,6 +44,15 @@
 //! cut adds one part, so the first depth with a state whose parts all fit gives the fewest
 //! parts the beam found; among those states the smallest cut area wins.
 //!
+//! # A portfolio of two searches
+//!
+//! [`plan`] runs the search twice, side by side on the cores: with necks and planes, and
+//! with planes alone (the Chopper-style search), and keeps the better plan (complete, then
+//! fewer parts, fewer dowels, less cut area; a tie goes to the necks). The necks steer the
+//! greedy beam to the cuts a person makes first, which usually gives the better plan, but
+//! not always: the 300 mm bear into 180³ took 5 parts with necks and 4 with planes alone.
+//! [`Plan::found_by`] says which search won.
+//!
 //! The search is deterministic: candidates come in a fixed order and every ranking breaks
 //! ties by that order.
 //!
@@ -184,6 +193,8 @@ pub struct Plan {
     /// Why the plan found on draft connectors did not hold at print detail, when it did
     /// not and the search ran again on printed ones (see the module docs).
     pub searched_at_print_detail: Option<String>,
+    /// Which search of the portfolio found it.
+    pub found_by: Search,
 }
 
 /// True when `part`, in its print orientation, fits the usable build volume of `s`
@@ -261,6 +272,69 @@ pub fn plan(
     progress: &Progress,
 ) -> Result<Plan> {
     check_settings(settings)?;
+    if !settings.necks {
+        return plan_one(project, source, settings, progress, Report::Progress);
+    }
+    // A portfolio of two searches, run side by side: necks and planes, and planes alone.
+    // The necks steer the greedy beam to the cuts a person makes first, which is usually
+    // the better plan; where it is not (the 300 mm bear into 180³: 5 parts with necks, 4
+    // with planes alone), the planes-only plan wins. Only the first reports progress;
+    // both stop on cancel.
+    let planes = FitSettings {
+        necks: false,
+        ..*settings
+    };
+    let (with_necks, planes_only) = rayon::join(
+        || plan_one(project, source, settings, progress, Report::Progress),
+        || plan_one(project, source, &planes, progress, Report::CancelOnly),
+    );
+    let (mut a, b) = (with_necks?, planes_only?);
+    let (screened, evaluated) = (a.screened + b.screened, a.evaluated + b.evaluated);
+    if better(&b, &a) {
+        a = b;
+        a.found_by = Search::PlanesOnly;
+    }
+    a.screened = screened;
+    a.evaluated = evaluated;
+    Ok(a)
+}
+
+/// Which search of [`plan`]'s portfolio found a plan.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Search {
+    /// Necks and planes (the default).
+    NecksAndPlanes,
+    /// Plane candidates only (the Chopper-style search).
+    PlanesOnly,
+}
+
+/// Whether a search reports its progress or only checks for cancel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Report {
+    Progress,
+    CancelOnly,
+}
+
+/// True when plan `a` is strictly better than `b`: complete before incomplete, then fewer
+/// parts, fewer dowels, less cut area.
+fn better(a: &Plan, b: &Plan) -> bool {
+    let key = |p: &Plan| (!p.complete, p.parts, p.dowels);
+    match key(a).cmp(&key(b)) {
+        std::cmp::Ordering::Less => true,
+        std::cmp::Ordering::Greater => false,
+        std::cmp::Ordering::Equal => a.cut_area_mm2 < b.cut_area_mm2,
+    }
+}
+
+/// One search of the portfolio: on draft connectors, then checked at print detail.
+fn plan_one(
+    project: &Project,
+    source: &Arc<Mesh>,
+    settings: &FitSettings,
+    progress: &Progress,
+    report: Report,
+) -> Result<Plan> {
     // Search on draft connectors, then evaluate the plan as it will be applied. Where a
     // cut does not hold at print detail (it crosses an earlier thread, whose helix the
     // draft leaves out), the cuts before it are kept, it is banned, and the draft search
@@ -269,19 +343,35 @@ pub fn plan(
     let mut banned: Vec<Section> = Vec::new();
     let (mut screened, mut evaluated) = (0, 0);
     let mut why = String::new();
+    let found_by = if settings.necks {
+        Search::NecksAndPlanes
+    } else {
+        Search::PlanesOnly
+    };
     for _ in 0..=DRAFT_RETRIES {
         let mut start = project.clone();
         for c in &kept {
             push_cut(&mut start, c);
         }
-        let mut draft = search(&start, source, settings, progress, Detail::Draft, &banned)?;
+        let mut draft = search(
+            &start,
+            source,
+            settings,
+            progress,
+            report,
+            Detail::Draft,
+            &banned,
+        )?;
         screened += draft.screened;
         evaluated += draft.evaluated;
         draft.screened = screened;
         draft.evaluated = evaluated;
         draft.cuts = kept.iter().cloned().chain(draft.cuts).collect();
         match at_print_detail(project, source, settings, &draft)? {
-            Ok(plan) => return Ok(plan),
+            Ok(mut plan) => {
+                plan.found_by = found_by;
+                return Ok(plan);
+            }
             Err((w, failed)) => {
                 why = w;
                 let Some(k) = failed else { break };
@@ -292,8 +382,17 @@ pub fn plan(
         }
     }
     // Still no draft plan holds: search on the printed connectors.
-    let mut plan = search(project, source, settings, progress, Detail::Print, &[])?;
+    let mut plan = search(
+        project,
+        source,
+        settings,
+        progress,
+        report,
+        Detail::Print,
+        &[],
+    )?;
     plan.searched_at_print_detail = Some(why);
+    plan.found_by = found_by;
     Ok(plan)
 }
 
@@ -397,6 +496,7 @@ fn search(
     source: &Arc<Mesh>,
     settings: &FitSettings,
     progress: &Progress,
+    report: Report,
     detail: Detail,
     banned: &[Section],
 ) -> Result<Plan> {
@@ -422,7 +522,9 @@ fn search(
         .max_parts
         .unwrap_or_else(|| automatic_max_parts(source, usable));
     let max_cuts = max_parts.saturating_sub(1);
-    progress.begin(max_cuts as u32);
+    if report == Report::Progress {
+        progress.begin(max_cuts as u32);
+    }
     for _depth in 0..max_cuts {
         if best_complete(&beam).is_some() {
             break;
@@ -519,7 +621,9 @@ fn search(
                 ));
             }
         }
-        progress.advance(1);
+        if report == Report::Progress {
+            progress.advance(1);
+        }
         if children.is_empty() {
             break;
         }
@@ -637,6 +741,7 @@ fn finish(
         screened,
         evaluated,
         searched_at_print_detail: None,
+        found_by: Search::NecksAndPlanes,
     }
 }
 

@@ -205,6 +205,37 @@ fn every_closed_model_at_600_mm_splits_to_fit_both_printers() {
     matrix(&[600.0]);
 }
 
+/// The bench's target: the planner needs no more parts than the Chopper-style planes-only
+/// search. The 300 mm bear into 180³ is the case where the necks alone led the beam to 5
+/// parts and planes alone found 4; the planner runs both and keeps the better plan.
+#[test]
+fn the_planner_needs_no_more_parts_than_the_planes_only_search() {
+    let (mut session, ours, s) = planned("bear", 300.0, [180.0, 180.0, 180.0]);
+    check_plan("bear 300 mm into 180³", &session, &ours, &s);
+    // Plan the model again, from before the plan.
+    assert!(session.undo().expect("undo"));
+    let planes = FitSettings { necks: false, ..s };
+    let baseline = plan::plan(
+        session.project(),
+        session.source(),
+        &planes,
+        &Progress::new(),
+    )
+    .expect("plan");
+    assert!(baseline.complete, "{baseline:?}");
+    assert_eq!(baseline.found_by, plan::Search::PlanesOnly);
+    assert!(
+        ours.parts <= baseline.parts,
+        "ours {} parts, planes only {}",
+        ours.parts,
+        baseline.parts
+    );
+    // A tie or a loss of the necks' search gives the planes-only plan itself.
+    if ours.found_by == plan::Search::PlanesOnly {
+        assert_eq!(ours.cuts, baseline.cuts);
+    }
+}
+
 #[test]
 fn a_build_volume_too_small_for_any_thread_is_refused_or_reported() {
     // 10 mm cubes of printer: no settings error, but no plan either; the planner says
