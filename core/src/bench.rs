@@ -45,6 +45,7 @@ pub fn paper_table1_s(stage: Stage) -> Option<(f64, f64)> {
         Stage::ExactCut
         | Stage::RevolveCheck
         | Stage::LivePreview
+        | Stage::LivePreviewDrag
         | Stage::BoltPlacementBoolean
         | Stage::ThreadedCut => None,
     }
@@ -72,14 +73,18 @@ pub enum Stage {
     BoltPlacementBoolean,
     /// A whole threaded cut: contour, centre, exact split, connector (collision off).
     ThreadedCut,
-    /// What the editor recomputes per drag step: contour, centre, exact split, revolve
-    /// verdict (SPEC §7: under 50 ms at 100k triangles).
+    /// The live preview of a section at rest: contour, centre, exact split, connector
+    /// sizing with its wall proof, revolve verdict at the cut's own resolution (SPEC §7:
+    /// under 50 ms at 100k triangles).
     LivePreview,
+    /// What the editor recomputes per drag step: the same, with the revolve check on a
+    /// quarter of the lines ([`crate::pipeline::PreviewDetail::Drag`]).
+    LivePreviewDrag,
 }
 
 impl Stage {
     /// Every stage, in pipeline order.
-    pub const ALL: [Stage; 10] = [
+    pub const ALL: [Stage; 11] = [
         Stage::SectionPlacement,
         Stage::BoundingVolume,
         Stage::BooleanSegmentation,
@@ -90,6 +95,7 @@ impl Stage {
         Stage::BoltPlacementBoolean,
         Stage::ThreadedCut,
         Stage::LivePreview,
+        Stage::LivePreviewDrag,
     ];
     /// A short label.
     pub fn label(self) -> &'static str {
@@ -103,7 +109,8 @@ impl Stage {
             Stage::BoltPlacement => "bolt placement (construction)",
             Stage::BoltPlacementBoolean => "bolt placement (Booleans)",
             Stage::ThreadedCut => "threaded cut, collision off",
-            Stage::LivePreview => "live preview (ours)",
+            Stage::LivePreview => "live preview, at rest (ours)",
+            Stage::LivePreviewDrag => "live preview, dragging (ours)",
         }
     }
 }
@@ -304,6 +311,10 @@ pub fn bench_model(
     let params = crate::pipeline::CutParams::new(section);
     let (t, _) = time(runs, || crate::pipeline::preview_cut(mesh, &params, &tol))?;
     push(Stage::LivePreview, t);
+    let (t, _) = time(runs, || {
+        crate::pipeline::preview_cut_at(mesh, &params, &tol, crate::pipeline::PreviewDetail::Drag)
+    })?;
+    push(Stage::LivePreviewDrag, t);
 
     let paper_ms = bbg + bs + sr + bp;
     let ours_ms = ex + rv + bp;

@@ -249,7 +249,7 @@ pub fn check_with(
     engine: &dyn BooleanEngine,
 ) -> Result<Collision> {
     let t = std::time::Instant::now();
-    let mut c = match method {
+    let c = match method {
         CollisionMethod::Revolve => revolve(m1, m2, motion, settings),
         CollisionMethod::Swept => {
             let mut c = swept(m1, m2, motion, settings, engine)?;
@@ -266,6 +266,12 @@ pub fn check_with(
             ))
         }
     };
+    Ok(finish(c, motion, t))
+}
+
+/// A check's report completed: the points nearest and farthest from the axis, the points
+/// thinned to [`MAX_POINTS`], the time since `t`.
+fn finish(mut c: Collision, motion: &Motion, t: std::time::Instant) -> Collision {
     // The extremes from the axis (the optimizer's p_c and p_f) before thinning.
     let dist = |p: &DVec3| {
         let d = *p - motion.origin_mm;
@@ -282,7 +288,7 @@ pub fn check_with(
         .max_by(|a, b| dist(a).total_cmp(&dist(b)));
     c.report.points_mm = thin(std::mem::take(&mut c.report.points_mm));
     c.report.ms = t.elapsed().as_secs_f64() * 1e3;
-    Ok(c)
+    c
 }
 
 /// One triangle seen in the axis frame: its corners' (x, z) in the plane ⟂ axis, their
@@ -300,6 +306,9 @@ struct AxTri {
 /// and their axial heights.
 struct AxialTriangles {
     tris: Vec<AxTri>,
+    /// Per triangle its least and greatest height (a compact copy of `tris[t].h` for the
+    /// scans that ask only that).
+    span: Vec<(f64, f64)>,
 }
 
 /// `mesh` in the axis frame, without the triangles farther than `r_max` from the axis
@@ -343,8 +352,17 @@ fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangle
                 r_min,
             })
         })
+        .collect::<Vec<AxTri>>();
+    let span = tris
+        .iter()
+        .map(|t| {
+            (
+                t.h[0].min(t.h[1]).min(t.h[2]),
+                t.h[0].max(t.h[1]).max(t.h[2]),
+            )
+        })
         .collect();
-    AxialTriangles { tris }
+    AxialTriangles { tris, span }
 }
 
 fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
@@ -439,11 +457,13 @@ fn cover(q: &[DVec2; 3], r_min: f64, lines: &Lines) -> Option<Cover> {
             span: lines.nphi,
         });
     }
-    let a0 = q[0].y.atan2(q[0].x);
+    // The fast arctangent: a cover wider by its error only adds candidates, which the
+    // exact line tests reject.
+    let a0 = fast_atan2(q[0].y, q[0].x);
     let mut lo: f64 = 0.0;
     let mut hi: f64 = 0.0;
     for p in &q[1..] {
-        let mut d = p.y.atan2(p.x) - a0;
+        let mut d = fast_atan2(p.y, p.x) - a0;
         while d > std::f64::consts::PI {
             d -= TAU;
         }
@@ -455,8 +475,8 @@ fn cover(q: &[DVec2; 3], r_min: f64, lines: &Lines) -> Option<Cover> {
     }
     // Angle k is (k + PHI_OFFSET)·dphi.
     let n = lines.nphi as i64;
-    let k0 = ((a0 + lo) / lines.dphi() - PHI_OFFSET - COVER_SLACK).ceil() as i64;
-    let k1 = (((a0 + hi) / lines.dphi() - PHI_OFFSET + COVER_SLACK).floor() as i64).min(k0 + n - 1);
+    let k0 = ((a0 + lo) / lines.dphi() - PHI_OFFSET - ARC_SLACK).ceil() as i64;
+    let k1 = (((a0 + hi) / lines.dphi() - PHI_OFFSET + ARC_SLACK).floor() as i64).min(k0 + n - 1);
     if k1 < k0 {
         return None;
     }
@@ -764,166 +784,246 @@ fn union_intervals(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
 type RadiusResult = (Vec<(f64, f64)>, Vec<(usize, f64, f64, f64)>);
 
 fn revolve(m1: &Mesh, m2: &Mesh, motion: &Motion, s: &CollisionSettings) -> Collision {
-    let axes = section_axes(motion.axis);
-    let o = motion.origin_mm;
-    let t1 = axial(m1, &axes, o, f64::INFINITY);
-    let r_max = t1
-        .tris
-        .iter()
-        .flat_map(|t| t.q.iter().map(|p| p.length()))
-        .fold(0.0, f64::max);
-    let (h_lo, h_hi) = t1
-        .tris
-        .iter()
-        .flat_map(|t| t.h)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
-            (a.min(h), b.max(h))
-        });
-    let travel = motion.travel_mm;
-    let turns = motion.turns();
-    let lines = Lines::new(r_max, s.radii.max(1), s.angles.max(4));
-    // All of M2 within reach: a line's intervals need every crossing, even far ones.
-    let t2 = axial(m2, &axes, o, r_max);
-    let (b1, b2) = rayon::join(
-        || RingBuckets::of(&t1, &lines),
-        || RingBuckets::of(&t2, &lines),
-    );
-    let eps = SAMPLE_REL * (r_max + (h_hi - h_lo) + travel).max(1.0);
-    let rotates = motion.rotates;
-    let pitch = motion.pitch_mm;
-    let sgn: i64 = match motion.handedness {
-        Handedness::Right => 1,
-        Handedness::Left => -1,
-    };
-    // Per radius: swept intervals (rotating) and the collision segments of every line.
-    let per_radius: Vec<RadiusResult> = (0..lines.nr)
-        .into_par_iter()
-        .map(|j| {
-            let nphi = lines.nphi;
-            let mut scratch = Vec::new();
-            let (s1, r1) = b1.ring(j, nphi);
-            let m1_lines: Vec<Vec<(f64, f64)>> = (0..nphi)
-                .map(|k| {
-                    let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
-                    line_intervals(&t1, ids, lines.point(j, k), &mut scratch)
-                })
-                .collect();
-            let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
-                union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
-            };
-            let all = union_intervals(m1_lines.iter().flatten().copied().collect());
-            let swept_all = stretch(&all);
-            let mut hits = Vec::new();
-            if swept_all.is_empty() {
-                // Nothing of M1 passes this ring: nothing to meet.
-                return (swept_all, hits);
-            }
-            let band = (swept_all[0].0, swept_all[swept_all.len() - 1].1);
-            let (s2, r2) = b2.ring(j, nphi);
-            for k in 0..nphi {
-                let ids = &r2[s2[k] as usize..s2[k + 1] as usize];
-                // An interval of M2 meets the sweep only if it ends above the sweep's
-                // bottom and starts below its top: some crossing above, some below.
-                let tri = |t: &u32| &t2.tris[*t as usize].h;
-                let above = ids.iter().any(|t| tri(t).iter().any(|&h| h > band.0 + eps));
-                let below = ids.iter().any(|t| tri(t).iter().any(|&h| h < band.1 - eps));
-                if !(above && below) {
-                    continue;
-                }
-                let w = line_intervals(&t2, ids, lines.point(j, k), &mut scratch);
-                // Filter: the full revolution (a superset of the sweep) at this radius.
-                let filter = if rotates {
-                    &swept_all
-                } else {
-                    &stretch(&m1_lines[k])
+    RevolveScene::new(m1, m2, motion.origin_mm, motion.axis, s).sweep(motion)
+}
+
+/// The revolve check's geometry about one axis: both pieces seen in the axis frame and
+/// sorted into the sample lines. It needs the axis (the section normal through O) but not
+/// the motion's pitch or travel, so a caller that is still sizing the connector can make
+/// it meanwhile ([`crate::pipeline::preview_cut_at`] does) and then
+/// [`RevolveScene::check`] the motion the sizing gives.
+pub struct RevolveScene {
+    axes: DMat3,
+    origin_mm: DVec3,
+    axis: DVec3,
+    t1: AxialTriangles,
+    t2: AxialTriangles,
+    lines: Lines,
+    b1: RingBuckets,
+    b2: RingBuckets,
+    r_max: f64,
+    h_lo: f64,
+    h_hi: f64,
+}
+
+impl RevolveScene {
+    /// The scene of screwing `m1` out of `m2` (the split pieces, closed) about the axis
+    /// through `origin_mm` along `axis` (need not be unit), at the lines of `s`.
+    pub fn new(
+        m1: &Mesh,
+        m2: &Mesh,
+        origin_mm: DVec3,
+        axis: DVec3,
+        s: &CollisionSettings,
+    ) -> RevolveScene {
+        let axis = axis.normalize();
+        let axes = section_axes(axis);
+        let o = origin_mm;
+        let t1 = axial(m1, &axes, o, f64::INFINITY);
+        let r_max = t1
+            .tris
+            .iter()
+            .flat_map(|t| t.q.iter().map(|p| p.length()))
+            .fold(0.0, f64::max);
+        let (h_lo, h_hi) = t1
+            .tris
+            .iter()
+            .flat_map(|t| t.h)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
+                (a.min(h), b.max(h))
+            });
+        let lines = Lines::new(r_max, s.radii.max(1), s.angles.max(4));
+        // All of M2 within reach: a line's intervals need every crossing, even far ones.
+        let t2 = axial(m2, &axes, o, r_max);
+        let (b1, b2) = rayon::join(
+            || RingBuckets::of(&t1, &lines),
+            || RingBuckets::of(&t2, &lines),
+        );
+        RevolveScene {
+            axes,
+            origin_mm,
+            axis,
+            t1,
+            t2,
+            lines,
+            b1,
+            b2,
+            r_max,
+            h_lo,
+            h_hi,
+        }
+    }
+
+    /// The revolve check of `motion`, whose axis and origin must be the scene's (to
+    /// 1e-12); errors otherwise. The verdict is [`check_with`]'s for the same pieces,
+    /// motion and settings.
+    pub fn check(&self, motion: &Motion) -> Result<Collision> {
+        let same_axis = (motion.axis - self.axis).length() <= 1e-12
+            && (motion.origin_mm - self.origin_mm).length()
+                <= 1e-12 * (1.0 + self.origin_mm.length());
+        if !same_axis {
+            return Err(Error::Section(
+                "internal: the screwing motion is about another axis than its revolve scene; make the scene for this axis".into(),
+            ));
+        }
+        let t = std::time::Instant::now();
+        Ok(finish(self.sweep(motion), motion, t))
+    }
+
+    fn sweep(&self, motion: &Motion) -> Collision {
+        let RevolveScene {
+            axes,
+            t1,
+            t2,
+            lines,
+            b1,
+            b2,
+            r_max,
+            h_lo,
+            h_hi,
+            ..
+        } = self;
+        let (axes, r_max, h_lo, h_hi) = (*axes, *r_max, *h_lo, *h_hi);
+        let o = self.origin_mm;
+        let travel = motion.travel_mm;
+        let turns = motion.turns();
+        let eps = SAMPLE_REL * (r_max + (h_hi - h_lo) + travel).max(1.0);
+        let rotates = motion.rotates;
+        let pitch = motion.pitch_mm;
+        let sgn: i64 = match motion.handedness {
+            Handedness::Right => 1,
+            Handedness::Left => -1,
+        };
+        // Per radius: swept intervals (rotating) and the collision segments of every line.
+        let per_radius: Vec<RadiusResult> = (0..lines.nr)
+            .into_par_iter()
+            .map(|j| {
+                let nphi = lines.nphi;
+                let mut scratch = Vec::new();
+                let (s1, r1) = b1.ring(j, nphi);
+                let m1_lines: Vec<Vec<(f64, f64)>> = (0..nphi)
+                    .map(|k| {
+                        let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
+                        line_intervals(t1, ids, lines.point(j, k), &mut scratch)
+                    })
+                    .collect();
+                let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
+                    union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
                 };
-                let candidate = w
-                    .iter()
-                    .any(|&(a, b)| filter.iter().any(|&(c, d)| b.min(d) - a.max(c) > eps));
-                if !candidate {
-                    continue;
+                let all = union_intervals(m1_lines.iter().flatten().copied().collect());
+                let swept_all = stretch(&all);
+                let mut hits = Vec::new();
+                if swept_all.is_empty() {
+                    // Nothing of M1 passes this ring: nothing to meet.
+                    return (swept_all, hits);
                 }
-                let mut covered: Vec<(f64, f64)> = Vec::new();
-                let mut contact = f64::INFINITY;
-                let mut meet = |lo: f64, hi: f64, s_at: f64| {
-                    if hi - lo > eps {
-                        covered.push((lo, hi));
-                        contact = contact.min(s_at);
-                    }
-                };
-                for &(a, b) in &w {
-                    if !rotates {
-                        // A pulled dowel touches when its top reaches the interval.
-                        for &(c, d) in &m1_lines[k] {
-                            meet(a.max(c), b.min(d + travel), (a - d).max(0.0));
-                        }
+                let band = (swept_all[0].0, swept_all[swept_all.len() - 1].1);
+                let (s2, r2) = b2.ring(j, nphi);
+                for k in 0..nphi {
+                    let ids = &r2[s2[k] as usize..s2[k + 1] as usize];
+                    // An interval of M2 meets the sweep only if it ends above the sweep's
+                    // bottom and starts below its top: some crossing above, some below.
+                    let span = |t: &u32| t2.span[*t as usize];
+                    let above = || ids.iter().any(|t| span(t).1 > band.0 + eps);
+                    let below = || ids.iter().any(|t| span(t).0 < band.1 - eps);
+                    if !(above() && below()) {
                         continue;
                     }
-                    // Exact (to the sampling): M1's line k2 passes angle k after turning
-                    // Δ and then every full turn, its intervals laid up by the travel
-                    // s0 = s_Δ + m·pitch then. Only the passes that can meet [a, b] are
-                    // visited: from the last one below it, while the interval's bottom
-                    // stays under b.
-                    for (k2, base) in m1_lines.iter().enumerate() {
-                        let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(nphi as i64);
-                        let s_delta = steps as f64 / nphi as f64 * pitch;
-                        for &(c, d) in base {
-                            let mut m = if pitch > 0.0 {
-                                ((a - d - s_delta) / pitch).floor().max(0.0)
-                            } else {
-                                0.0
-                            };
-                            loop {
-                                let s0 = s_delta + m * pitch;
-                                if s0 > travel + eps || c + s0 >= b - eps {
-                                    break;
+                    let w = line_intervals(t2, ids, lines.point(j, k), &mut scratch);
+                    // Filter: the full revolution (a superset of the sweep) at this radius.
+                    let filter = if rotates {
+                        &swept_all
+                    } else {
+                        &stretch(&m1_lines[k])
+                    };
+                    let candidate = w
+                        .iter()
+                        .any(|&(a, b)| filter.iter().any(|&(c, d)| b.min(d) - a.max(c) > eps));
+                    if !candidate {
+                        continue;
+                    }
+                    let mut covered: Vec<(f64, f64)> = Vec::new();
+                    let mut contact = f64::INFINITY;
+                    let mut meet = |lo: f64, hi: f64, s_at: f64| {
+                        if hi - lo > eps {
+                            covered.push((lo, hi));
+                            contact = contact.min(s_at);
+                        }
+                    };
+                    for &(a, b) in &w {
+                        if !rotates {
+                            // A pulled dowel touches when its top reaches the interval.
+                            for &(c, d) in &m1_lines[k] {
+                                meet(a.max(c), b.min(d + travel), (a - d).max(0.0));
+                            }
+                            continue;
+                        }
+                        // Exact (to the sampling): M1's line k2 passes angle k after turning
+                        // Δ and then every full turn, its intervals laid up by the travel
+                        // s0 = s_Δ + m·pitch then. Only the passes that can meet [a, b] are
+                        // visited: from the last one below it, while the interval's bottom
+                        // stays under b.
+                        for (k2, base) in m1_lines.iter().enumerate() {
+                            let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(nphi as i64);
+                            let s_delta = steps as f64 / nphi as f64 * pitch;
+                            for &(c, d) in base {
+                                let mut m = if pitch > 0.0 {
+                                    ((a - d - s_delta) / pitch).floor().max(0.0)
+                                } else {
+                                    0.0
+                                };
+                                loop {
+                                    let s0 = s_delta + m * pitch;
+                                    if s0 > travel + eps || c + s0 >= b - eps {
+                                        break;
+                                    }
+                                    meet(a.max(c + s0), b.min(d + s0), s0);
+                                    if pitch <= 0.0 {
+                                        break;
+                                    }
+                                    m += 1.0;
                                 }
-                                meet(a.max(c + s0), b.min(d + s0), s0);
-                                if pitch <= 0.0 {
-                                    break;
-                                }
-                                m += 1.0;
                             }
                         }
                     }
+                    for (lo, hi) in union_intervals(covered) {
+                        hits.push((k, lo, hi, contact));
+                    }
                 }
-                for (lo, hi) in union_intervals(covered) {
-                    hits.push((k, lo, hi, contact));
-                }
+                (swept_all, hits)
+            })
+            .collect();
+        let mut volume = 0.0;
+        let mut points = Vec::new();
+        let mut first: Option<f64> = None;
+        for (j, (_, hits)) in per_radius.iter().enumerate() {
+            let area = lines.r(j) * lines.dr * lines.dphi();
+            for &(k, lo, hi, sc) in hits {
+                volume += (hi - lo) * area;
+                first = Some(first.map_or(sc, |f: f64| f.min(sc)));
+                let p2 = lines.point(j, k);
+                points.push(o + axes * DVec3::new(p2.x, 0.5 * (lo + hi), p2.y));
             }
-            (swept_all, hits)
-        })
-        .collect();
-    let mut volume = 0.0;
-    let mut points = Vec::new();
-    let mut first: Option<f64> = None;
-    for (j, (_, hits)) in per_radius.iter().enumerate() {
-        let area = lines.r(j) * lines.dr * lines.dphi();
-        for &(k, lo, hi, sc) in hits {
-            volume += (hi - lo) * area;
-            first = Some(first.map_or(sc, |f: f64| f.min(sc)));
-            let p2 = lines.point(j, k);
-            points.push(o + axes * DVec3::new(p2.x, 0.5 * (lo + hi), p2.y));
         }
-    }
-    // S for display: the outer radius of the swept set per height, revolved.
-    let swept = envelope_mesh(&per_radius, &lines, &axes, o);
-    Collision {
-        report: CollisionReport {
-            collides: volume > 0.0,
-            volume_mm3: volume,
-            method: CollisionMethod::Revolve,
-            points_mm: points,
-            first_contact_mm: first,
-            nearest_axis_mm: None,
-            farthest_axis_mm: None,
-            turns,
-            ms: 0.0,
-        },
-        meshes: swept.map(|swept| CollisionMeshes {
-            swept: KeyedMesh::new(swept),
-            region: None,
-        }),
+        // S for display: the outer radius of the swept set per height, revolved.
+        let swept = envelope_mesh(&per_radius, lines, &axes, o);
+        Collision {
+            report: CollisionReport {
+                collides: volume > 0.0,
+                volume_mm3: volume,
+                method: CollisionMethod::Revolve,
+                points_mm: points,
+                first_contact_mm: first,
+                nearest_axis_mm: None,
+                farthest_axis_mm: None,
+                turns,
+                ms: 0.0,
+            },
+            meshes: swept.map(|swept| CollisionMeshes {
+                swept: KeyedMesh::new(swept),
+                region: None,
+            }),
+        }
     }
 }
 

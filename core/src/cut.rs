@@ -123,37 +123,65 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             }
         }
     }
-    // 3. Flood from the +side of every contour half-edge without crossing the contour.
-    // Adjacency through a vertex → triangles table (two counting passes, no hashing).
-    let vt = VertexTriangles::new(positions.len(), &tris);
-    let mut side = vec![0u8; tris.len()]; // 0 unknown, 1 = M1
-    let mut stack: Vec<u32> = Vec::new();
-    for &(a, b) in &seeds {
-        if let Some(t) = vt.with_half_edge(&tris, a, b) {
-            if side[t as usize] == 0 {
-                side[t as usize] = 1;
-                stack.push(t);
-            }
-        }
-    }
-    while let Some(t) = stack.pop() {
-        let tri = tris[t as usize];
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            if on_contour[a as usize]
-                && on_contour[b as usize]
-                && contour_edges.contains(&(a.min(b), a.max(b)))
-            {
-                continue;
-            }
-            if let Some(u) = vt.with_half_edge(&tris, b, a) {
-                if side[u as usize] == 0 {
-                    side[u as usize] = 1;
-                    stack.push(u);
+    // 3. Flood from the +side of every contour half-edge without crossing the contour,
+    // through a vertex → triangles table (two counting passes, no hashing). The table
+    // first holds only the triangles with a corner on the plane's positive side (or on
+    // the contour): the piece cut off usually lies there, and the rest of the model need
+    // not be indexed. Where the flood steps past them (the piece reaches back across the
+    // plane through another region), it starts again on the whole table.
+    let on_plus = |v: u32| heights.get(v as usize).is_none_or(|&h| h >= 0.0);
+    let near: Vec<u32> = (0..tris.len() as u32)
+        .filter(|&t| tris[t as usize].iter().any(|&v| on_plus(v)))
+        .collect();
+    let flood = |vt: &VertexTriangles| -> Option<Vec<u8>> {
+        let mut side = vec![0u8; tris.len()]; // 0 unknown, 1 = M1
+        let mut stack: Vec<u32> = Vec::new();
+        for &(a, b) in &seeds {
+            if let Some(t) = vt.with_half_edge(&tris, a, b) {
+                if side[t as usize] == 0 {
+                    side[t as usize] = 1;
+                    stack.push(t);
                 }
             }
         }
-    }
+        while let Some(t) = stack.pop() {
+            let tri = tris[t as usize];
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                if on_contour[a as usize]
+                    && on_contour[b as usize]
+                    && contour_edges.contains(&(a.min(b), a.max(b)))
+                {
+                    continue;
+                }
+                match vt.with_half_edge(&tris, b, a) {
+                    Some(u) if side[u as usize] == 0 => {
+                        side[u as usize] = 1;
+                        stack.push(u);
+                    }
+                    Some(_) => {}
+                    // Not in a partial table: flood the whole one.
+                    None if vt.partial => return None,
+                    None => {}
+                }
+            }
+        }
+        Some(side)
+    };
+    let partial = VertexTriangles::new(positions.len(), &tris, &near, true);
+    let (vt, side) = match flood(&partial) {
+        Some(side) => (partial, side),
+        None => {
+            let all: Vec<u32> = (0..tris.len() as u32).collect();
+            let vt = VertexTriangles::new(positions.len(), &tris, &all, false);
+            let side = flood(&vt).ok_or_else(|| {
+                Error::Section("internal: the flood of the whole mesh stopped".into())
+            })?;
+            (vt, side)
+        }
+    };
+    // The triangle across each contour edge has both its ends on the plane, so it is in
+    // a partial table too.
     for &(a, b) in &seeds {
         if let Some(t) = vt.with_half_edge(&tris, b, a) {
             if side[t as usize] == 1 {
@@ -206,17 +234,19 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
     })
 }
 
-/// For every vertex, the triangles that use it (compressed rows).
+/// For every vertex, the triangles among `ids` that use it (compressed rows).
 struct VertexTriangles {
     start: Vec<u32>,
     tris: Vec<u32>,
+    /// Only some of the triangles are in it: a missing neighbour may be outside it.
+    partial: bool,
 }
 
 impl VertexTriangles {
-    fn new(n_vertices: usize, tris: &[[u32; 3]]) -> VertexTriangles {
+    fn new(n_vertices: usize, tris: &[[u32; 3]], ids: &[u32], partial: bool) -> VertexTriangles {
         let mut start = vec![0u32; n_vertices + 1];
-        for t in tris {
-            for &v in t {
+        for &i in ids {
+            for &v in &tris[i as usize] {
                 start[v as usize + 1] += 1;
             }
         }
@@ -224,14 +254,18 @@ impl VertexTriangles {
             start[i + 1] += start[i];
         }
         let mut fill = start.clone();
-        let mut list = vec![0u32; tris.len() * 3];
-        for (i, t) in tris.iter().enumerate() {
-            for &v in t {
-                list[fill[v as usize] as usize] = i as u32;
+        let mut list = vec![0u32; ids.len() * 3];
+        for &i in ids {
+            for &v in &tris[i as usize] {
+                list[fill[v as usize] as usize] = i;
                 fill[v as usize] += 1;
             }
         }
-        VertexTriangles { start, tris: list }
+        VertexTriangles {
+            start,
+            tris: list,
+            partial,
+        }
     }
     /// The triangle holding the directed edge a → b (a closed, oriented mesh has one).
     fn with_half_edge(&self, tris: &[[u32; 3]], a: u32, b: u32) -> Option<u32> {

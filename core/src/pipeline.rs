@@ -397,21 +397,100 @@ pub struct CutPreview {
     pub collision: Option<CollisionReport>,
     /// The swept set's envelope for display, with the verdict.
     pub swept: Option<KeyedMesh>,
+    /// How closely the screwing was checked.
+    pub detail: PreviewDetail,
 }
 
+/// How closely a live preview checks the screwing.
+///
+/// A front end asks for [`PreviewDetail::Drag`] while the section moves under the hand and
+/// for [`PreviewDetail::Full`] once it rests (and the cut itself always checks at full
+/// resolution), so a drag follows the pointer and the verdict that stays on screen is the
+/// cut's own.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum PreviewDetail {
+    /// The revolve check at the resolution the cut will use
+    /// ([`collision::CollisionSettings::default`]).
+    #[default]
+    Full,
+    /// The revolve check on a quarter of the lines ([`DRAG_COLLISION`]): about 3× faster at
+    /// 110k triangles. A contact narrower than its line spacing (about 1.3 % of M1's reach
+    /// across, 6° around) can go unseen, and one it sees can look larger.
+    Drag,
+}
+
+/// The revolve check's resolution for [`PreviewDetail::Drag`]: half the radii and half the
+/// angles of the default (a quarter of the lines).
+pub const DRAG_COLLISION: collision::CollisionSettings = collision::CollisionSettings {
+    radii: 80,
+    angles: 60,
+    swept_resolution: 64,
+};
+
 /// Previews cutting `mesh` (closed, oriented) with `params`; errors say why the section is
-/// invalid (misses the model, does not separate, grazes).
+/// invalid (misses the model, does not separate, grazes). The screwing check runs at full
+/// resolution ([`preview_cut_at`] with [`PreviewDetail::Full`]).
 pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<CutPreview> {
+    preview_cut_at(mesh, params, tol, PreviewDetail::Full)
+}
+
+/// [`preview_cut`] with the screwing checked at `detail`.
+pub fn preview_cut_at(
+    mesh: &Mesh,
+    params: &CutParams,
+    tol: &Tolerances,
+    detail: PreviewDetail,
+) -> Result<CutPreview> {
     let section = params.section;
     let contour = contour::compute(mesh, &section, tol)?;
     let region = contour.pick_region(&section)?;
     let poly = region_polygon(&contour, region);
-    let c = match params.center_method {
-        CenterMethod::Inscribed => center::inscribed_center(&poly, tol.inscribed_precision_rel)?,
-        CenterMethod::K3m => center::k3m_center(&poly, tol.k3m_resolution_px)?,
+    // The centre and the split need only the contour: side by side (both are serial).
+    let (c, pieces) = rayon::join(
+        || match params.center_method {
+            CenterMethod::Inscribed => center::inscribed_center(&poly, tol.inscribed_precision_rel),
+            CenterMethod::K3m => center::k3m_center(&poly, tol.k3m_resolution_px),
+        },
+        || cut::exact_cut(mesh, &contour, region),
+    );
+    let (c, pieces) = (c?, pieces?);
+    let o = contour.frame.to_3d(c.point);
+    let settings = match detail {
+        PreviewDetail::Full => collision::CollisionSettings::default(),
+        PreviewDetail::Drag => DRAG_COLLISION,
     };
-    let pieces = cut::exact_cut(mesh, &contour, region)?;
-    let (v1, v2) = rayon::join(|| pieces.m1.signed_volume(), || pieces.m2.signed_volume());
+    // The sizing (serial) beside the volumes and the revolve check's scene, which needs
+    // the axis but not the connector the sizing picks.
+    let ((v1, v2), (nominal, scene)) = rayon::join(
+        || rayon::join(|| pieces.m1.signed_volume(), || pieces.m2.signed_volume()),
+        || {
+            rayon::join(
+                // What the cut will make: the sizing with the exact wall proof on these
+                // pieces.
+                || {
+                    connector::sized(
+                        &pieces.m1,
+                        &pieces.m2,
+                        o,
+                        section.normal,
+                        c.radius_mm,
+                        &params.connector,
+                    )
+                },
+                || {
+                    (params.collision != CollisionMethod::Off).then(|| {
+                        collision::RevolveScene::new(
+                            &pieces.m1,
+                            &pieces.m2,
+                            o,
+                            section.normal,
+                            &settings,
+                        )
+                    })
+                },
+            )
+        },
+    );
     // The exact cut conserves volume: vol(M) = v1 + v2 (to rounding), no third pass.
     let min_v = tol.min_part_volume_rel * (v1 + v2).abs();
     if v1 <= min_v || v2 <= min_v {
@@ -420,32 +499,23 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
                 .into(),
         ));
     }
+    let nominal = nominal?;
     let reg = &contour.regions[region];
     let mut region_loops = vec![reg.outer];
     region_loops.extend(reg.holes.iter().copied());
-    let o = contour.frame.to_3d(c.point);
-    // What the cut will make: the sizing with the exact wall proof on these pieces.
-    let nominal = connector::sized(
-        &pieces.m1,
-        &pieces.m2,
-        o,
-        section.normal,
-        c.radius_mm,
-        &params.connector,
-    )?;
-    let (collision, swept) = if params.collision == CollisionMethod::Off {
-        (None, None)
-    } else {
-        let motion =
-            collision::Motion::nominal(&nominal, params.connector.handedness, o, section.normal);
-        let col = collision::check(
-            &pieces.m1,
-            &pieces.m2,
-            &motion,
-            CollisionMethod::Revolve,
-            &crate::boolean::ManifoldEngine::default(),
-        )?;
-        (Some(col.report), col.meshes.map(|m| m.swept))
+    // The swept check is too slow to follow a drag: the preview uses the revolve check.
+    let (collision, swept) = match scene {
+        None => (None, None),
+        Some(scene) => {
+            let motion = collision::Motion::nominal(
+                &nominal,
+                params.connector.handedness,
+                o,
+                section.normal,
+            );
+            let col = scene.check(&motion)?;
+            (Some(col.report), col.meshes.map(|m| m.swept))
+        }
     };
     Ok(CutPreview {
         loops: contour.loops.iter().map(|l| l.points.clone()).collect(),
@@ -458,5 +528,6 @@ pub fn preview_cut(mesh: &Mesh, params: &CutParams, tol: &Tolerances) -> Result<
         connector: nominal,
         collision,
         swept,
+        detail,
     })
 }

@@ -23,7 +23,7 @@ use crate::geom::RigidMotion;
 use crate::ids::PartId;
 use crate::mesh::bvh::Bvh;
 use crate::mesh::{Mesh, MeshKey};
-use crate::pipeline::{self, CutParams, CutPreview};
+use crate::pipeline::{self, CutParams, CutPreview, PreviewDetail};
 use crate::place::{self, Placement};
 use crate::tolerance::Tolerances;
 use crate::tree::PartsTree;
@@ -64,6 +64,9 @@ pub struct PickJob {
     pub intent: PickIntent,
     /// The cut settings for a placed section (its section is replaced by the placement).
     pub template: CutParams,
+    /// How closely the placed section's screwing is checked ([`PreviewDetail::Drag`] for
+    /// a hover that follows a hand).
+    pub detail: PreviewDetail,
 }
 
 /// The live preview of a section.
@@ -75,6 +78,9 @@ pub struct PreviewJob {
     pub part: Option<PartId>,
     /// The section and connector.
     pub params: CutParams,
+    /// How closely the screwing is checked: [`PreviewDetail::Drag`] while the section
+    /// moves, [`PreviewDetail::Full`] once it rests.
+    pub detail: PreviewDetail,
 }
 
 /// A previewed section.
@@ -405,7 +411,7 @@ fn pick(
                         section: pl.section,
                         ..job.template
                     };
-                    let pv = preview_on(&p.mesh, h.part, &params, tol);
+                    let pv = preview_on(&p.mesh, h.part, &params, tol, job.detail);
                     (Some(Ok(pl)), Some(pv))
                 }
                 Err(e) => (Some(Err(e.to_string())), None),
@@ -423,8 +429,14 @@ fn pick(
     }
 }
 
-fn preview_on(mesh: &Mesh, part: PartId, params: &CutParams, tol: &Tolerances) -> Previewed {
-    let preview = pipeline::preview_cut(mesh, params, tol).map_err(|e| e.to_string());
+fn preview_on(
+    mesh: &Mesh,
+    part: PartId,
+    params: &CutParams,
+    tol: &Tolerances,
+    detail: PreviewDetail,
+) -> Previewed {
+    let preview = pipeline::preview_cut_at(mesh, params, tol, detail).map_err(|e| e.to_string());
     Previewed {
         params: *params,
         part: Ok(part),
@@ -449,7 +461,7 @@ pub fn preview(job: &PreviewJob, tol: &Tolerances) -> Previewed {
         }
     };
     match job.tree.parts.get(&part) {
-        Some(p) => preview_on(&p.mesh, part, &job.params, tol),
+        Some(p) => preview_on(&p.mesh, part, &job.params, tol, job.detail),
         None => {
             let why = Error::Project(format!("part {part} is gone")).to_string();
             Previewed {

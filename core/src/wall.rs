@@ -131,27 +131,48 @@ pub fn free_height(
 /// radius `r` over `0 ≤ z ≤ h`?
 fn enters(t: [DVec3; 3], r: f64, h: f64) -> bool {
     let poly = clip_slab(&t, 0.0, h);
-    if poly.is_empty() {
+    let q = poly.corners();
+    if q.is_empty() {
         return false;
     }
-    let q: Vec<DVec2> = poly.iter().map(|p| p.truncate()).collect();
-    if q.iter().any(|p| p.length_squared() <= r * r) {
+    if q.iter().any(|p| p.truncate().length_squared() <= r * r) {
         return true;
     }
     // The axis inside the projected polygon (either orientation; a degenerate projection
     // has no inside and is decided by its edges).
     let n = q.len();
-    let cross = |a: DVec2, b: DVec2| a.x * b.y - a.y * b.x;
-    let signs: Vec<f64> = (0..n).map(|i| cross(q[i], q[(i + 1) % n])).collect();
-    if n >= 3 && (signs.iter().all(|&s| s > 0.0) || signs.iter().all(|&s| s < 0.0)) {
+    let edge = |i: usize| (q[i].truncate(), q[(i + 1) % n].truncate());
+    let cross = |(a, b): (DVec2, DVec2)| a.x * b.y - a.y * b.x;
+    if n >= 3 && ((0..n).all(|i| cross(edge(i)) > 0.0) || (0..n).all(|i| cross(edge(i)) < 0.0)) {
         return true;
     }
-    (0..n).any(|i| crate::geom::point_segment_distance(DVec2::ZERO, q[i], q[(i + 1) % n]) <= r)
+    (0..n).any(|i| {
+        let (a, b) = edge(i);
+        crate::geom::point_segment_distance(DVec2::ZERO, a, b) <= r
+    })
+}
+
+/// A convex polygon of at most five corners: a triangle clipped by two parallel planes
+/// (each clip adds at most one corner). On the stack: the wall proof clips thousands of
+/// triangles per connector.
+#[derive(Clone, Copy)]
+struct SlabPolygon {
+    p: [DVec3; 5],
+    n: usize,
+}
+
+impl SlabPolygon {
+    fn corners(&self) -> &[DVec3] {
+        &self.p[..self.n]
+    }
 }
 
 /// The convex polygon `t ∩ { z0 ≤ z ≤ z1 }` (Sutherland–Hodgman), empty when they miss.
-fn clip_slab(t: &[DVec3; 3], z0: f64, z1: f64) -> Vec<DVec3> {
-    let mut poly: Vec<DVec3> = t.to_vec();
+fn clip_slab(t: &[DVec3; 3], z0: f64, z1: f64) -> SlabPolygon {
+    let mut poly = SlabPolygon {
+        p: [t[0], t[1], t[2], DVec3::ZERO, DVec3::ZERO],
+        n: 3,
+    };
     for (keep_above, level) in [(true, z0), (false, z1)] {
         let inside = |p: &DVec3| {
             if keep_above {
@@ -160,23 +181,35 @@ fn clip_slab(t: &[DVec3; 3], z0: f64, z1: f64) -> Vec<DVec3> {
                 p.z <= level
             }
         };
-        let mut out = Vec::with_capacity(poly.len() + 2);
-        for i in 0..poly.len() {
-            let a = poly[i];
-            let b = poly[(i + 1) % poly.len()];
+        let mut out = SlabPolygon {
+            p: [DVec3::ZERO; 5],
+            n: 0,
+        };
+        let mut push = |p: DVec3| {
+            // A convex polygon of n corners clipped by a plane has at most n + 1: never
+            // more than five here.
+            if let Some(slot) = out.p.get_mut(out.n) {
+                *slot = p;
+                out.n += 1;
+            }
+        };
+        let c = poly.corners();
+        for i in 0..c.len() {
+            let a = c[i];
+            let b = c[(i + 1) % c.len()];
             let (ia, ib) = (inside(&a), inside(&b));
             if ia {
-                out.push(a);
+                push(a);
             }
             if ia != ib {
                 let s = (level - a.z) / (b.z - a.z);
                 let mut p = a + (b - a) * s;
                 p.z = level;
-                out.push(p);
+                push(p);
             }
         }
         poly = out;
-        if poly.is_empty() {
+        if poly.n == 0 {
             break;
         }
     }

@@ -325,3 +325,88 @@ fn a_block_screwing_up_into_a_slab_touches_when_its_top_reaches_it() {
         c.volume_mm3
     );
 }
+
+/// The revolve scene made before the motion is known (as the live preview makes it, beside
+/// the connector's sizing) gives exactly the verdict of the one-call check, and refuses a
+/// motion about another axis.
+#[test]
+fn a_revolve_scene_made_before_the_motion_gives_the_checks_own_verdict() {
+    let m = demo_300();
+    // The belly front collides; the arm does not.
+    for s in [
+        Section::new(DVec3::new(45.0, -100.0, 25.0), DVec3::Z, 30.0).unwrap(),
+        Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 20.0).unwrap(),
+    ] {
+        let (m1, m2, motion) = demo_split(&m, s);
+        let direct = collision::check(
+            &m1,
+            &m2,
+            &motion,
+            CollisionMethod::Revolve,
+            &ManifoldEngine::default(),
+        )
+        .unwrap();
+        let scene = collision::RevolveScene::new(
+            &m1,
+            &m2,
+            motion.origin_mm,
+            motion.axis,
+            &CollisionSettings::default(),
+        );
+        let c = scene.check(&motion).unwrap();
+        assert_eq!(c.report.collides, direct.report.collides, "{s:?}");
+        assert_eq!(c.report.volume_mm3, direct.report.volume_mm3, "{s:?}");
+        assert_eq!(c.report.points_mm, direct.report.points_mm, "{s:?}");
+        assert_eq!(c.report.first_contact_mm, direct.report.first_contact_mm);
+        let mut other = motion;
+        other.axis = (motion.axis + DVec3::new(0.0, 0.1, 0.0)).normalize();
+        let e = scene.check(&other).unwrap_err().to_string();
+        assert!(e.contains("another axis"), "{e}");
+    }
+}
+
+/// The live preview while a section is dragged checks the screwing on a quarter of the
+/// lines. On the demo's arm, head and belly front it gives the full check's verdict, the
+/// same connector and the same volumes; the collision volume it sees is the full one's
+/// within a third.
+#[test]
+fn the_drag_preview_gives_the_verdicts_of_the_full_one() {
+    use screwsplit_core::pipeline::{preview_cut_at, CutParams, PreviewDetail};
+    let m = demo_300();
+    let tol = Tolerances::default();
+    for (s, collides) in [
+        (
+            Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 20.0).unwrap(),
+            false,
+        ),
+        (
+            Section::new(DVec3::new(0.0, 75.0, 0.0), DVec3::Y, 60.0).unwrap(),
+            false,
+        ),
+        (
+            Section::new(DVec3::new(45.0, -100.0, 25.0), DVec3::Z, 30.0).unwrap(),
+            true,
+        ),
+    ] {
+        let p = CutParams::new(s);
+        let full = preview_cut_at(&m, &p, &tol, PreviewDetail::Full).unwrap();
+        let drag = preview_cut_at(&m, &p, &tol, PreviewDetail::Drag).unwrap();
+        assert_eq!(
+            (full.detail, drag.detail),
+            (PreviewDetail::Full, PreviewDetail::Drag)
+        );
+        let (a, b) = (full.collision.unwrap(), drag.collision.unwrap());
+        assert_eq!((a.collides, b.collides), (collides, collides), "{s:?}");
+        if collides {
+            assert!(
+                rel(b.volume_mm3, a.volume_mm3) < 0.34,
+                "{} vs {}",
+                b.volume_mm3,
+                a.volume_mm3
+            );
+        }
+        assert_eq!(full.connector.diameter_mm, drag.connector.diameter_mm);
+        assert_eq!(full.connector.length_mm, drag.connector.length_mm);
+        assert_eq!(full.volumes_mm3, drag.volumes_mm3);
+    }
+}

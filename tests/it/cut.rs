@@ -135,3 +135,47 @@ fn a_thread_too_small_to_print_falls_back_to_a_dowel_and_says_so() {
         );
     }
 }
+
+/// An arch (two legs and a lintel) cut through one leg only: the piece cut off goes up that
+/// leg, over the lintel and down the other leg, back across the plane through the other
+/// leg's section, to its foot. The exact cut first indexes only the triangles on the
+/// plane's positive side; this piece reaches past them, so the flood must start again on
+/// the whole mesh. The foot of the cut leg is all that stays below.
+#[test]
+fn a_piece_reaching_back_across_the_plane_is_cut_whole() {
+    use glam::DVec3;
+    use screwsplit_core::contour::{self, Section};
+    use screwsplit_core::cut::exact_cut;
+    let b = |lo: [f64; 3], hi: [f64; 3]| grid_box(DVec3::from(lo), DVec3::from(hi), 4);
+    // Legs 20 × 20 × 60 mm at x ∈ [0, 20] and [60, 80]; a lintel 80 × 20 × 20 on top.
+    let legs = boolean(
+        &b([0.0, 0.0, 0.0], [20.0, 20.0, 65.0]),
+        &b([60.0, 0.0, 0.0], [80.0, 20.0, 65.0]),
+        BoolOp::Union,
+    );
+    let arch = boolean(
+        &legs,
+        &b([0.0, 0.0, 60.0], [80.0, 20.0, 80.0]),
+        BoolOp::Union,
+    );
+    assert_solid(&arch, "arch");
+    let tol = Tolerances::default();
+    // The plane z = 25 crosses both legs; the section picks the left one's region.
+    let s = Section::new(DVec3::new(10.0, 10.0, 25.0), DVec3::Z, 5.0).unwrap();
+    let c = contour::compute(&arch, &s, &tol).unwrap();
+    assert_eq!(c.regions.len(), 2);
+    let region = c.pick_region(&s).unwrap();
+    let pieces = exact_cut(&arch, &c, region).unwrap();
+    assert_solid(&pieces.m1, "the arch less one foot");
+    assert_solid(&pieces.m2, "the foot");
+    let foot = 20.0 * 20.0 * 25.0;
+    assert!(rel(pieces.m2.signed_volume(), foot) < 1e-12);
+    assert!(rel(pieces.m1.signed_volume(), arch.signed_volume() - foot) < 1e-12);
+    // The other leg's foot, wholly below the plane, went with the piece.
+    assert!(
+        pieces.m1.bbox().min.z.abs() < 1e-12,
+        "{:?}",
+        pieces.m1.bbox()
+    );
+    assert!(pieces.m2.bbox().max.x <= 20.0 + 1e-12);
+}

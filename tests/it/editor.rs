@@ -374,6 +374,19 @@ fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step()
     assert_eq!(s2.center_mm, s1.center_mm);
     // Nothing was committed by dragging a new section.
     assert_eq!(h.state().ed.project().cuts.len(), 0);
+    // At rest, the preview on screen is the full screwing check (the drag's were coarse).
+    settle(&mut h);
+    {
+        use screwsplit_core::pipeline::PreviewDetail;
+        let e = h.state().ed.edit.as_ref().unwrap();
+        assert!(
+            e.current(),
+            "the preview shown is not of the section at rest"
+        );
+        assert_eq!(e.shown.map(|a| a.detail), Some(PreviewDetail::Full));
+        let pv = e.preview.as_ref().expect("a valid preview");
+        assert_eq!(pv.detail, PreviewDetail::Full);
+    }
 
     // Cut with the first placement, then drag the cut's handle: one EditCut step.
     type_into(&mut h, "Section", "85,45,5,1,0,0,30");

@@ -8,7 +8,7 @@ use glam::DVec3;
 use screwsplit_core::document::PartId;
 use screwsplit_core::geom::RigidMotion;
 use screwsplit_core::mesh::bvh::Bvh;
-use screwsplit_core::pipeline::CutParams;
+use screwsplit_core::pipeline::{CutParams, PreviewDetail};
 use screwsplit_core::place::{thinnest_section, thinnest_section_full};
 use screwsplit_core::preview::{Answer, PickIntent, PickJob, PickPart, PreviewJob, Previewer};
 use screwsplit_core::tolerance::Tolerances;
@@ -70,6 +70,7 @@ fn the_preview_worker_answers_the_latest_question() {
             tree: tree.clone(),
             part: None,
             params: CutParams::new(s),
+            detail: PreviewDetail::Full,
         });
     }
     assert!(pv.wait_idle(Duration::from_secs(60)));
@@ -87,7 +88,26 @@ fn the_preview_worker_answers_the_latest_question() {
         Some(Answer::Previewed(_, p)) => {
             assert_eq!(p.params.section.center_mm.x, 85.0);
             assert_eq!(p.part, Ok(PartId::Root));
-            assert!(p.preview.is_ok());
+            let pv = p.preview.as_ref().expect("a valid preview");
+            assert_eq!(pv.detail, PreviewDetail::Full);
+        }
+        other => panic!("{other:?}"),
+    }
+    // While a section moves, the worker checks the screwing coarsely when asked to.
+    let s = screwsplit_core::contour::Section::new(DVec3::new(85.0, 45.0, 5.0), DVec3::X, 20.0)
+        .unwrap();
+    let seq = pv.preview(PreviewJob {
+        tree: tree.clone(),
+        part: None,
+        params: CutParams::new(s),
+        detail: PreviewDetail::Drag,
+    });
+    assert!(pv.wait_idle(Duration::from_secs(60)));
+    match pv.poll().last() {
+        Some(Answer::Previewed(got, p)) if *got == seq => {
+            let pv = p.preview.as_ref().expect("a valid preview");
+            assert_eq!(pv.detail, PreviewDetail::Drag);
+            assert!(pv.collision.as_ref().is_some_and(|c| !c.collides));
         }
         other => panic!("{other:?}"),
     }
@@ -107,6 +127,7 @@ fn the_preview_worker_answers_the_latest_question() {
         template: CutParams::new(
             screwsplit_core::contour::Section::new(DVec3::ZERO, DVec3::Z, 1.0).unwrap(),
         ),
+        detail: PreviewDetail::Full,
     });
     assert!(pv.wait_idle(Duration::from_secs(60)));
     let picked = pv
@@ -141,6 +162,7 @@ fn the_preview_worker_answers_the_latest_question() {
         template: CutParams::new(
             screwsplit_core::contour::Section::new(DVec3::ZERO, DVec3::Z, 1.0).unwrap(),
         ),
+        detail: PreviewDetail::Full,
     });
     assert!(pv.wait_idle(Duration::from_secs(60)));
     let miss = pv

@@ -22,7 +22,7 @@ use openxr as xr;
 use screwsplit_core::document::{Command, CutId};
 use screwsplit_core::geom::RigidMotion;
 use screwsplit_core::host::{HostHandle, Outcome, Request, Snapshot, Ticket};
-use screwsplit_core::pipeline::{CutParams, CutPreview};
+use screwsplit_core::pipeline::{CutParams, CutPreview, PreviewDetail};
 use screwsplit_core::preview::{Answer, PickIntent, PickJob, PickPart, Previewer};
 use screwsplit_render::framebuffer::TextureTarget;
 use screwsplit_render::style;
@@ -622,6 +622,8 @@ impl Live {
                         normal: DVec3::Z,
                         radius_mm: 1.0,
                     }),
+                    // The hover follows the hand every frame; the cut checks in full.
+                    detail: PreviewDetail::Drag,
                 });
                 self.pending_pick = Some(seq);
             }

@@ -3,7 +3,7 @@
 
 use screwsplit_core::document::{CutId, PartId};
 use screwsplit_core::mesh::KeyedMesh;
-use screwsplit_core::pipeline::{CutParams, CutPreview};
+use screwsplit_core::pipeline::{CutParams, CutPreview, PreviewDetail};
 
 /// What is selected.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -35,6 +35,9 @@ pub struct Asked {
     pub revision: u64,
     /// The worker's sequence number of the question.
     pub seq: u64,
+    /// How closely it checks the screwing: `Drag` while the section moves, `Full` once
+    /// it rests for a frame.
+    pub detail: PreviewDetail,
 }
 
 /// The section being placed or edited and its live preview.

@@ -560,7 +560,15 @@ fn preview_ui(ui: &mut egui::Ui, e: &SectionEdit, busy: bool, actions: &mut Vec<
                 ui.colored_label(AMBER, f);
             }
             if let Some(k) = &pv.collision {
-                verdict(ui, "Preview", k);
+                // While the section moves the check is coarse; it is redone in full when
+                // the section rests.
+                let what = match pv.detail {
+                    screwsplit_core::pipeline::PreviewDetail::Full => "Preview",
+                    screwsplit_core::pipeline::PreviewDetail::Drag => {
+                        "Preview (coarse while moving)"
+                    }
+                };
+                verdict(ui, what, k);
             }
             if ui
                 .add_enabled(!busy, egui::Button::new("Optimize section"))

@@ -20,7 +20,7 @@ use screwsplit_core::host::{HostError, OpenSource, Origin, Outcome, Reply, Reque
 use screwsplit_core::mesh::KeyedMesh;
 use screwsplit_core::open;
 use screwsplit_core::optimize::{FoundBy, Optimized};
-use screwsplit_core::pipeline::CutParams;
+use screwsplit_core::pipeline::{CutParams, PreviewDetail};
 use screwsplit_core::preview::{
     Answer, PickIntent, PickJob, PickPart, Picked, PreviewJob, Previewer,
 };
@@ -875,9 +875,15 @@ impl Editor {
     pub fn update_preview(&mut self) {
         let snap = self.doc.snap().clone();
         let Some(e) = &mut self.edit else { return };
-        if e.asked
-            .is_some_and(|a| a.params == e.params && a.revision == snap.revision)
-        {
+        // Moving (the parameters changed since the last question): a coarse screwing check
+        // that keeps up with the hand. Resting: the full one, the cut's own.
+        let detail = match e.asked {
+            Some(a) if a.params != e.params => PreviewDetail::Drag,
+            _ => PreviewDetail::Full,
+        };
+        if e.asked.is_some_and(|a| {
+            a.params == e.params && a.revision == snap.revision && a.detail == detail
+        }) {
             return;
         }
         let part = match e.target {
@@ -891,6 +897,7 @@ impl Editor {
             tree: snap.tree.clone(),
             part,
             params: e.params,
+            detail,
         });
         if e.asked.is_none() {
             e.first_seq = seq;
@@ -899,6 +906,7 @@ impl Editor {
             params: e.params,
             revision: snap.revision,
             seq,
+            detail,
         });
     }
 
@@ -915,6 +923,7 @@ impl Editor {
                     params: pv.params,
                     revision: 0,
                     seq,
+                    detail: pv.preview.as_ref().map(|p| p.detail).unwrap_or_default(),
                 }));
                 e.part = pv.part.ok();
                 e.preview = pv.preview;
@@ -974,6 +983,7 @@ impl Editor {
                             params,
                             revision,
                             seq: p.seq,
+                            detail: PreviewDetail::Full,
                         };
                         e.part = pv.part.ok();
                         e.preview = pv.preview;
@@ -1013,6 +1023,7 @@ impl Editor {
             parts,
             intent,
             template: self.template(),
+            detail: PreviewDetail::Full,
         };
         let revision = self.doc.snap().revision;
         self.pending_pick = Some((self.previews.pick(job), revision));
