@@ -858,7 +858,7 @@ fn fit(
         writeln!(err, "screwsplit: warning: {why}")?;
     }
     let summary = format!(
-        "planned {} cut{} in {seconds:.1} s: {} parts (at least {} by volume), {} threaded, {} dowel{}{}",
+        "planned {} cut{} in {seconds:.1} s: {} parts (at least {} by volume), {} threaded, {} dowel{}{}{}",
         plan.cuts.len(),
         if plan.cuts.len() == 1 { "" } else { "s" },
         plan.parts,
@@ -866,6 +866,10 @@ fn fit(
         plan.threads,
         plan.dowels,
         if plan.dowels == 1 { "" } else { "s" },
+        match plan.found_by {
+            plan::Search::NecksAndPlanes => "",
+            plan::Search::PlanesOnly => " (found by the planes-only search)",
+        },
         if plan.complete { "" } else { "; not every part fits" },
     );
     if let Some(why) = &plan.searched_at_print_detail {

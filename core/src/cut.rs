@@ -154,6 +154,12 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
                 {
                     continue;
                 }
+                // Every triangle on an edge with an end on the positive side is in the
+                // partial table, so it answers as the whole one would; past an edge with
+                // both ends below the plane it may not.
+                if vt.partial && !on_plus(a) && !on_plus(b) {
+                    return None;
+                }
                 match vt.with_half_edge(&tris, b, a) {
                     Some(u) if side[u as usize] == 0 => {
                         side[u as usize] = 1;

@@ -403,10 +403,10 @@ pub struct CutPreview {
 
 /// How closely a live preview checks the screwing.
 ///
-/// A front end asks for [`PreviewDetail::Drag`] while the section moves under the hand and
-/// for [`PreviewDetail::Full`] once it rests (and the cut itself always checks at full
-/// resolution), so a drag follows the pointer and the verdict that stays on screen is the
-/// cut's own.
+/// A front end asks for [`PreviewDetail::Drag`] while a pointer drags the section and for
+/// [`PreviewDetail::Full`] once it lets go, and for a typed edit (the cut itself always
+/// checks at full resolution), so a drag follows the pointer and the verdict that stays on
+/// screen is the cut's own.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum PreviewDetail {
     /// The revolve check at the resolution the cut will use

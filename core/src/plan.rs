@@ -288,7 +288,20 @@ pub fn plan(
         || plan_one(project, source, settings, progress, Report::Progress),
         || plan_one(project, source, &planes, progress, Report::CancelOnly),
     );
-    let (mut a, b) = (with_necks?, planes_only?);
+    // A cancel stops both; an error in one search leaves the other's plan.
+    let cancelled = |r: &Result<Plan>| matches!(r, Err(Error::Cancelled));
+    if cancelled(&with_necks) || cancelled(&planes_only) {
+        return Err(Error::Cancelled);
+    }
+    let (mut a, b) = match (with_necks, planes_only) {
+        (Ok(a), Ok(b)) => (a, b),
+        (Ok(p), Err(_)) => return Ok(p),
+        (Err(_), Ok(mut p)) => {
+            p.found_by = Search::PlanesOnly;
+            return Ok(p);
+        }
+        (Err(e), Err(_)) => return Err(e),
+    };
     let (screened, evaluated) = (a.screened + b.screened, a.evaluated + b.evaluated);
     if better(&b, &a) {
         a = b;
@@ -316,10 +329,13 @@ enum Report {
     CancelOnly,
 }
 
-/// True when plan `a` is strictly better than `b`: complete before incomplete, then fewer
-/// parts, fewer dowels, less cut area.
+/// True when plan `a` is strictly better than `b`: complete before incomplete; of two
+/// incomplete plans, the one with fewer parts left that do not fit (one that stopped early
+/// has fewer parts, but more of them too big); then fewer parts, fewer dowels, less cut
+/// area.
 fn better(a: &Plan, b: &Plan) -> bool {
-    let key = |p: &Plan| (!p.complete, p.parts, p.dowels);
+    let unfit = |p: &Plan| if p.complete { 0 } else { p.unmet.len() };
+    let key = |p: &Plan| (!p.complete, unfit(p), p.parts, p.dowels);
     match key(a).cmp(&key(b)) {
         std::cmp::Ordering::Less => true,
         std::cmp::Ordering::Greater => false,

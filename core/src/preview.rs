@@ -79,7 +79,7 @@ pub struct PreviewJob {
     /// The section and connector.
     pub params: CutParams,
     /// How closely the screwing is checked: [`PreviewDetail::Drag`] while the section
-    /// moves, [`PreviewDetail::Full`] once it rests.
+    /// moves under a pointer, [`PreviewDetail::Full`] once it is let go.
     pub detail: PreviewDetail,
 }
 

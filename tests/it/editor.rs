@@ -334,10 +334,24 @@ fn dragging_the_handles_moves_and_tilts_the_section_and_a_cut_edit_is_one_step()
             .expect("handle on screen");
         h.drag_at(p0);
         h.run_steps(1);
+        let params = |h: &Harness<'static, EditorApp>| h.state().ed.edit.as_ref().map(|e| e.params);
+        let mut moved = 0;
         for k in 1..=5 {
+            let before = params(h);
             h.hover_at(p0 + by * (k as f32 / 5.0));
             h.run_steps(1);
+            // A step that moved the section asks its preview with the coarse check.
+            if params(h) != before {
+                moved += 1;
+                let asked = h.state().ed.edit.as_ref().and_then(|e| e.asked());
+                assert_eq!(
+                    asked.map(|a| a.detail),
+                    Some(screwsplit_core::pipeline::PreviewDetail::Drag),
+                    "step {k} of a drag"
+                );
+            }
         }
+        assert!(moved >= 1, "the drag never moved the section");
         h.drop_at(p0 + by);
         h.run_steps(2);
     };

@@ -230,7 +230,8 @@ fn the_planner_needs_no_more_parts_than_the_planes_only_search() {
         ours.parts,
         baseline.parts
     );
-    // A tie or a loss of the necks' search gives the planes-only plan itself.
+    // Where the planes-only search won (strictly: a tie goes to the necks), the plan is
+    // exactly its plan.
     if ours.found_by == plan::Search::PlanesOnly {
         assert_eq!(ours.cuts, baseline.cuts);
     }

@@ -622,8 +622,9 @@ impl Live {
                         normal: DVec3::Z,
                         radius_mm: 1.0,
                     }),
-                    // The hover follows the hand every frame; the cut checks in full.
-                    detail: PreviewDetail::Drag,
+                    // The hover's verdict stays on the panel while the hand rests: the
+                    // full check (the worker runs off the headset's thread).
+                    detail: PreviewDetail::Full,
                 });
                 self.pending_pick = Some(seq);
             }

@@ -35,8 +35,8 @@ pub struct Asked {
     pub revision: u64,
     /// The worker's sequence number of the question.
     pub seq: u64,
-    /// How closely it checks the screwing: `Drag` while the section moves, `Full` once
-    /// it rests for a frame.
+    /// How closely it checks the screwing: `Drag` while a pointer drags the section,
+    /// `Full` once it is let go and for typed edits.
     pub detail: PreviewDetail,
 }
 
@@ -96,6 +96,11 @@ impl SectionEdit {
         self.shown.is_some()
             && self.shown == self.asked
             && self.asked.map(|a| a.params) == Some(self.params)
+    }
+
+    /// The newest question sent to the preview worker.
+    pub fn asked(&self) -> Option<Asked> {
+        self.asked
     }
 
     /// The preview's swept envelope S, if it has one.

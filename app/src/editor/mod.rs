@@ -111,6 +111,7 @@ impl EditorApp {
             self.ui.ctx = Some(ctx.clone());
             self.ed.set_waker(self.ui.waker());
         }
+        self.ed.pointer_down = ui.input(|i| i.pointer.any_down());
         self.ed.poll();
         if std::mem::take(&mut self.enter_vr_at_start) {
             self.toggle_vr();

@@ -242,6 +242,9 @@ fn split_ui(ui: &mut egui::Ui, ed: &mut Editor, busy: bool) {
                 plan.threads,
                 plan.dowels
             ));
+            if plan.found_by == screwsplit_core::plan::Search::PlanesOnly {
+                ui.weak("found by the planes-only search, which beat the plan through the necks");
+            }
             for why in &plan.unmet {
                 ui.colored_label(Color32::from_rgb(230, 120, 80), why);
             }

@@ -121,6 +121,9 @@ pub struct Editor {
     document: u64,
     /// The VR session, if one starts or runs.
     pub vr: super::vr_link::VrLink,
+    /// A pointer button is down this frame (set by the front end before [`Editor::poll`]):
+    /// while it is, a moving section is previewed at [`PreviewDetail::Drag`].
+    pub pointer_down: bool,
 }
 
 impl Editor {
@@ -155,6 +158,7 @@ impl Editor {
             pending_pick: None,
             document: snap.document,
             vr: super::vr_link::VrLink::default(),
+            pointer_down: false,
         };
         e.settings.new_connector.clearance_mm = snap.project.printer.default_clearance_mm;
         if let Some(n) = note {
@@ -605,12 +609,16 @@ impl Editor {
     }
     fn planned(&mut self, plan: Box<screwsplit_core::plan::Plan>) {
         let msg = format!(
-            "planned {} cuts: {} parts (at least {} by volume), {} threaded, {} dowels{}",
+            "planned {} cuts: {} parts (at least {} by volume), {} threaded, {} dowels{}{}",
             plan.cuts.len(),
             plan.parts,
             plan.lower_bound,
             plan.threads,
             plan.dowels,
+            match plan.found_by {
+                screwsplit_core::plan::Search::NecksAndPlanes => "",
+                screwsplit_core::plan::Search::PlanesOnly => " (found by the planes-only search)",
+            },
             if plan.complete {
                 String::new()
             } else {
@@ -875,11 +883,18 @@ impl Editor {
     pub fn update_preview(&mut self) {
         let snap = self.doc.snap().clone();
         let Some(e) = &mut self.edit else { return };
-        // Moving (the parameters changed since the last question): a coarse screwing check
-        // that keeps up with the hand. Resting: the full one, the cut's own.
-        let detail = match e.asked {
-            Some(a) if a.params != e.params => PreviewDetail::Drag,
-            _ => PreviewDetail::Full,
+        // Dragging (a pointer is down and the parameters moved since the last question, or
+        // it is still down after a coarse one): a coarse screwing check that keeps up with
+        // the hand, asked once per change. Released, or a typed edit: the full check, the
+        // cut's own. (This runs twice a frame, before and after the input; holding the
+        // coarse detail while the pointer is down keeps the first call from asking a full
+        // preview of the last step mid-drag.)
+        let moved = e.asked.is_some_and(|a| a.params != e.params);
+        let was_coarse = e.asked.is_some_and(|a| a.detail == PreviewDetail::Drag);
+        let detail = if self.pointer_down && (moved || was_coarse) {
+            PreviewDetail::Drag
+        } else {
+            PreviewDetail::Full
         };
         if e.asked.is_some_and(|a| {
             a.params == e.params && a.revision == snap.revision && a.detail == detail
