@@ -866,10 +866,7 @@ fn fit(
         plan.threads,
         plan.dowels,
         if plan.dowels == 1 { "" } else { "s" },
-        match plan.found_by {
-            plan::Search::NecksAndPlanes => "",
-            plan::Search::PlanesOnly => " (found by the planes-only search)",
-        },
+        plan.found_by.summary_suffix(),
         if plan.complete { "" } else { "; not every part fits" },
     );
     if let Some(why) = &plan.searched_at_print_detail {

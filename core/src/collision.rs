@@ -871,19 +871,8 @@ impl RevolveScene {
     }
 
     fn sweep(&self, motion: &Motion) -> Collision {
-        let RevolveScene {
-            axes,
-            t1,
-            t2,
-            lines,
-            b1,
-            b2,
-            r_max,
-            h_lo,
-            h_hi,
-            ..
-        } = self;
-        let (axes, r_max, h_lo, h_hi) = (*axes, *r_max, *h_lo, *h_hi);
+        let (axes, r_max, h_lo, h_hi) = (self.axes, self.r_max, self.h_lo, self.h_hi);
+        let (t1, t2, lines, b1, b2) = (&self.t1, &self.t2, &self.lines, &self.b1, &self.b2);
         let o = self.origin_mm;
         let travel = motion.travel_mm;
         let turns = motion.turns();

@@ -296,16 +296,12 @@ pub fn plan(
     let (mut a, b) = match (with_necks, planes_only) {
         (Ok(a), Ok(b)) => (a, b),
         (Ok(p), Err(_)) => return Ok(p),
-        (Err(_), Ok(mut p)) => {
-            p.found_by = Search::PlanesOnly;
-            return Ok(p);
-        }
+        (Err(_), Ok(p)) => return Ok(p),
         (Err(e), Err(_)) => return Err(e),
     };
     let (screened, evaluated) = (a.screened + b.screened, a.evaluated + b.evaluated);
     if better(&b, &a) {
         a = b;
-        a.found_by = Search::PlanesOnly;
     }
     a.screened = screened;
     a.evaluated = evaluated;
@@ -320,6 +316,16 @@ pub enum Search {
     NecksAndPlanes,
     /// Plane candidates only (the Chopper-style search).
     PlanesOnly,
+}
+
+impl Search {
+    /// What a report adds after a plan's summary: nothing for the default search.
+    pub fn summary_suffix(self) -> &'static str {
+        match self {
+            Search::NecksAndPlanes => "",
+            Search::PlanesOnly => " (found by the planes-only search)",
+        }
+    }
 }
 
 /// Whether a search reports its progress or only checks for cancel.

@@ -9,12 +9,14 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use screwsplit_core::boolean::ManifoldEngine;
 use screwsplit_core::collision::CollisionMethod;
-use screwsplit_core::connector::{self, BuiltBy, ConnectorKind, ConnectorSpec, BASE_OVERLAP_MM};
+use screwsplit_core::connector::{
+    self, BuiltBy, Connected, ConnectorKind, ConnectorSpec, Detail, BASE_OVERLAP_MM,
+};
 use screwsplit_core::contour::Section;
 use screwsplit_core::geom::PlaneFrame;
 use screwsplit_core::mesh::bvh::Bvh;
 use screwsplit_core::mesh::report::MeshReport;
-use screwsplit_core::pipeline::{run_cut, CutParams};
+use screwsplit_core::pipeline::{run_cut, CutOutput, CutParams};
 use screwsplit_core::tolerance::Tolerances;
 use screwsplit_core::Mesh;
 
@@ -50,6 +52,28 @@ fn cuboid(min: DVec3, max: DVec3, outward: bool) -> Mesh {
             .for_each(|t: &mut [u32; 3]| t.swap(1, 2));
     }
     Mesh::new(positions, triangles)
+}
+
+/// The connector of cut `o` (made with `p`) built again on its split pieces, `how`, at
+/// `detail`.
+fn rebuild(
+    o: &CutOutput,
+    p: &CutParams,
+    how: BuiltBy,
+    detail: Detail,
+) -> screwsplit_core::Result<Connected> {
+    let i = &o.info;
+    connector::build_by(
+        &o.split[0],
+        &o.split[1],
+        i.center_mm,
+        i.normal,
+        i.r_inscribed_mm,
+        &p.connector,
+        &ManifoldEngine::default(),
+        how,
+        detail,
+    )
 }
 
 fn joined(a: Mesh, b: &Mesh) -> Mesh {
@@ -233,18 +257,8 @@ fn constructed_connectors_match_the_boolean_ones() {
             };
             ran.set(ran.get() + 1);
             let i = &o.info;
-            let reference = connector::build_by(
-                &o.split[0],
-                &o.split[1],
-                i.center_mm,
-                i.normal,
-                i.r_inscribed_mm,
-                &p.connector,
-                &engine,
-                BuiltBy::Boolean,
-                screwsplit_core::connector::Detail::Print,
-            )
-            .map_err(|e| TestCaseError::fail(format!("boolean: {e}")))?;
+            let reference = rebuild(&o, &p, BuiltBy::Boolean, Detail::Print)
+                .map_err(|e| TestCaseError::fail(format!("boolean: {e}")))?;
             prop_assert_eq!(
                 &reference.report.nominal_diameter_mm,
                 &i.connector.nominal_diameter_mm
@@ -313,18 +327,7 @@ fn the_boolean_bolt_on_a_thin_tip_does_not_poke_through_it() {
         top < BASE_OVERLAP_MM * 2.0,
         "the tip stands {top} mm: not thin"
     );
-    let boolean = connector::build_by(
-        tip,
-        &o.split[1],
-        i.center_mm,
-        i.normal,
-        i.r_inscribed_mm,
-        &p.connector,
-        &engine,
-        BuiltBy::Boolean,
-        screwsplit_core::connector::Detail::Print,
-    )
-    .expect("boolean");
+    let boolean = rebuild(&o, &p, BuiltBy::Boolean, Detail::Print).expect("boolean");
     assert_solid(&boolean.m1, "the tip with its bolt, by Booleans");
     let bvh = Bvh::build(tip);
     let poking: Vec<DVec3> = boolean
@@ -370,23 +373,9 @@ fn the_draft_connector_contains_the_printed_bolt_and_lies_inside_its_hole() {
         p.collision = CollisionMethod::Off;
         p.connector.kind = kind;
         let o = run_cut(&m, &p, &tol, &engine).unwrap();
-        let i = &o.info;
-        let build = |detail| {
-            connector::build_by(
-                &o.split[0],
-                &o.split[1],
-                i.center_mm,
-                i.normal,
-                i.r_inscribed_mm,
-                &p.connector,
-                &engine,
-                BuiltBy::Construction,
-                detail,
-            )
-            .expect("connector")
-        };
-        let print = build(connector::Detail::Print);
-        let draft = build(connector::Detail::Draft);
+        let build = |detail| rebuild(&o, &p, BuiltBy::Construction, detail).expect("connector");
+        let print = build(Detail::Print);
+        let draft = build(Detail::Draft);
         assert_eq!(draft.report.kind, print.report.kind, "{kind:?}");
         assert_eq!(draft.report.length_mm, print.report.length_mm, "{kind:?}");
         for (d, pr, what) in [(&draft.m1, &print.m1, "m1"), (&draft.m2, &print.m2, "m2")] {

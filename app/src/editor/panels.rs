@@ -563,8 +563,8 @@ fn preview_ui(ui: &mut egui::Ui, e: &SectionEdit, busy: bool, actions: &mut Vec<
                 ui.colored_label(AMBER, f);
             }
             if let Some(k) = &pv.collision {
-                // While the section moves the check is coarse; it is redone in full when
-                // the section rests.
+                // While a pointer drags the section the check is coarse; it is redone in
+                // full when the pointer is let go.
                 let what = match pv.detail {
                     screwsplit_core::pipeline::PreviewDetail::Full => "Preview",
                     screwsplit_core::pipeline::PreviewDetail::Drag => {

@@ -615,10 +615,7 @@ impl Editor {
             plan.lower_bound,
             plan.threads,
             plan.dowels,
-            match plan.found_by {
-                screwsplit_core::plan::Search::NecksAndPlanes => "",
-                screwsplit_core::plan::Search::PlanesOnly => " (found by the planes-only search)",
-            },
+            plan.found_by.summary_suffix(),
             if plan.complete {
                 String::new()
             } else {
