@@ -93,7 +93,11 @@ fn broken_models_get_one_clear_line_from_info_and_cut() {
 
 #[test]
 fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
-    let out = tmp("cut");
+    // Its own parent folder, so the check for the export's staging leftovers below sees
+    // this test's exports only (other tests export into the shared temp folder meanwhile).
+    let root = tmp("cut-root");
+    std::fs::create_dir_all(&root).unwrap();
+    let out = root.join("cut");
     let proj = tmp("proj.screwsplit");
     let (code, stdout, err) = cli(&[
         "cut",
@@ -187,7 +191,7 @@ fn cut_exports_a_folder_and_run_reproduces_it_byte_for_byte() {
         .filter(|e| e.file_name().to_string_lossy().contains(".tmp-"))
         .count();
     assert_eq!(leftovers, 0);
-    for d in [out, out2] {
+    for d in [root, out2] {
         let _ = std::fs::remove_dir_all(d);
     }
 }
