@@ -534,9 +534,11 @@ fn info(
 ) -> Result<()> {
     let (mesh, source) = load_model(model, s)?;
     let tol = Tolerances::default();
-    let rep = MeshReport::of(&mesh, true, &tol);
-    // What the repair on load (as asked) does, and whether the result can be cut.
-    let prepared = document::prepare_source_with(mesh, &source, &tol, Some(&rep));
+    // The report of the model as loaded, what the repair on load (as asked) does, and
+    // whether the result can be cut.
+    let (loaded, prepared) = document::prepare_source_reporting(&mesh, &source, &tol);
+    let rep = loaded.unwrap_or_else(|| MeshReport::of(&mesh, true, &tol));
+    drop(mesh);
     if json {
         let mut v = serde_json::to_value(&rep)?;
         if let (Some(o), Ok((_, after, fixes))) = (v.as_object_mut(), &prepared) {

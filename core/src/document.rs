@@ -70,31 +70,34 @@ pub fn prepare_source(
     source: &SourceModel,
     tol: &Tolerances,
 ) -> Result<(Mesh, MeshReport, RepairReport)> {
-    prepare_source_with(mesh, source, tol, None)
+    prepare_source_reporting(&mesh, source, tol).1
 }
 
-/// [`prepare_source`] given the report (with the self-intersection scan) of `mesh` as
-/// loaded, when the caller has it: a mesh the repair leaves as it is is not scanned again.
-pub fn prepare_source_with(
-    mesh: Mesh,
+/// [`prepare_source`] of `mesh`, also handing back the report of `mesh` as loaded (`None`
+/// when the repair failed before it was made).
+pub fn prepare_source_reporting(
+    mesh: &Mesh,
     source: &SourceModel,
     tol: &Tolerances,
-    as_loaded: Option<&MeshReport>,
-) -> Result<(Mesh, MeshReport, RepairReport)> {
+) -> (Option<MeshReport>, Result<(Mesh, MeshReport, RepairReport)>) {
     let opts = RepairOptions {
         repair: source.repair,
         solidify_voxels: source.solidify_voxels,
     };
-    let (repaired, fixes, known) = crate::repair::repair_reporting(&mesh, opts, tol)?;
-    let unchanged = if repaired == mesh {
-        as_loaded.cloned()
-    } else {
-        None
-    };
-    let mesh = repaired;
-    let rep = known
-        .or(unchanged)
-        .unwrap_or_else(|| MeshReport::of(&mesh, true, tol));
+    match crate::repair::repair_reporting(mesh, opts, tol) {
+        Err(e) => (None, Err(e)),
+        Ok(r) => (Some(r.as_given), usable(r.mesh, r.report, r.fixes, source)),
+    }
+}
+
+/// The repaired mesh with its report and fixes, or why it cannot be cut (and what to
+/// rerun with).
+fn usable(
+    mesh: Mesh,
+    rep: MeshReport,
+    fixes: RepairReport,
+    source: &SourceModel,
+) -> Result<(Mesh, MeshReport, RepairReport)> {
     let done = if fixes.is_empty() {
         String::new()
     } else {

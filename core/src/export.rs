@@ -304,47 +304,61 @@ pub fn render(
     tree: &PartsTree,
     painter: Option<&mut dyn Painter>,
 ) -> Result<Rendered> {
+    use rayon::prelude::*;
     let mut pictures = Pictures::new(painter, NO_PAINTER);
     let tol = Tolerances::default();
+    let leaves = tree.leaves();
+    // Each leaf's print orientation, report and STL, on every core (in leaf order).
+    let done: Vec<(ExportFile, ExportedPart, Oriented)> = leaves
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let (m, placement) = print_orientation_for(p, project.printer.build_volume_mm);
+            let pose = Pose {
+                rotation: DMat3::from_cols_array_2d(&placement.rotation).transpose(),
+                offset_mm: placement.translation_mm,
+            };
+            let rep = MeshReport::of(&m, false, &tol);
+            let file = format!("{:02}-{}.stl", i + 1, slug(&p.name));
+            let mut buf = Vec::new();
+            write_stl(&m, &mut buf).map_err(|e| Error::io(&file, e))?;
+            let bbox = m.bbox();
+            let part = ExportedPart {
+                file: file.clone(),
+                id: p.id.to_string(),
+                name: p.name.clone(),
+                kind: p.kind,
+                volume_mm3: rep.signed_volume_mm3,
+                triangles: rep.triangles,
+                closed: rep.is_closed_manifold(),
+                bbox_mm: bbox,
+                fits: fits(bbox.size(), &project.printer),
+                placement,
+            };
+            let oriented = Oriented {
+                name: p.name.clone(),
+                mesh: m,
+                shown: ShotItem {
+                    mesh: p.mesh.clone(),
+                    key: p.key,
+                    pose,
+                    color: palette(i),
+                },
+            };
+            Ok(((file, buf), part, oriented))
+        })
+        .collect::<Result<_>>()?;
     let mut files = Vec::new();
     let mut parts = Vec::new();
     let mut oriented = Vec::new();
-    let leaves = tree.leaves();
-    for (i, p) in leaves.iter().enumerate() {
-        let (m, placement) = print_orientation_for(p, project.printer.build_volume_mm);
-        let pose = Pose {
-            rotation: DMat3::from_cols_array_2d(&placement.rotation).transpose(),
-            offset_mm: placement.translation_mm,
-        };
-        let rep = MeshReport::of(&m, false, &tol);
-        let file = format!("{:02}-{}.stl", i + 1, slug(&p.name));
-        let mut buf = Vec::new();
-        write_stl(&m, &mut buf).map_err(|e| Error::io(&file, e))?;
-        files.push((file.clone(), buf));
-        let bbox = m.bbox();
-        parts.push(ExportedPart {
-            file,
-            id: p.id.to_string(),
-            name: p.name.clone(),
-            kind: p.kind,
-            volume_mm3: rep.signed_volume_mm3,
-            triangles: rep.triangles,
-            closed: rep.is_closed_manifold(),
-            bbox_mm: bbox,
-            fits: fits(bbox.size(), &project.printer),
-            placement,
-        });
-        oriented.push(Oriented {
-            name: p.name.clone(),
-            mesh: m,
-            shown: ShotItem {
-                mesh: p.mesh.clone(),
-                key: p.key,
-                pose,
-                color: palette(i),
-            },
-        });
+    for (f, p, o) in done {
+        files.push(f);
+        parts.push(p);
+        oriented.push(o);
     }
+    // The 3MFs wait in `later` (their place in `files` holds no bytes yet) and are written
+    // on every core while the last pictures are painted.
+    let mut later: Vec<Later3mf> = Vec::new();
     // The 3MF: every part as its own object, laid out in a row with 10 mm gaps.
     let mut x = 0.0;
     let mut laid = Vec::new();
@@ -358,11 +372,8 @@ pub fn render(
         laid.push((o.name.clone(), m));
         laid_shown.push(o.shown_then(DMat3::IDENTITY, shift));
     }
-    let objs: Vec<(String, &Mesh)> = laid.iter().map(|(n, m)| (n.clone(), m)).collect();
-    let thumb = pictures.paint(|| Some(laid_out_shot(laid_shown)));
-    let mut c = Cursor::new(Vec::new());
-    write_3mf(&objs, thumb.as_deref(), &mut c).map_err(|e| Error::io("assembly.3mf", e))?;
-    files.push(("assembly.3mf".into(), c.into_inner()));
+    let thumbnail = pictures.paint(|| Some(laid_out_shot(laid_shown)));
+    later.push(Later3mf::new("assembly.3mf", laid, thumbnail, &mut files));
     // Build plates: the parts in print orientation packed onto the bed, one 3MF each, every
     // part placed where it prints (slice with the slicer's arrange off).
     let plates = plates_of(
@@ -371,7 +382,95 @@ pub fn render(
         &parts,
         &mut pictures,
         &mut files,
+        &mut later,
     )?;
+    drop(oriented);
+    std::thread::scope(|scope| -> Result<()> {
+        let writing = scope.spawn(move || Later3mf::write_all(later));
+        let painted = rest_of(project, tree, &parts, plates, &mut pictures, &mut files);
+        let written = writing
+            .join()
+            .map_err(|_| Error::Project("writing the 3MF files failed".into()))??;
+        Later3mf::fill(written, &mut files);
+        painted
+    })?;
+    Ok(Rendered {
+        files,
+        parts,
+        pictures_skipped: pictures.skipped,
+    })
+}
+
+/// A 3MF whose objects and thumbnail are known, to be written later: its bytes go to
+/// `files[index]`.
+struct Later3mf {
+    index: usize,
+    file: String,
+    objects: Vec<(String, Mesh)>,
+    thumbnail: Option<Vec<u8>>,
+}
+
+impl Later3mf {
+    /// Reserves `file`'s place at the end of `files`.
+    fn new(
+        file: &str,
+        objects: Vec<(String, Mesh)>,
+        thumbnail: Option<Vec<u8>>,
+        files: &mut Vec<ExportFile>,
+    ) -> Later3mf {
+        files.push((file.to_string(), Vec::new()));
+        Later3mf {
+            index: files.len() - 1,
+            file: file.to_string(),
+            objects,
+            thumbnail,
+        }
+    }
+
+    /// Writes every one of `later` on every core: (index, bytes) each.
+    fn write_all(later: Vec<Later3mf>) -> Result<Vec<(usize, Vec<u8>)>> {
+        use rayon::prelude::*;
+        later
+            .into_par_iter()
+            .map(|l| l.write().map(|bytes| (l.index, bytes)))
+            .collect()
+    }
+
+    /// Puts what [`Later3mf::write_all`] wrote in its places in `files`.
+    fn fill(written: Vec<(usize, Vec<u8>)>, files: &mut [ExportFile]) {
+        for (i, bytes) in written {
+            if let Some(f) = files.get_mut(i) {
+                f.1 = bytes;
+            }
+        }
+    }
+
+    fn write(&self) -> Result<Vec<u8>> {
+        let objs: Vec<(String, &Mesh)> = self.objects.iter().map(|(n, m)| (n.clone(), m)).collect();
+        let mut c = Cursor::new(Vec::new());
+        write_3mf(&objs, self.thumbnail.as_deref(), &mut c)
+            .map_err(|e| Error::io(&self.file, e))?;
+        Ok(c.into_inner())
+    }
+}
+
+/// Writes `later` now, into its places in `files`.
+fn write_later(later: Vec<Later3mf>, files: &mut [ExportFile]) -> Result<()> {
+    let written = Later3mf::write_all(later)?;
+    Later3mf::fill(written, files);
+    Ok(())
+}
+
+/// The assembly picture, the steps and the manifest: everything of [`render`] after the
+/// plates, added to `files`.
+fn rest_of(
+    project: &Project,
+    tree: &PartsTree,
+    parts: &[ExportedPart],
+    plates: Vec<ManifestPlate>,
+    pictures: &mut Pictures,
+    files: &mut Vec<ExportFile>,
+) -> Result<()> {
     let up = crate::picture::model_up(&source_label(&project.source));
     let assembly_png = pictures.paint(|| Some(assembly_shot(tree, up)));
     // Manifest and steps.
@@ -387,7 +486,7 @@ pub fn render(
         crate::document::root_name(&project.source)
     );
     let _ = writeln!(steps, "| file | part | volume (cm³) | size in print orientation (mm) | fits |\n|---|---|---|---|---|");
-    for p in &parts {
+    for p in parts {
         let s = p.bbox_mm.size();
         let _ = writeln!(
             steps,
@@ -509,23 +608,19 @@ pub fn render(
         project_version: project.version,
         source: &project.source,
         printer: &project.printer,
-        parts: &parts,
+        parts,
         tree: tree_node(tree, PartId::Root).ok_or_else(|| {
             Error::Project("the parts tree has no root; open the model again".into())
         })?,
         mates,
         plates: plates.clone(),
     };
-    plates_and_pictures_md(&mut steps, &plates, &pictures);
+    plates_and_pictures_md(&mut steps, &plates, pictures);
     let json = serde_json::to_string_pretty(&manifest)
         .map_err(|e| Error::Project(format!("cannot write assembly.json: {e}")))?;
     files.push(("assembly.json".into(), json.into_bytes()));
     files.push(("ASSEMBLY.md".into(), steps.into_bytes()));
-    Ok(Rendered {
-        files,
-        parts,
-        pictures_skipped: pictures.skipped,
-    })
+    Ok(())
 }
 
 /// Packs the oriented parts onto plates of `printer`'s bed ([`crate::arrange`]) and adds a
@@ -537,6 +632,7 @@ fn plates_of(
     parts: &[ExportedPart],
     pictures: &mut Pictures,
     files: &mut Vec<ExportFile>,
+    later: &mut Vec<Later3mf>,
 ) -> Result<Vec<ManifestPlate>> {
     use crate::arrange::{arrange, PLATE_EDGE_MM, PLATE_SPACING_MM};
     let [bw, bd, _] = printer.build_volume_mm;
@@ -579,11 +675,8 @@ fn plates_of(
                 oversize: it.oversize,
             });
         }
-        let objs: Vec<(String, &Mesh)> = placed.iter().map(|(n, m)| (n.clone(), m)).collect();
-        let thumb = pictures.paint(|| Some(laid_out_shot(shown)));
-        let mut c = Cursor::new(Vec::new());
-        write_3mf(&objs, thumb.as_deref(), &mut c).map_err(|e| Error::io(&file, e))?;
-        files.push((file.clone(), c.into_inner()));
+        let thumbnail = pictures.paint(|| Some(laid_out_shot(shown)));
+        later.push(Later3mf::new(&file, placed, thumbnail, files));
         out.push(ManifestPlate { file, parts: list });
     }
     Ok(out)
@@ -863,7 +956,16 @@ pub fn export_coupon(
             },
         });
     }
-    let plates = plates_of(&oriented, printer, &parts, &mut pictures, &mut files)?;
+    let mut later = Vec::new();
+    let plates = plates_of(
+        &oriented,
+        printer,
+        &parts,
+        &mut pictures,
+        &mut files,
+        &mut later,
+    )?;
+    write_later(later, &mut files)?;
     let mut md = String::new();
     let d = coupon
         .pairs

@@ -293,3 +293,86 @@ proptest! {
         check_against_whole(&m, &format!("ball r {r:.2} at vertex {v}, depth {depth:.2}"));
     }
 }
+
+/// The report `repair_reporting` hands back (scanned near what changed) is the whole scan's.
+#[test]
+fn the_repairs_report_of_its_result_is_a_whole_scans() {
+    let tol = Tolerances::default();
+    for f in ["bull_cgal_12396t.stl", "camel_cgal_19536t.stl"] {
+        let m = io::load(&data(f)).expect("load");
+        let opts = RepairOptions {
+            repair: true,
+            solidify_voxels: None,
+        };
+        let r = repair::repair_reporting(&m, opts, &tol).expect("repair");
+        assert_eq!(r.as_given, MeshReport::of(&m, true, &tol), "{f}: as given");
+        assert_eq!(
+            r.report,
+            MeshReport::of(&r.mesh, true, &tol),
+            "{f}: repaired"
+        );
+        assert!(r.as_given.self_intersecting_pairs > 0, "{f}");
+        assert_eq!(r.report.self_intersecting_pairs, 0, "{f}");
+    }
+}
+
+/// `mesh` with the vertices within `r` mm of `at` pushed by `d` mm (fully at `at`, fading to
+/// nothing at `r`), its triangles in reverse order and, with `dup`, the first triangle near
+/// `at` doubled.
+fn dented(mesh: &Mesh, at: DVec3, r: f64, d: DVec3, dup: bool) -> Mesh {
+    let mut m = mesh.clone();
+    for p in &mut m.positions {
+        let s = (*p - at).length();
+        if s < r {
+            *p += d * (1.0 - s / r);
+        }
+    }
+    m.triangles.reverse();
+    if dup {
+        let near = m
+            .triangles
+            .iter()
+            .position(|t| (m.positions[t[0] as usize] - at).length() < r);
+        if let Some(t) = near {
+            let tri = m.triangles[t];
+            m.triangles.push(tri);
+        }
+    }
+    m
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// The bear with two balls sunk into it, then one ball moved to sink in elsewhere, and a
+    /// dent of random size and depth pressed in at a third place, the triangles in another
+    /// order and some with a triangle doubled: the scan of only what changed finds exactly
+    /// the whole scan's pairs (old with old, new with old, new with new).
+    #[test]
+    fn the_scan_of_what_changed_finds_the_whole_scans_pairs(
+        at in 0usize..27_000,
+        r in 3.0f64..30.0,
+        push in -12.0f64..12.0,
+        dup in any::<bool>(),
+    ) {
+        let bear = demo_300();
+        let n = bear.positions.len();
+        let vertex = |k: usize| bear.positions[(at * 7919 + k * n / 5) % n];
+        let centre = bear.bbox().center();
+        let sunk = |p: DVec3| ball(2, p - (p - centre).normalize_or_zero() * 4.0, 8.0);
+        // A ball that stays (its pairs are old ones) and one that moves.
+        let mut bear = bear.clone();
+        bear.append(&ball(2, centre + (vertex(0) - centre) * 1.02, 6.0));
+        let mut before = bear.clone();
+        before.append(&sunk(vertex(4)));
+        let before_pairs = Bvh::self_intersections(&before, usize::MAX);
+        let mut moved = bear.clone();
+        moved.append(&sunk(vertex(1)));
+        let p = vertex(2);
+        let after = dented(&moved, p, r, (p - centre).normalize_or_zero() * push, dup);
+        let whole = Bvh::self_intersections(&after, usize::MAX);
+        prop_assume!(!before_pairs.is_empty() && !whole.is_empty());
+        let local = Bvh::self_intersections_after_change(&before, &before_pairs, &after, usize::MAX);
+        prop_assert_eq!(&local, &whole, "dent r {:.1} push {:.1} at {}", r, push, p);
+    }
+}

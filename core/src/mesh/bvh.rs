@@ -311,6 +311,35 @@ impl Bvh {
         }
     }
 
+    /// Whether the box of some triangle overlaps `b`.
+    fn any_box_overlaps(&self, b: &Aabb) -> bool {
+        // The tree is balanced (median splits), so its depth is at most 33 and the stack
+        // holds at most two nodes a level.
+        let mut stack = [0u32; 72];
+        let mut top = usize::from(!self.nodes.is_empty());
+        while top > 0 {
+            top -= 1;
+            let nd = &self.nodes[stack[top] as usize];
+            if !nd.bbox.overlaps(b) {
+                continue;
+            }
+            if nd.count > 0 {
+                let tris = &self.order[nd.start as usize..(nd.start + nd.count) as usize];
+                if tris.iter().any(|&t| self.tri_boxes[t as usize].overlaps(b)) {
+                    return true;
+                }
+            } else if top + 2 <= stack.len() {
+                stack[top] = nd.right;
+                stack[top + 1] = nd.left;
+                top += 2;
+            } else {
+                // Deeper than a balanced tree gets: answer conservatively.
+                return true;
+            }
+        }
+        false
+    }
+
     /// Number of crossings of the ray with the surface (for parity tests).
     fn crossings(&self, mesh: &Mesh, origin: DVec3, dir: DVec3) -> usize {
         let inv = DVec3::ONE / dir;
@@ -437,6 +466,149 @@ impl Bvh {
         }
         found.pairs.sort_unstable();
         found.pairs
+    }
+
+    /// The pairs [`Bvh::self_intersections`] finds in `after`, given `before_pairs`, its
+    /// complete answer for `before` (fewer than `limit` pairs): for a mesh that a local
+    /// change (a repair of a few slabs) made from `before`, scanning only near what
+    /// changed.
+    ///
+    /// The scan's verdict on a pair depends only on the two triangles' corner positions
+    /// (it welds by position), so a triangle of `after` whose corners are those of exactly
+    /// one triangle of `before`, and no other triangle of either mesh has them, is old: two
+    /// old triangles meet in `after` exactly when their `before` ones are in
+    /// `before_pairs`. Every other triangle is new; a pair with a new triangle has boxes
+    /// that overlap, so scanning the new triangles with the old ones whose boxes overlap
+    /// a new one's finds all of them. Where the change reaches more than a quarter of the
+    /// mesh, the whole of `after` is scanned instead. The answer is the same list either
+    /// way (a test compares them), cut to `limit`.
+    pub fn self_intersections_after_change(
+        before: &Mesh,
+        before_pairs: &[(usize, usize)],
+        after: &Mesh,
+        limit: usize,
+    ) -> Vec<(usize, usize)> {
+        use rayon::prelude::*;
+        let nb = before.triangles.len();
+        let na = after.triangles.len();
+        if limit == 0 || na == 0 {
+            return Vec::new();
+        }
+        if before_pairs.len() >= limit || before_pairs.iter().any(|&(i, j)| i >= nb || j >= nb) {
+            return Bvh::self_intersections(after, limit);
+        }
+        // (hash of the sorted corner positions, from `after`?, triangle) for both meshes,
+        // sorted: a group of one `before` and one `after` triangle is a match (checked on
+        // the positions themselves, so a hash collision only makes triangles new).
+        let keyed = |m: &Mesh, side: bool| {
+            (0..m.triangles.len())
+                .into_par_iter()
+                .with_min_len(1 << 14)
+                .map(move |t| (corner_key(m, t).map_or(u64::MAX, hash_key), side, t as u32))
+                .collect::<Vec<_>>()
+        };
+        let mut all = keyed(before, false);
+        all.extend(keyed(after, true));
+        all.par_sort_unstable();
+        let key_at = |i: usize| all.get(i).map(|e| e.0);
+        let matches: Vec<(u32, u32)> = (0..all.len())
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .filter_map(|i| {
+                let k = all[i].0;
+                let alone = (i == 0 || key_at(i - 1) != Some(k))
+                    && key_at(i + 1) == Some(k)
+                    && key_at(i + 2) != Some(k);
+                if !(alone && !all[i].1 && all[i + 1].1) {
+                    return None;
+                }
+                let (b, a) = (all[i].2, all[i + 1].2);
+                let kb = corner_key(before, b as usize);
+                (kb.is_some() && kb == corner_key(after, a as usize)).then_some((b, a))
+            })
+            .collect();
+        let mut before_of = vec![NONE; na];
+        for &(b, a) in &matches {
+            before_of[a as usize] = b;
+        }
+        drop(all);
+        let fresh: Vec<u32> = (0..na as u32)
+            .filter(|&t| before_of[t as usize] == NONE)
+            .collect();
+        if fresh.len() > na / 4 {
+            return Bvh::self_intersections(after, limit);
+        }
+        let mut after_of = vec![NONE; nb];
+        for (a, &b) in before_of.iter().enumerate() {
+            if b != NONE {
+                after_of[b as usize] = a as u32;
+            }
+        }
+        let mut pairs: Vec<(usize, usize)> = before_pairs
+            .iter()
+            .filter_map(|&(i, j)| {
+                let (a, b) = (after_of[i], after_of[j]);
+                (a != NONE && b != NONE).then(|| (a.min(b) as usize, a.max(b) as usize))
+            })
+            .collect();
+        if !fresh.is_empty() {
+            let np = after.positions.len();
+            let tri_box = |t: usize| {
+                let tri = after.triangles[t];
+                match tri.iter().all(|&v| (v as usize) < np) {
+                    true => Aabb::from_points(after.corners(t).iter()),
+                    false => Aabb::EMPTY,
+                }
+            };
+            let boxes: Vec<Aabb> = fresh.iter().map(|&t| tri_box(t as usize)).collect();
+            let near = Bvh::from_boxes(boxes, (0..fresh.len() as u32).collect(), SplitBy::Boxes);
+            let reach = near.nodes.first().map_or(Aabb::EMPTY, |n| n.bbox);
+            // The old triangles whose boxes overlap a new one's, with the new ones.
+            let mut scanned: Vec<u32> = (0..na as u32)
+                .into_par_iter()
+                .with_min_len(1 << 14)
+                .filter(|&t| {
+                    let t = t as usize;
+                    if before_of[t] == NONE {
+                        return true;
+                    }
+                    let b = tri_box(t);
+                    b.overlaps(&reach) && near.any_box_overlaps(&b)
+                })
+                .collect();
+            scanned.sort_unstable();
+            if scanned.len() > na / 4 {
+                return Bvh::self_intersections(after, limit);
+            }
+            // The scanned triangles as a mesh of their own (corners renumbered).
+            let mut vertex = vec![NONE; np];
+            let mut sub = Mesh::default();
+            for &t in &scanned {
+                let tri = after.triangles[t as usize];
+                sub.triangles
+                    .push(tri.map(|v| match vertex.get_mut(v as usize) {
+                        Some(slot) => {
+                            if *slot == NONE {
+                                *slot = sub.positions.len() as u32;
+                                sub.positions.push(after.positions[v as usize]);
+                            }
+                            *slot
+                        }
+                        // Out of range here, out of range in the sub-mesh.
+                        None => u32::MAX,
+                    }));
+            }
+            for (x, y) in Bvh::self_intersections(&sub, limit) {
+                let (a, b) = (scanned[x] as usize, scanned[y] as usize);
+                if before_of[a] == NONE || before_of[b] == NONE {
+                    pairs.push((a.min(b), a.max(b)));
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        pairs.truncate(limit);
+        pairs
     }
 
     /// The pairs sharing no corner: the hierarchy against itself. The top of the descent
@@ -780,6 +952,27 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
         return None;
     }
     Some(e2.dot(q) * inv)
+}
+
+/// The corner positions of triangle `t` as bits (after `+0.0`, as the scan welds them),
+/// sorted; `None` when a corner is out of range.
+fn corner_key(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
+    let mut k = [[0u64; 3]; 3];
+    for (c, &v) in m.triangles[t].iter().enumerate() {
+        let p = *m.positions.get(v as usize)?;
+        k[c] = [
+            (p.x + 0.0).to_bits(),
+            (p.y + 0.0).to_bits(),
+            (p.z + 0.0).to_bits(),
+        ];
+    }
+    k.sort_unstable();
+    Some(k)
+}
+
+fn hash_key(k: [[u64; 3]; 3]) -> u64 {
+    use std::hash::{BuildHasher, BuildHasherDefault};
+    BuildHasherDefault::<rustc_hash::FxHasher>::default().hash_one(k)
 }
 
 /// Two triangles (sharing no vertex) meet: their closed sets share a point — interiors

@@ -731,42 +731,79 @@ pub fn write_3mf(
         zip.write_all(png)?;
     }
     zip.start_file("3D/3dmodel.model", opts).map_err(to_io)?;
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n");
-    for (i, (name, mesh)) in objects.iter().enumerate() {
-        use std::fmt::Write as _;
-        let _ = writeln!(
-            s,
-            "  <object id=\"{}\" type=\"model\" name=\"{}\">\n   <mesh>\n    <vertices>",
-            i + 1,
-            xml_escape(name)
-        );
-        for p in &mesh.positions {
-            let _ = writeln!(
-                s,
-                "     <vertex x=\"{}\" y=\"{}\" z=\"{}\"/>",
-                p.x as f32, p.y as f32, p.z as f32
-            );
-        }
-        s.push_str("    </vertices>\n    <triangles>\n");
-        for t in &mesh.triangles {
-            let _ = writeln!(
-                s,
-                "     <triangle v1=\"{}\" v2=\"{}\" v3=\"{}\"/>",
-                t[0], t[1], t[2]
-            );
-        }
-        s.push_str("    </triangles>\n   </mesh>\n  </object>\n");
+    for chunk in model_xml(objects) {
+        zip.write_all(&chunk)?;
     }
-    s.push_str(" </resources>\n <build>\n");
-    for i in 0..objects.len() {
-        use std::fmt::Write as _;
-        let _ = writeln!(s, "  <item objectid=\"{}\"/>", i + 1);
-    }
-    s.push_str(" </build>\n</model>\n");
-    zip.write_all(s.as_bytes())?;
     zip.finish().map_err(to_io)?;
     Ok(())
+}
+
+/// Vertices or triangles per chunk of [`model_xml`].
+const XML_CHUNK: usize = 1 << 14;
+
+/// The 3MF model part (`3D/3dmodel.model`) of `objects`, in order, as chunks formatted on
+/// every core. Coordinates are written as f32 in the shortest form that reads back to the
+/// same f32 (`zmij`: `12.5`, `1e-7`); indices as integers (`itoa`).
+fn model_xml(objects: &[(String, &Mesh)]) -> Vec<Vec<u8>> {
+    use rayon::prelude::*;
+    let mut out = vec![b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n".to_vec()];
+    for (i, (name, mesh)) in objects.iter().enumerate() {
+        out.push(
+            format!(
+                "  <object id=\"{}\" type=\"model\" name=\"{}\">\n   <mesh>\n    <vertices>\n",
+                i + 1,
+                xml_escape(name)
+            )
+            .into_bytes(),
+        );
+        let vertices: Vec<Vec<u8>> = mesh
+            .positions
+            .par_chunks(XML_CHUNK)
+            .map(|ps| {
+                let mut b = Vec::with_capacity(ps.len() * 48);
+                let mut f = zmij::Buffer::new();
+                for p in ps {
+                    b.extend_from_slice(b"     <vertex x=\"");
+                    b.extend_from_slice(f.format(p.x as f32).as_bytes());
+                    b.extend_from_slice(b"\" y=\"");
+                    b.extend_from_slice(f.format(p.y as f32).as_bytes());
+                    b.extend_from_slice(b"\" z=\"");
+                    b.extend_from_slice(f.format(p.z as f32).as_bytes());
+                    b.extend_from_slice(b"\"/>\n");
+                }
+                b
+            })
+            .collect();
+        out.extend(vertices);
+        out.push(b"    </vertices>\n    <triangles>\n".to_vec());
+        let triangles: Vec<Vec<u8>> = mesh
+            .triangles
+            .par_chunks(XML_CHUNK)
+            .map(|ts| {
+                let mut b = Vec::with_capacity(ts.len() * 48);
+                let mut f = itoa::Buffer::new();
+                for t in ts {
+                    b.extend_from_slice(b"     <triangle v1=\"");
+                    b.extend_from_slice(f.format(t[0]).as_bytes());
+                    b.extend_from_slice(b"\" v2=\"");
+                    b.extend_from_slice(f.format(t[1]).as_bytes());
+                    b.extend_from_slice(b"\" v3=\"");
+                    b.extend_from_slice(f.format(t[2]).as_bytes());
+                    b.extend_from_slice(b"\"/>\n");
+                }
+                b
+            })
+            .collect();
+        out.extend(triangles);
+        out.push(b"    </triangles>\n   </mesh>\n  </object>\n".to_vec());
+    }
+    let mut end = b" </resources>\n <build>\n".to_vec();
+    for i in 0..objects.len() {
+        end.extend_from_slice(format!("  <item objectid=\"{}\"/>\n", i + 1).as_bytes());
+    }
+    end.extend_from_slice(b" </build>\n</model>\n");
+    out.push(end);
+    out
 }
 
 fn xml_escape(s: &str) -> String {

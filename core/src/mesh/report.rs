@@ -53,6 +53,28 @@ impl MeshReport {
         MeshReport::scanned(mesh, true, tol)
     }
 
+    /// The report and pairs of `after`, a mesh made from `before` by a change, given
+    /// `before`'s report and pairs ([`MeshReport::with_pairs`]): `before`'s own where
+    /// nothing changed; otherwise the self-intersection scan of only what changed
+    /// ([`Bvh::self_intersections_after_change`], the same pairs as a whole scan).
+    pub fn after_change(
+        before: &Mesh,
+        before_report: &MeshReport,
+        before_pairs: &[(usize, usize)],
+        after: &Mesh,
+        tol: &Tolerances,
+    ) -> (MeshReport, Vec<(usize, usize)>) {
+        if after == before {
+            return (before_report.clone(), before_pairs.to_vec());
+        }
+        let (mut report, pairs) = rayon::join(
+            || MeshReport::of(after, false, tol),
+            || Bvh::self_intersections_after_change(before, before_pairs, after, SELF_X_LIMIT),
+        );
+        report.self_intersecting_pairs = pairs.len();
+        (report, pairs)
+    }
+
     fn scanned(
         mesh: &Mesh,
         check_self_intersections: bool,

@@ -312,11 +312,14 @@ fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u3
         }
         return (pos, rep);
     }
-    // Cells of 4·tol: a ball of radius tol meets at most two cells per axis.
-    let cell = 4.0 * tol_mm;
+    // Cells of 64·tol: a ball of radius tol meets at most two cells per axis, and mostly
+    // one (a cell of 4·tol made it meet two per axis half the time, ~3.4 lookups a vertex
+    // instead of ~1.1). Cells only index: the distances decide.
+    let cell = 64.0 * tol_mm;
     let key = |x: f64| (x / cell).floor() as i64;
-    let mut head: FxHashMap<[i64; 3], u32> = FxHashMap::default();
-    let mut next: Vec<u32> = Vec::new();
+    let mut head: FxHashMap<[i64; 3], u32> =
+        FxHashMap::with_capacity_and_hasher(input.len(), Default::default());
+    let mut next: Vec<u32> = Vec::with_capacity(input.len());
     for (i, &p) in input.iter().enumerate() {
         if !used[i] {
             continue;
@@ -537,7 +540,8 @@ fn drop_duplicates(w: &mut Work) -> usize {
         let (p, q) = (t[(m + 1) % 3], t[(m + 2) % 3]);
         keys.push(([t[m], p.min(q), p.max(q)], p < q, f as u32));
     }
-    keys.sort_unstable();
+    // Keys are distinct (each holds its face): the parallel sort gives the same order.
+    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut keys[..]);
     let mut dropped = 0;
     let mut i = 0;
     while i < keys.len() {
@@ -579,7 +583,8 @@ fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
             }
         }
     }
-    he.sort_unstable();
+    // Keys are distinct (each holds its half-edge): the parallel sort gives the same order.
+    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
     let mut partner = vec![NONE; w.faces.len() * 3];
     let mut split = Vec::new();
     let mut i = 0;

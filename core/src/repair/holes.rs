@@ -55,6 +55,11 @@ pub fn fill_holes(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
         0.0
     };
     let (loops, weld) = boundary_loops(mesh, &valid);
+    let welds_nothing = weld.iter().enumerate().all(|(i, &w)| w as usize == i);
+    if loops.is_empty() && welds_nothing {
+        // A closed mesh: nothing to fill (and no edge table to build).
+        return (out, RepairReport::default());
+    }
     for t in &mut out.triangles {
         for v in t.iter_mut() {
             if let Some(&w) = weld.get(*v as usize) {
@@ -122,7 +127,7 @@ fn boundary_loops(mesh: &Mesh, valid: &dyn Fn(&[u32; 3]) -> bool) -> (Vec<Loop>,
             he.push((edge_key(a, b), a < b, f as u32));
         }
     }
-    he.sort_unstable();
+    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
     // Boundary half-edges (from, to, face).
     let mut bd: Vec<(u32, u32, u32)> = Vec::new();
     let mut i = 0;

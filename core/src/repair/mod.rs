@@ -297,50 +297,67 @@ pub struct RepairOptions {
 /// voxel count); what is still wrong after the repair is for the caller's
 /// [`MeshReport::require_solid`] to say.
 pub fn repair(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<(Mesh, RepairReport)> {
-    repair_reporting(mesh, opts, tol).map(|(m, r, _)| (m, r))
+    repair_reporting(mesh, opts, tol).map(|r| (r.mesh, r.fixes))
 }
 
-/// [`repair`], also handing back the [`MeshReport`] (with the self-intersection scan) of
-/// the repaired mesh when the repair made one of it on the way (with `opts.repair` and no
-/// rebuild or solidify after it), so the caller need not scan it again.
-pub fn repair_reporting(
-    mesh: &Mesh,
-    opts: RepairOptions,
-    tol: &Tolerances,
-) -> Result<(Mesh, RepairReport, Option<MeshReport>)> {
-    let mut known = None;
-    let (mut m, mut report) = clean::clean(mesh, tol);
-    if opts.repair {
-        let (filled, r) = holes::fill_holes(&m, tol);
-        if !r.is_empty() {
-            report.extend(r);
-            let (c, r) = clean::clean(&filled, tol);
-            m = c;
-            report.extend(r);
-        }
-        let (rep, pairs) = MeshReport::with_pairs(&m, tol);
-        if rep.self_intersecting_pairs > 0 && rep.require_solid().is_ok() {
-            // Only a complete list of pairs bounds what the rebuild changes.
-            let complete = pairs.len() < SELF_X_LIMIT;
-            let slabs = match complete {
-                true => local::resolve_locally(&m, &pairs)?,
-                false => None,
-            };
-            let (fixed, rebuilt_triangles) = match slabs {
-                Some(l) => (l.mesh, l.rebuilt_triangles),
-                None => (boolean::resolve_self_intersections(&m)?, m.triangles.len()),
-            };
-            report.push(Fix::ResolvedSelfIntersections {
-                pairs: rep.self_intersecting_pairs,
-                rebuilt_triangles,
-                of_triangles: m.triangles.len(),
-            });
-            let (c, r) = clean::clean(&fixed, tol);
-            m = c;
-            report.extend(r);
-        } else {
-            known = Some(rep);
-        }
+/// What [`repair_reporting`] made: the repaired mesh, what was done, and the reports
+/// (with the self-intersection scan) of the mesh as given and of the result.
+#[derive(Clone, Debug)]
+pub struct Repaired {
+    /// The repaired mesh.
+    pub mesh: Mesh,
+    /// What the repair did, in order.
+    pub fixes: RepairReport,
+    /// The report of the mesh as given.
+    pub as_given: MeshReport,
+    /// The report of [`Repaired::mesh`].
+    pub report: MeshReport,
+}
+
+/// [`repair`], also handing back the reports of the mesh as given and of the result, so
+/// no caller scans either again.
+///
+/// The scan of the mesh as given runs beside the lossless clean-up; every later scan (of
+/// the cleaned mesh, and of the mesh after resolving its self-intersections) is of only
+/// what changed ([`MeshReport::after_change`]), unless solidifying rebuilt it all.
+pub fn repair_reporting(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<Repaired> {
+    let ((as_given, given_pairs), (mut m, mut report)) = rayon::join(
+        || MeshReport::with_pairs(mesh, tol),
+        || {
+            let (mut m, mut report) = clean::clean(mesh, tol);
+            if opts.repair {
+                let (filled, r) = holes::fill_holes(&m, tol);
+                if !r.is_empty() {
+                    report.extend(r);
+                    let (c, r) = clean::clean(&filled, tol);
+                    m = c;
+                    report.extend(r);
+                }
+            }
+            (m, report)
+        },
+    );
+    let (mut rep, pairs) = MeshReport::after_change(mesh, &as_given, &given_pairs, &m, tol);
+    if opts.repair && rep.self_intersecting_pairs > 0 && rep.require_solid().is_ok() {
+        // Only a complete list of pairs bounds what the rebuild changes.
+        let complete = pairs.len() < SELF_X_LIMIT;
+        let slabs = match complete {
+            true => local::resolve_locally(&m, &pairs)?,
+            false => None,
+        };
+        let (fixed, rebuilt_triangles) = match slabs {
+            Some(l) => (l.mesh, l.rebuilt_triangles),
+            None => (boolean::resolve_self_intersections(&m)?, m.triangles.len()),
+        };
+        report.push(Fix::ResolvedSelfIntersections {
+            pairs: rep.self_intersecting_pairs,
+            rebuilt_triangles,
+            of_triangles: m.triangles.len(),
+        });
+        let (c, r) = clean::clean(&fixed, tol);
+        rep = MeshReport::after_change(&m, &rep, &pairs, &c, tol).0;
+        m = c;
+        report.extend(r);
     }
     if let Some(v) = opts.solidify_voxels {
         let (s, r) = solidify::solidify(&m, v)?;
@@ -349,7 +366,12 @@ pub fn repair_reporting(
         // away) is part of solidifying, not a defect of the model: not reported.
         let (c, _) = clean::clean(&s, tol);
         m = c;
-        known = None;
+        rep = MeshReport::of(&m, true, tol);
     }
-    Ok((m, report, known))
+    Ok(Repaired {
+        mesh: m,
+        fixes: report,
+        as_given,
+        report: rep,
+    })
 }
