@@ -13,11 +13,11 @@ use crate::document::{FaceFeature, Part, PartKind, PartsTree, PrinterSettings, P
 use crate::error::{Error, Result};
 use crate::geom::{rotation_between, Aabb};
 use crate::ids::{CutId, PartId, PartRole};
-use crate::mesh::io::{write_3mf, write_stl};
+use crate::mesh::io::{write_3mf_with, write_stl, ThreeMfModel};
 use crate::mesh::report::MeshReport;
 use crate::mesh::Mesh;
 use crate::picture::{
-    assembly_shot, laid_out_shot, palette, step_shot, Painter, Pictures, Pose, ShotItem,
+    assembly_shot, laid_out_shot, palette, step_shot, Painter, Pictures, Pose, Shot, ShotItem,
 };
 use crate::tolerance::Tolerances;
 
@@ -372,26 +372,30 @@ pub fn render(
         laid.push((o.name.clone(), m));
         laid_shown.push(o.shown_then(DMat3::IDENTITY, shift));
     }
-    let thumbnail = pictures.paint(|| Some(laid_out_shot(laid_shown)));
-    later.push(Later3mf::new("assembly.3mf", laid, thumbnail, &mut files));
+    later.push(Later3mf::new(
+        "assembly.3mf",
+        laid,
+        laid_out_shot(laid_shown),
+        &mut files,
+    ));
     // Build plates: the parts in print orientation packed onto the bed, one 3MF each, every
     // part placed where it prints (slice with the slicer's arrange off).
-    let plates = plates_of(
-        &oriented,
-        &project.printer,
-        &parts,
-        &mut pictures,
-        &mut files,
-        &mut later,
-    )?;
+    let plates = plates_of(&oriented, &project.printer, &parts, &mut files, &mut later)?;
     drop(oriented);
+    // The 3MFs' models are compressed on every core while this thread paints their
+    // thumbnails, then the rest of the pictures; then each package is put together.
+    let shots: Vec<Option<Shot>> = later.iter_mut().map(|l| l.shot.take()).collect();
     std::thread::scope(|scope| -> Result<()> {
-        let writing = scope.spawn(move || Later3mf::write_all(later));
+        let compressing = scope.spawn(|| Later3mf::models(&later));
+        let thumbnails: Vec<Option<Vec<u8>>> = shots
+            .into_iter()
+            .map(|shot| pictures.paint(|| shot))
+            .collect();
         let painted = rest_of(project, tree, &parts, plates, &mut pictures, &mut files);
-        let written = writing
+        let models = compressing
             .join()
             .map_err(|_| Error::Project("writing the 3MF files failed".into()))??;
-        Later3mf::fill(written, &mut files);
+        Later3mf::package(&later, &models, &thumbnails, &mut files)?;
         painted
     })?;
     Ok(Rendered {
@@ -401,13 +405,14 @@ pub fn render(
     })
 }
 
-/// A 3MF whose objects and thumbnail are known, to be written later: its bytes go to
-/// `files[index]`.
+/// A 3MF whose objects and thumbnail's shot are known, to be written later: its bytes go
+/// to `files[index]`.
 struct Later3mf {
     index: usize,
     file: String,
     objects: Vec<(String, Mesh)>,
-    thumbnail: Option<Vec<u8>>,
+    /// The thumbnail's shot, until it is taken to be painted.
+    shot: Option<Shot>,
 }
 
 impl Later3mf {
@@ -415,7 +420,7 @@ impl Later3mf {
     fn new(
         file: &str,
         objects: Vec<(String, Mesh)>,
-        thumbnail: Option<Vec<u8>>,
+        shot: Shot,
         files: &mut Vec<ExportFile>,
     ) -> Later3mf {
         files.push((file.to_string(), Vec::new()));
@@ -423,42 +428,57 @@ impl Later3mf {
             index: files.len() - 1,
             file: file.to_string(),
             objects,
-            thumbnail,
+            shot: Some(shot),
         }
     }
 
-    /// Writes every one of `later` on every core: (index, bytes) each.
-    fn write_all(later: Vec<Later3mf>) -> Result<Vec<(usize, Vec<u8>)>> {
+    /// The compressed model of every one of `later`, on every core.
+    fn models(later: &[Later3mf]) -> Result<Vec<ThreeMfModel>> {
         use rayon::prelude::*;
         later
-            .into_par_iter()
-            .map(|l| l.write().map(|bytes| (l.index, bytes)))
+            .par_iter()
+            .map(|l| {
+                let objs: Vec<(String, &Mesh)> =
+                    l.objects.iter().map(|(n, m)| (n.clone(), m)).collect();
+                ThreeMfModel::new(&objs).map_err(|e| Error::io(&l.file, e))
+            })
             .collect()
     }
 
-    /// Puts what [`Later3mf::write_all`] wrote in its places in `files`.
-    fn fill(written: Vec<(usize, Vec<u8>)>, files: &mut [ExportFile]) {
-        for (i, bytes) in written {
-            if let Some(f) = files.get_mut(i) {
-                f.1 = bytes;
+    /// Each of `later` packaged from its model and thumbnail, into its place in `files`.
+    fn package(
+        later: &[Later3mf],
+        models: &[ThreeMfModel],
+        thumbnails: &[Option<Vec<u8>>],
+        files: &mut [ExportFile],
+    ) -> Result<()> {
+        for ((l, model), thumbnail) in later.iter().zip(models).zip(thumbnails) {
+            let mut c = Cursor::new(Vec::new());
+            write_3mf_with(model, thumbnail.as_deref(), &mut c)
+                .map_err(|e| Error::io(&l.file, e))?;
+            if let Some(f) = files.get_mut(l.index) {
+                f.1 = c.into_inner();
             }
         }
-    }
-
-    fn write(&self) -> Result<Vec<u8>> {
-        let objs: Vec<(String, &Mesh)> = self.objects.iter().map(|(n, m)| (n.clone(), m)).collect();
-        let mut c = Cursor::new(Vec::new());
-        write_3mf(&objs, self.thumbnail.as_deref(), &mut c)
-            .map_err(|e| Error::io(&self.file, e))?;
-        Ok(c.into_inner())
+        Ok(())
     }
 }
 
-/// Writes `later` now, into its places in `files`.
-fn write_later(later: Vec<Later3mf>, files: &mut [ExportFile]) -> Result<()> {
-    let written = Later3mf::write_all(later)?;
-    Later3mf::fill(written, files);
-    Ok(())
+/// Writes `later` now (thumbnails painted first, in order), into its places in `files`.
+fn write_later(
+    mut later: Vec<Later3mf>,
+    pictures: &mut Pictures,
+    files: &mut [ExportFile],
+) -> Result<()> {
+    let thumbnails: Vec<Option<Vec<u8>>> = later
+        .iter_mut()
+        .map(|l| {
+            let shot = l.shot.take();
+            pictures.paint(|| shot)
+        })
+        .collect();
+    let models = Later3mf::models(&later)?;
+    Later3mf::package(&later, &models, &thumbnails, files)
 }
 
 /// The assembly picture, the steps and the manifest: everything of [`render`] after the
@@ -630,7 +650,6 @@ fn plates_of(
     oriented: &[Oriented],
     printer: &PrinterSettings,
     parts: &[ExportedPart],
-    pictures: &mut Pictures,
     files: &mut Vec<ExportFile>,
     later: &mut Vec<Later3mf>,
 ) -> Result<Vec<ManifestPlate>> {
@@ -675,8 +694,7 @@ fn plates_of(
                 oversize: it.oversize,
             });
         }
-        let thumbnail = pictures.paint(|| Some(laid_out_shot(shown)));
-        later.push(Later3mf::new(&file, placed, thumbnail, files));
+        later.push(Later3mf::new(&file, placed, laid_out_shot(shown), files));
         out.push(ManifestPlate { file, parts: list });
     }
     Ok(out)
@@ -957,15 +975,8 @@ pub fn export_coupon(
         });
     }
     let mut later = Vec::new();
-    let plates = plates_of(
-        &oriented,
-        printer,
-        &parts,
-        &mut pictures,
-        &mut files,
-        &mut later,
-    )?;
-    write_later(later, &mut files)?;
+    let plates = plates_of(&oriented, printer, &parts, &mut files, &mut later)?;
+    write_later(later, &mut pictures, &mut files)?;
     let mut md = String::new();
     let d = coupon
         .pairs

@@ -696,16 +696,56 @@ pub fn write_3mf(
     thumbnail: Option<&[u8]>,
     out: &mut (impl Write + std::io::Seek),
 ) -> std::io::Result<()> {
-    use zip::write::SimpleFileOptions;
-    let mut zip = zip::ZipWriter::new(out);
-    // Deflate at its fastest level: level 6 took half of a whole `cut` at 110k triangles
-    // (0.77 s → 0.44 s) for a file 27% smaller (1.9 MB instead of 2.6 MB).
-    let opts = SimpleFileOptions::default()
+    write_3mf_with(&ThreeMfModel::new(objects)?, thumbnail, out)
+}
+
+/// The 3MF options of every part: Deflate at its fastest level (level 6 took half of a
+/// whole `cut` at 110k triangles, 0.77 s → 0.44 s, for a file 27% smaller) and no time
+/// stamp, so a package is a function of its content.
+fn zip_options() -> zip::write::SimpleFileOptions {
+    zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated)
         .compression_level(Some(1))
-        .last_modified_time(zip::DateTime::default());
-    let to_io = |e: zip::result::ZipError| std::io::Error::other(e.to_string());
-    zip.start_file("[Content_Types].xml", opts).map_err(to_io)?;
+        .last_modified_time(zip::DateTime::default())
+}
+
+fn zip_to_io(e: zip::result::ZipError) -> std::io::Error {
+    std::io::Error::other(e.to_string())
+}
+
+/// The model part of a 3MF package (`3D/3dmodel.model`), compressed, on its own: most of
+/// the work of writing a package, done before its thumbnail is known.
+pub struct ThreeMfModel {
+    /// A zip archive holding only the model part.
+    archive: Vec<u8>,
+}
+
+impl ThreeMfModel {
+    /// The model part of one object per `(name, mesh)` (unit mm), each a build item.
+    pub fn new(objects: &[(String, &Mesh)]) -> std::io::Result<ThreeMfModel> {
+        let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
+        zip.start_file("3D/3dmodel.model", zip_options())
+            .map_err(zip_to_io)?;
+        for chunk in model_xml(objects) {
+            zip.write_all(&chunk)?;
+        }
+        Ok(ThreeMfModel {
+            archive: zip.finish().map_err(zip_to_io)?.into_inner(),
+        })
+    }
+}
+
+/// [`write_3mf`] of a model part made beforehand: the package's other parts are written,
+/// and the model's compressed bytes copied after them as they are.
+pub fn write_3mf_with(
+    model: &ThreeMfModel,
+    thumbnail: Option<&[u8]>,
+    out: &mut (impl Write + std::io::Seek),
+) -> std::io::Result<()> {
+    let opts = zip_options();
+    let mut zip = zip::ZipWriter::new(out);
+    zip.start_file("[Content_Types].xml", opts)
+        .map_err(zip_to_io)?;
     zip.write_all(
         br#"<?xml version="1.0" encoding="UTF-8"?>
 <Types xmlns="http://schemas.openxmlformats.org/package/2006/content-types">
@@ -715,7 +755,7 @@ pub fn write_3mf(
 </Types>
 "#,
     )?;
-    zip.start_file("_rels/.rels", opts).map_err(to_io)?;
+    zip.start_file("_rels/.rels", opts).map_err(zip_to_io)?;
     zip.write_all(br#"<?xml version="1.0" encoding="UTF-8"?>
 <Relationships xmlns="http://schemas.openxmlformats.org/package/2006/relationships">
  <Relationship Target="/3D/3dmodel.model" Id="rel0" Type="http://schemas.microsoft.com/3dmanufacturing/2013/01/3dmodel"/>
@@ -727,14 +767,12 @@ pub fn write_3mf(
     zip.write_all(b"</Relationships>\n")?;
     if let Some(png) = thumbnail {
         zip.start_file("Metadata/thumbnail.png", opts)
-            .map_err(to_io)?;
+            .map_err(zip_to_io)?;
         zip.write_all(png)?;
     }
-    zip.start_file("3D/3dmodel.model", opts).map_err(to_io)?;
-    for chunk in model_xml(objects) {
-        zip.write_all(&chunk)?;
-    }
-    zip.finish().map_err(to_io)?;
+    let part = zip::ZipArchive::new(Cursor::new(model.archive.as_slice())).map_err(zip_to_io)?;
+    zip.merge_archive(part).map_err(zip_to_io)?;
+    zip.finish().map_err(zip_to_io)?;
     Ok(())
 }
 
