@@ -133,7 +133,10 @@ pub fn closest_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> (DVec3, Fe
 impl Bvh {
     /// Builds the hierarchy (median split on the longest axis; deterministic).
     pub fn build(mesh: &Mesh) -> Bvh {
+        use rayon::prelude::*;
         let tri_boxes: Vec<Aabb> = (0..mesh.triangles.len())
+            .into_par_iter()
+            .with_min_len(1 << 14)
             .map(|t| Aabb::from_points(mesh.corners(t).iter()))
             .collect();
         let order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
@@ -142,7 +145,12 @@ impl Bvh {
 
     /// The hierarchy over the triangles `order` with boxes `tri_boxes` (one per triangle).
     fn from_boxes(tri_boxes: Vec<Aabb>, mut order: Vec<u32>, split: SplitBy) -> Bvh {
-        let centers: Vec<DVec3> = tri_boxes.iter().map(|b| b.center()).collect();
+        use rayon::prelude::*;
+        let centers: Vec<DVec3> = tri_boxes
+            .par_iter()
+            .with_min_len(1 << 14)
+            .map(|b| b.center())
+            .collect();
         let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         if !order.is_empty() {
             nodes = build_tree(&mut order, 0, &tri_boxes, &centers, split);
@@ -455,6 +463,8 @@ impl Bvh {
         if adjacent_contacts(mesh, &good, &mut found).is_continue() {
             // Its own hierarchy, split on the triangles' centres, over the valid ones.
             let boxes = (0..n)
+                .into_par_iter()
+                .with_min_len(1 << 14)
                 .map(|t| match valid[t] {
                     true => Aabb::from_points(mesh.corners(t).iter()),
                     false => Aabb::EMPTY,

@@ -291,3 +291,59 @@ impl Mesh {
         );
     }
 }
+
+/// Sorts `items` exactly as `items.sort_unstable()` would, where the order of `T` is first
+/// by a vertex index, `vertex(item)` (a half-edge by its smaller corner, a face by its
+/// smallest): a counting sort by that vertex, then each vertex's few items sorted. Linear
+/// for a mesh's half-edges and faces (a few per vertex), where a comparison sort of
+/// millions is O(n log n) and out of cache. `nv` bounds the vertices of most items; the
+/// rest (an index out of range) sort after them as usual.
+pub fn sort_by_vertex<T: Ord + Copy + Default>(
+    items: &mut [T],
+    nv: usize,
+    vertex: impl Fn(&T) -> u32,
+) {
+    let bucket = |it: &T| (vertex(it) as usize).min(nv);
+    let mut start = vec![0u32; nv + 2];
+    for it in items.iter() {
+        start[bucket(it) + 1] += 1;
+    }
+    for v in 0..=nv {
+        start[v + 1] += start[v];
+    }
+    let mut fill = start.clone();
+    let mut out = vec![T::default(); items.len()];
+    for it in items.iter() {
+        let b = bucket(it);
+        out[fill[b] as usize] = *it;
+        fill[b] += 1;
+    }
+    for v in 0..=nv {
+        let run = &mut out[start[v] as usize..start[v + 1] as usize];
+        if run.len() > 1 {
+            run.sort_unstable();
+        }
+    }
+    items.copy_from_slice(&out);
+}
+
+#[cfg(test)]
+mod sort_tests {
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The counting sort by vertex gives `sort_unstable`'s order, indices out of range
+        /// (past `nv`) included.
+        #[test]
+        fn sort_by_vertex_is_sort_unstable(
+            items in proptest::collection::vec((0u32..60, 0u32..60, any::<bool>()), 0..400),
+            nv in 0usize..50,
+        ) {
+            let mut a = items.clone();
+            super::sort_by_vertex(&mut a, nv, |e| e.0);
+            let mut b = items;
+            b.sort_unstable();
+            prop_assert_eq!(a, b);
+        }
+    }
+}

@@ -210,7 +210,7 @@ impl EdgeStats {
                 }
             }
         }
-        rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
+        super::sort_by_vertex(&mut he, mesh.positions.len(), |e| e.0);
         let mut s = EdgeStats {
             vertices: used.iter().filter(|&&u| u).count(),
             edges: 0,

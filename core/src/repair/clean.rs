@@ -540,8 +540,7 @@ fn drop_duplicates(w: &mut Work) -> usize {
         let (p, q) = (t[(m + 1) % 3], t[(m + 2) % 3]);
         keys.push(([t[m], p.min(q), p.max(q)], p < q, f as u32));
     }
-    // Keys are distinct (each holds its face): the parallel sort gives the same order.
-    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut keys[..]);
+    crate::mesh::sort_by_vertex(&mut keys, w.pos.len(), |k| k.0[0]);
     let mut dropped = 0;
     let mut i = 0;
     while i < keys.len() {
@@ -583,8 +582,7 @@ fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
             }
         }
     }
-    // Keys are distinct (each holds its half-edge): the parallel sort gives the same order.
-    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
+    crate::mesh::sort_by_vertex(&mut he, w.pos.len(), |e| (e.0 >> 32) as u32);
     let mut partner = vec![NONE; w.faces.len() * 3];
     let mut split = Vec::new();
     let mut i = 0;

@@ -127,7 +127,7 @@ fn boundary_loops(mesh: &Mesh, valid: &dyn Fn(&[u32; 3]) -> bool) -> (Vec<Loop>,
             he.push((edge_key(a, b), a < b, f as u32));
         }
     }
-    rayon::slice::ParallelSliceMut::par_sort_unstable(&mut he[..]);
+    crate::mesh::sort_by_vertex(&mut he, mesh.positions.len(), |e| (e.0 >> 32) as u32);
     // Boundary half-edges (from, to, face).
     let mut bd: Vec<(u32, u32, u32)> = Vec::new();
     let mut i = 0;
