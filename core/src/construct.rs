@@ -223,8 +223,19 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
     seam.sort_unstable();
     check_seam(&out.triangles[new_from..surface_start], &seam)?;
     check_area(part, &face, &out, &cap, &ring, &frame)?;
-    // Without the old face's inner vertices, if it had any (every kept triangle as it was).
-    Ok(crate::cut::compact(&out.positions, out.triangles))
+    // Without the old face's inner vertices, if it had any (every kept triangle as it
+    // was). A face whose corners all lie on its outline (the exact cut's caps) leaves none
+    // unused, and the mesh is kept as assembled: a pass and a copy fewer.
+    let on_outline: std::collections::HashSet<u32> =
+        outline.iter().flat_map(|&(a, b)| [a, b]).collect();
+    let inner = face
+        .iter()
+        .flat_map(|&t| part.triangles[t])
+        .any(|v| !on_outline.contains(&v));
+    Ok(match inner {
+        true => crate::cut::compact(&out.positions, out.triangles),
+        false => out,
+    })
 }
 
 /// The part's triangles in the plane of `frame` facing along its normal, connected
