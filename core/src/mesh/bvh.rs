@@ -514,7 +514,7 @@ impl Bvh {
             (0..m.triangles.len())
                 .into_par_iter()
                 .with_min_len(1 << 14)
-                .map(move |t| (corner_key(m, t).map_or(u64::MAX, hash_key), side, t as u32))
+                .map(move |t| (corner_hash(m, t), side, t as u32))
                 .collect::<Vec<_>>()
         };
         let mut all = keyed(before, false);
@@ -533,8 +533,7 @@ impl Bvh {
                     return None;
                 }
                 let (b, a) = (all[i].2, all[i + 1].2);
-                let kb = corner_key(before, b as usize);
-                (kb.is_some() && kb == corner_key(after, a as usize)).then_some((b, a))
+                same_corners(before, b as usize, after, a as usize).then_some((b, a))
             })
             .collect();
         let mut before_of = vec![NONE; na];
@@ -964,9 +963,9 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
     Some(e2.dot(q) * inv)
 }
 
-/// The corner positions of triangle `t` as bits (after `+0.0`, as the scan welds them),
-/// sorted; `None` when a corner is out of range.
-fn corner_key(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
+/// The corner positions of triangle `t` as bits (after `+0.0`, as the scan welds them);
+/// `None` when a corner is out of range.
+fn corner_bits(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
     let mut k = [[0u64; 3]; 3];
     for (c, &v) in m.triangles[t].iter().enumerate() {
         let p = *m.positions.get(v as usize)?;
@@ -976,13 +975,33 @@ fn corner_key(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
             (p.z + 0.0).to_bits(),
         ];
     }
-    k.sort_unstable();
     Some(k)
 }
 
-fn hash_key(k: [[u64; 3]; 3]) -> u64 {
+/// A hash of triangle `t`'s corner positions that does not depend on their order
+/// (`u64::MAX` for a corner out of range).
+fn corner_hash(m: &Mesh, t: usize) -> u64 {
     use std::hash::{BuildHasher, BuildHasherDefault};
-    BuildHasherDefault::<rustc_hash::FxHasher>::default().hash_one(k)
+    let Some(k) = corner_bits(m, t) else {
+        return u64::MAX;
+    };
+    let h = |c: [u64; 3]| BuildHasherDefault::<rustc_hash::FxHasher>::default().hash_one(c);
+    let (a, b, c) = (h(k[0]), h(k[1]), h(k[2]));
+    // Symmetric in the corners: a sum and a product of odd numbers, mixed.
+    let sum = a.wrapping_add(b).wrapping_add(c);
+    let prod = (a | 1).wrapping_mul(b | 1).wrapping_mul(c | 1);
+    (sum ^ prod.rotate_left(29)).wrapping_mul(0x9e37_79b9_7f4a_7c15)
+}
+
+/// Triangle `t` of `m` and `u` of `n` have the same corner positions, in any order.
+fn same_corners(m: &Mesh, t: usize, n: &Mesh, u: usize) -> bool {
+    let (Some(a), Some(mut b)) = (corner_bits(m, t), corner_bits(n, u)) else {
+        return false;
+    };
+    let mut a = a;
+    a.sort_unstable();
+    b.sort_unstable();
+    a == b
 }
 
 /// Two triangles (sharing no vertex) meet: their closed sets share a point — interiors

@@ -781,7 +781,8 @@ const XML_CHUNK: usize = 1 << 14;
 
 /// The 3MF model part (`3D/3dmodel.model`) of `objects`, in order, as chunks formatted on
 /// every core. Coordinates are written as f32 in the shortest form that reads back to the
-/// same f32 (`zmij`: `12.5`, `1e-7`); indices as integers (`itoa`).
+/// same f32 (`zmij`: `12.5`, `1e-7`); indices as integers (`itoa`). The vertex and
+/// triangle lines are not indented: a tenth less text to compress.
 fn model_xml(objects: &[(String, &Mesh)]) -> Vec<Vec<u8>> {
     use rayon::prelude::*;
     let mut out = vec![b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n".to_vec()];
@@ -801,7 +802,7 @@ fn model_xml(objects: &[(String, &Mesh)]) -> Vec<Vec<u8>> {
                 let mut b = Vec::with_capacity(ps.len() * 48);
                 let mut f = zmij::Buffer::new();
                 for p in ps {
-                    b.extend_from_slice(b"     <vertex x=\"");
+                    b.extend_from_slice(b"<vertex x=\"");
                     b.extend_from_slice(f.format(p.x as f32).as_bytes());
                     b.extend_from_slice(b"\" y=\"");
                     b.extend_from_slice(f.format(p.y as f32).as_bytes());
@@ -821,7 +822,7 @@ fn model_xml(objects: &[(String, &Mesh)]) -> Vec<Vec<u8>> {
                 let mut b = Vec::with_capacity(ts.len() * 48);
                 let mut f = itoa::Buffer::new();
                 for t in ts {
-                    b.extend_from_slice(b"     <triangle v1=\"");
+                    b.extend_from_slice(b"<triangle v1=\"");
                     b.extend_from_slice(f.format(t[0]).as_bytes());
                     b.extend_from_slice(b"\" v2=\"");
                     b.extend_from_slice(f.format(t[1]).as_bytes());
