@@ -38,6 +38,7 @@ use serde::{Deserialize, Serialize};
 use crate::boolean::{BoolOp, BooleanEngine};
 use crate::connector::{ConnectorKind, ConnectorReport};
 use crate::error::{Error, Result};
+use crate::geom::{fast_atan2, FAST_ATAN2_ERR};
 use crate::mesh::{KeyedMesh, Mesh};
 use crate::paper::section_axes;
 use crate::sdf::{sample_grid, GridFrame, SignedDistance};
@@ -625,42 +626,6 @@ fn spans_of(tri: &AxTri, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
 /// [`fast_atan2`] (at most [`FAST_ATAN2_ERR`]) and the rounding of the circle–edge crossings
 /// for the 4 to 4096 angles a ring may have (an angle step of at least 1.5e-3 rad).
 const ARC_SLACK: f64 = 2.0 * FAST_ATAN2_ERR / 1.5e-3;
-
-/// The largest error of [`fast_atan2`], rad (checked by a unit test).
-const FAST_ATAN2_ERR: f64 = 2e-5;
-
-/// `y.atan2(x)` to within [`FAST_ATAN2_ERR`] rad, without the library call: a degree-11
-/// odd minimax polynomial for atan on [−1, 1] and the octant symmetries. 0 at the origin.
-fn fast_atan2(y: f64, x: f64) -> f64 {
-    use std::f64::consts::{FRAC_PI_2, PI};
-    let (ax, ay) = (x.abs(), y.abs());
-    let (num, den, swap) = if ay > ax {
-        (ax, ay, true)
-    } else {
-        (ay, ax, false)
-    };
-    if den == 0.0 {
-        return 0.0;
-    }
-    let z = num / den;
-    let z2 = z * z;
-    let mut a = z
-        * (0.999_977_26
-            + z2 * (-0.332_623_47
-                + z2 * (0.193_543_46
-                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_20)))));
-    if swap {
-        a = FRAC_PI_2 - a;
-    }
-    if x < 0.0 {
-        a = PI - a;
-    }
-    if y < 0.0 {
-        -a
-    } else {
-        a
-    }
-}
 
 /// The angles `[a, b]` (rad, `a ≤ b ≤ a + 2π`) at which the circle of radius `r` about the
 /// origin lies inside the triangle `q` (`inv_area` the reciprocal of its signed doubled

@@ -237,3 +237,39 @@ pub fn unit_once(n: DVec3, len: f64) -> DVec3 {
         n / len
     }
 }
+
+/// The largest error of [`fast_atan2`], rad (checked by a unit test in `collision`).
+pub const FAST_ATAN2_ERR: f64 = 2e-5;
+
+/// `y.atan2(x)` to within [`FAST_ATAN2_ERR`] rad, without the library call: a degree-11
+/// odd minimax polynomial for atan on [−1, 1] and the octant symmetries. 0 at the origin.
+pub fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let (num, den, swap) = if ay > ax {
+        (ax, ay, true)
+    } else {
+        (ay, ax, false)
+    };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let z = num / den;
+    let z2 = z * z;
+    let mut a = z
+        * (0.999_977_26
+            + z2 * (-0.332_623_47
+                + z2 * (0.193_543_46
+                    + z2 * (-0.116_432_87 + z2 * (0.052_653_32 + z2 * -0.011_721_20)))));
+    if swap {
+        a = FRAC_PI_2 - a;
+    }
+    if x < 0.0 {
+        a = PI - a;
+    }
+    if y < 0.0 {
+        -a
+    } else {
+        a
+    }
+}

@@ -1041,6 +1041,10 @@ const NONE: u32 = u32::MAX;
 const WEDGE_MIN_PROJ: f64 = 1e-4;
 const WEDGE_NEAR_HALF_TURN: f64 = 1e-6;
 const WEDGE_PAD: f64 = 1e-9;
+/// The error of the wedge angles ([`crate::geom::fast_atan2`], not the library's `atan2`,
+/// which was a twentieth of an open): every interval is widened by it, and a wedge within
+/// twice it of a half turn is wild, so the candidates stay a superset.
+const ANGLE_ERR: f64 = crate::geom::FAST_ATAN2_ERR;
 
 fn shared_corners(a: [u32; 3], b: [u32; 3]) -> usize {
     a.iter().filter(|v| b.contains(v)).count()
@@ -1246,7 +1250,7 @@ impl WedgeSweep {
             let angle = |e: DVec3| {
                 let (x, y) = (e.dot(u1), e.dot(u2));
                 (x * x + y * y > WEDGE_MIN_PROJ * WEDGE_MIN_PROJ * e.length_squared())
-                    .then(|| y.atan2(x))
+                    .then(|| crate::geom::fast_atan2(y, x))
             };
             let (Some(ta), Some(tb)) = (angle(ea), angle(eb)) else {
                 self.wild.push(w);
@@ -1259,14 +1263,16 @@ impl WedgeSweep {
                 width += 2.0 * PI;
             }
             // NaN fails this test too, and goes wild.
-            if width.abs().partial_cmp(&(PI - WEDGE_NEAR_HALF_TURN))
+            if width
+                .abs()
+                .partial_cmp(&(PI - WEDGE_NEAR_HALF_TURN - 2.0 * ANGLE_ERR))
                 != Some(std::cmp::Ordering::Less)
             {
                 self.wild.push(w);
                 continue;
             }
-            let lo = ta.min(ta + width) - WEDGE_PAD;
-            let hi = ta.max(ta + width) + WEDGE_PAD;
+            let lo = ta.min(ta + width) - WEDGE_PAD - ANGLE_ERR;
+            let hi = ta.max(ta + width) + WEDGE_PAD + ANGLE_ERR;
             self.intervals.push((lo, hi, w));
             if hi >= PI {
                 self.intervals.push((lo - 2.0 * PI, hi - 2.0 * PI, w));
