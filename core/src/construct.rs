@@ -223,18 +223,28 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
     seam.sort_unstable();
     check_seam(&out.triangles[new_from..surface_start], &seam)?;
     check_area(part, &face, &out, &cap, &ring, &frame)?;
-    // Without the old face's inner vertices, if it had any (every kept triangle as it
-    // was). A face whose corners all lie on its outline (the exact cut's caps) leaves none
-    // unused, and the mesh is kept as assembled: a pass and a copy fewer.
-    let on_outline: std::collections::HashSet<u32> =
+    // Without the old face's inner vertices, if it had any, or any vertex the part left
+    // unused (every kept triangle as it was). A face whose corners all lie on its outline
+    // (the exact cut's caps) on a part with every vertex used leaves the mesh as
+    // assembled: a copy fewer.
+    let on_outline: rustc_hash::FxHashSet<u32> =
         outline.iter().flat_map(|&(a, b)| [a, b]).collect();
     let inner = face
         .iter()
         .flat_map(|&t| part.triangles[t])
         .any(|v| !on_outline.contains(&v));
-    Ok(match inner {
-        true => crate::cut::compact(&out.positions, out.triangles),
-        false => out,
+    let all_used = !inner && {
+        let mut used = vec![false; out.positions.len()];
+        for &v in out.triangles.iter().flatten() {
+            if let Some(u) = used.get_mut(v as usize) {
+                *u = true;
+            }
+        }
+        used.iter().all(|&u| u)
+    };
+    Ok(match all_used {
+        true => out,
+        false => crate::cut::compact(&out.positions, out.triangles),
     })
 }
 

@@ -74,7 +74,7 @@ pub fn prepare_source(
 }
 
 /// [`prepare_source`] of `mesh`, also handing back the report of `mesh` as loaded (`None`
-/// when the repair failed before it was made).
+/// when a shape-changing repair failed: the caller that wants it then scans `mesh`).
 pub fn prepare_source_reporting(
     mesh: &Mesh,
     source: &SourceModel,

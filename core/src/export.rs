@@ -456,9 +456,10 @@ impl Later3mf {
             let mut c = Cursor::new(Vec::new());
             write_3mf_with(model, thumbnail.as_deref(), &mut c)
                 .map_err(|e| Error::io(&l.file, e))?;
-            if let Some(f) = files.get_mut(l.index) {
-                f.1 = c.into_inner();
-            }
+            let slot = files.get_mut(l.index).ok_or_else(|| {
+                Error::Project(format!("{}: its place among the files is gone", l.file))
+            })?;
+            slot.1 = c.into_inner();
         }
         Ok(())
     }
@@ -643,8 +644,9 @@ fn rest_of(
     Ok(())
 }
 
-/// Packs the oriented parts onto plates of `printer`'s bed ([`crate::arrange`]) and adds a
-/// `plate-NN.3mf` per plate to `files`, each part moved to its place on the bed (turned a
+/// Packs the oriented parts onto plates of `printer`'s bed ([`crate::arrange`]) and, for
+/// each plate, reserves `plate-NN.3mf`'s place in `files` and adds it to `later` (written
+/// by [`Later3mf`]), each part moved to its place on the bed (turned a
 /// quarter turn about z where the packing turned it, exactly: the turn swaps x and y).
 fn plates_of(
     oriented: &[Oriented],

@@ -490,8 +490,9 @@ impl Bvh {
     /// `before_pairs`. Every other triangle is new; a pair with a new triangle has boxes
     /// that overlap, so scanning the new triangles with the old ones whose boxes overlap
     /// a new one's finds all of them. Where the change reaches more than a quarter of the
-    /// mesh, the whole of `after` is scanned instead. The answer is the same list either
-    /// way (a test compares them), cut to `limit`.
+    /// mesh, the whole of `after` is scanned instead. Below `limit` pairs the answer is the
+    /// whole scan's list (a property test compares them); at `limit` it is `limit` of them
+    /// (the smallest here, the first found there): the same count.
     pub fn self_intersections_after_change(
         before: &Mesh,
         before_pairs: &[(usize, usize)],
@@ -968,12 +969,7 @@ fn ray_triangle(o: DVec3, d: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<f64>
 fn corner_bits(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
     let mut k = [[0u64; 3]; 3];
     for (c, &v) in m.triangles[t].iter().enumerate() {
-        let p = *m.positions.get(v as usize)?;
-        k[c] = [
-            (p.x + 0.0).to_bits(),
-            (p.y + 0.0).to_bits(),
-            (p.z + 0.0).to_bits(),
-        ];
+        k[c] = super::position_key(*m.positions.get(v as usize)?);
     }
     Some(k)
 }
@@ -1033,7 +1029,8 @@ impl Found {
 const NONE: u32 = u32::MAX;
 
 // The angular filter of large stars only proposes candidates (the exact wedge test
-// decides each), so these are margins for f64 rounding, not geometric tolerances: an edge
+// decides each), so these are margins for f64 rounding and the fast arctangent's error
+// (`ANGLE_ERR`), not geometric tolerances: an edge
 // whose projection on the star's plane is shorter than `WEDGE_MIN_PROJ` of its length
 // (angle error above ~1e-11 rad), or a wedge within `WEDGE_NEAR_HALF_TURN` of a half
 // turn (which side is ambiguous), is a candidate against the whole star; every angular

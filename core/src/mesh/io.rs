@@ -726,9 +726,7 @@ impl ThreeMfModel {
         let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
         zip.start_file("3D/3dmodel.model", zip_options())
             .map_err(zip_to_io)?;
-        for chunk in model_xml(objects) {
-            zip.write_all(&chunk)?;
-        }
+        write_model_xml(objects, &mut zip)?;
         Ok(ThreeMfModel {
             archive: zip.finish().map_err(zip_to_io)?.into_inner(),
         })
@@ -776,73 +774,79 @@ pub fn write_3mf_with(
     Ok(())
 }
 
-/// Vertices or triangles per chunk of [`model_xml`].
+/// Vertices or triangles per chunk of [`write_model_xml`].
 const XML_CHUNK: usize = 1 << 14;
 
-/// The 3MF model part (`3D/3dmodel.model`) of `objects`, in order, as chunks formatted on
-/// every core. Coordinates are written as f32 in the shortest form that reads back to the
-/// same f32 (`zmij`: `12.5`, `1e-7`); indices as integers (`itoa`). The vertex and
-/// triangle lines are not indented: a tenth less text to compress.
-fn model_xml(objects: &[(String, &Mesh)]) -> Vec<Vec<u8>> {
+/// Chunks [`write_model_xml`] formats at once (on every core) before writing them: it
+/// bounds the text held in memory (about 12 MB) whatever the mesh's size.
+const XML_BATCH: usize = 16;
+
+/// Writes the 3MF model part (`3D/3dmodel.model`) of `objects` to `out`, formatted in
+/// chunks on every core. Coordinates are written as f32 in the shortest form that reads
+/// back to the same f32 (`zmij`: `12.5`, `1e-7`); indices as integers (`itoa`). The vertex
+/// and triangle lines are not indented: a tenth less text to compress.
+fn write_model_xml(objects: &[(String, &Mesh)], out: &mut impl Write) -> std::io::Result<()> {
     use rayon::prelude::*;
-    let mut out = vec![b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n".to_vec()];
+    fn batched<T: Sync>(
+        items: &[T],
+        out: &mut impl Write,
+        line: impl Fn(&mut Vec<u8>, &T) + Sync,
+    ) -> std::io::Result<()> {
+        for batch in items.chunks(XML_CHUNK * XML_BATCH) {
+            let text: Vec<Vec<u8>> = batch
+                .par_chunks(XML_CHUNK)
+                .map(|chunk| {
+                    let mut b = Vec::with_capacity(chunk.len() * 48);
+                    for it in chunk {
+                        line(&mut b, it);
+                    }
+                    b
+                })
+                .collect();
+            for t in text {
+                out.write_all(&t)?;
+            }
+        }
+        Ok(())
+    }
+    out.write_all(b"<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<model unit=\"millimeter\" xml:lang=\"en-US\" xmlns=\"http://schemas.microsoft.com/3dmanufacturing/core/2015/02\">\n <metadata name=\"Application\">screwsplit</metadata>\n <resources>\n")?;
     for (i, (name, mesh)) in objects.iter().enumerate() {
-        out.push(
+        out.write_all(
             format!(
                 "  <object id=\"{}\" type=\"model\" name=\"{}\">\n   <mesh>\n    <vertices>\n",
                 i + 1,
                 xml_escape(name)
             )
-            .into_bytes(),
-        );
-        let vertices: Vec<Vec<u8>> = mesh
-            .positions
-            .par_chunks(XML_CHUNK)
-            .map(|ps| {
-                let mut b = Vec::with_capacity(ps.len() * 48);
-                let mut f = zmij::Buffer::new();
-                for p in ps {
-                    b.extend_from_slice(b"<vertex x=\"");
-                    b.extend_from_slice(f.format(p.x as f32).as_bytes());
-                    b.extend_from_slice(b"\" y=\"");
-                    b.extend_from_slice(f.format(p.y as f32).as_bytes());
-                    b.extend_from_slice(b"\" z=\"");
-                    b.extend_from_slice(f.format(p.z as f32).as_bytes());
-                    b.extend_from_slice(b"\"/>\n");
-                }
-                b
-            })
-            .collect();
-        out.extend(vertices);
-        out.push(b"    </vertices>\n    <triangles>\n".to_vec());
-        let triangles: Vec<Vec<u8>> = mesh
-            .triangles
-            .par_chunks(XML_CHUNK)
-            .map(|ts| {
-                let mut b = Vec::with_capacity(ts.len() * 48);
-                let mut f = itoa::Buffer::new();
-                for t in ts {
-                    b.extend_from_slice(b"<triangle v1=\"");
-                    b.extend_from_slice(f.format(t[0]).as_bytes());
-                    b.extend_from_slice(b"\" v2=\"");
-                    b.extend_from_slice(f.format(t[1]).as_bytes());
-                    b.extend_from_slice(b"\" v3=\"");
-                    b.extend_from_slice(f.format(t[2]).as_bytes());
-                    b.extend_from_slice(b"\"/>\n");
-                }
-                b
-            })
-            .collect();
-        out.extend(triangles);
-        out.push(b"    </triangles>\n   </mesh>\n  </object>\n".to_vec());
+            .as_bytes(),
+        )?;
+        batched(&mesh.positions, out, |b, p| {
+            let mut f = zmij::Buffer::new();
+            b.extend_from_slice(b"<vertex x=\"");
+            b.extend_from_slice(f.format(p.x as f32).as_bytes());
+            b.extend_from_slice(b"\" y=\"");
+            b.extend_from_slice(f.format(p.y as f32).as_bytes());
+            b.extend_from_slice(b"\" z=\"");
+            b.extend_from_slice(f.format(p.z as f32).as_bytes());
+            b.extend_from_slice(b"\"/>\n");
+        })?;
+        out.write_all(b"    </vertices>\n    <triangles>\n")?;
+        batched(&mesh.triangles, out, |b, t| {
+            let mut f = itoa::Buffer::new();
+            b.extend_from_slice(b"<triangle v1=\"");
+            b.extend_from_slice(f.format(t[0]).as_bytes());
+            b.extend_from_slice(b"\" v2=\"");
+            b.extend_from_slice(f.format(t[1]).as_bytes());
+            b.extend_from_slice(b"\" v3=\"");
+            b.extend_from_slice(f.format(t[2]).as_bytes());
+            b.extend_from_slice(b"\"/>\n");
+        })?;
+        out.write_all(b"    </triangles>\n   </mesh>\n  </object>\n")?;
     }
-    let mut end = b" </resources>\n <build>\n".to_vec();
+    out.write_all(b" </resources>\n <build>\n")?;
     for i in 0..objects.len() {
-        end.extend_from_slice(format!("  <item objectid=\"{}\"/>\n", i + 1).as_bytes());
+        out.write_all(format!("  <item objectid=\"{}\"/>\n", i + 1).as_bytes())?;
     }
-    end.extend_from_slice(b" </build>\n</model>\n");
-    out.push(end);
-    out
+    out.write_all(b" </build>\n</model>\n")
 }
 
 fn xml_escape(s: &str) -> String {

@@ -131,13 +131,7 @@ impl Mesh {
             HashMap::with_capacity_and_hasher(expected, Default::default());
         let mut new_pos = Vec::with_capacity(self.positions.len());
         let mut remap = vec![u32::MAX; self.positions.len()];
-        let key = |p: DVec3| {
-            [
-                (p.x + 0.0).to_bits(),
-                (p.y + 0.0).to_bits(),
-                (p.z + 0.0).to_bits(),
-            ]
-        };
+        let key = position_key;
         for tri in &self.triangles {
             for &i in tri {
                 let i = i as usize;
@@ -290,6 +284,16 @@ impl Mesh {
                 .map(|t| [t[0] + off, t[1] + off, t[2] + off]),
         );
     }
+}
+
+/// A position as the key of exact welding: its coordinates' bits after `+0.0` (so `-0.0`
+/// and `0.0` are one position).
+pub fn position_key(p: DVec3) -> [u64; 3] {
+    [
+        (p.x + 0.0).to_bits(),
+        (p.y + 0.0).to_bits(),
+        (p.z + 0.0).to_bits(),
+    ]
 }
 
 /// Sorts `items` exactly as `items.sort_unstable()` would, where the order of `T` is first

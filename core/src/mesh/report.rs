@@ -56,7 +56,8 @@ impl MeshReport {
     /// The report and pairs of `after`, a mesh made from `before` by a change, given
     /// `before`'s report and pairs ([`MeshReport::with_pairs`]): `before`'s own where
     /// nothing changed; otherwise the self-intersection scan of only what changed
-    /// ([`Bvh::self_intersections_after_change`], the same pairs as a whole scan).
+    /// ([`Bvh::self_intersections_after_change`]: the same pairs as a whole scan below
+    /// [`SELF_X_LIMIT`], the same count at it).
     pub fn after_change(
         before: &Mesh,
         before_report: &MeshReport,

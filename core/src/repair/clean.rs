@@ -300,11 +300,7 @@ fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u3
             if !used[i] {
                 continue;
             }
-            let k = [
-                (p.x + 0.0).to_bits(),
-                (p.y + 0.0).to_bits(),
-                (p.z + 0.0).to_bits(),
-            ];
+            let k = crate::mesh::position_key(p);
             rep[i] = *map.entry(k).or_insert_with(|| {
                 pos.push(p);
                 (pos.len() - 1) as u32
@@ -312,10 +308,11 @@ fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u3
         }
         return (pos, rep);
     }
-    // Cells of 64·tol: a ball of radius tol meets at most two cells per axis, and mostly
+    // Cells of 16·tol: a ball of radius tol meets at most two cells per axis, and mostly
     // one (a cell of 4·tol made it meet two per axis half the time, ~3.4 lookups a vertex
-    // instead of ~1.1). Cells only index: the distances decide.
-    let cell = 64.0 * tol_mm;
+    // instead of ~1.4), while a cell stays small enough that a cluster of vertices spaced
+    // just above tol does not fill one chain. Cells only index: the distances decide.
+    let cell = 16.0 * tol_mm;
     let key = |x: f64| (x / cell).floor() as i64;
     let mut head: FxHashMap<[i64; 3], u32> =
         FxHashMap::with_capacity_and_hasher(input.len(), Default::default());

@@ -157,11 +157,7 @@ fn boundary_loops(mesh: &Mesh, valid: &dyn Fn(&[u32; 3]) -> bool) -> (Vec<Loop>,
         for v in [a, b] {
             if class[v as usize] == NONE {
                 let p = mesh.positions[v as usize];
-                let k = [
-                    (p.x + 0.0).to_bits(),
-                    (p.y + 0.0).to_bits(),
-                    (p.z + 0.0).to_bits(),
-                ];
+                let k = crate::mesh::position_key(p);
                 let n = by_pos.len() as u32;
                 class[v as usize] = *by_pos.entry(k).or_insert(n);
             }
