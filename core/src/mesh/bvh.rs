@@ -465,10 +465,7 @@ impl Bvh {
             let boxes = (0..n)
                 .into_par_iter()
                 .with_min_len(1 << 14)
-                .map(|t| match valid[t] {
-                    true => Aabb::from_points(mesh.corners(t).iter()),
-                    false => Aabb::EMPTY,
-                })
+                .map(|t| triangle_box(mesh, t))
                 .collect();
             let order = (0..n as u32).filter(|&t| valid[t as usize]).collect();
             let scan = Bvh::from_boxes(boxes, order, SplitBy::Centers);
@@ -563,13 +560,7 @@ impl Bvh {
             .collect();
         if !fresh.is_empty() {
             let np = after.positions.len();
-            let tri_box = |t: usize| {
-                let tri = after.triangles[t];
-                match tri.iter().all(|&v| (v as usize) < np) {
-                    true => Aabb::from_points(after.corners(t).iter()),
-                    false => Aabb::EMPTY,
-                }
-            };
+            let tri_box = |t: usize| triangle_box(after, t);
             let boxes: Vec<Aabb> = fresh.iter().map(|&t| tri_box(t as usize)).collect();
             let near = Bvh::from_boxes(boxes, (0..fresh.len() as u32).collect(), SplitBy::Boxes);
             let reach = near.nodes.first().map_or(Aabb::EMPTY, |n| n.bbox);
@@ -972,6 +963,15 @@ fn corner_bits(m: &Mesh, t: usize) -> Option<[[u64; 3]; 3]> {
         k[c] = super::position_key(*m.positions.get(v as usize)?);
     }
     Some(k)
+}
+
+/// The box of triangle `t` of `m`; empty when a corner is out of range (the scan skips it).
+fn triangle_box(m: &Mesh, t: usize) -> Aabb {
+    let np = m.positions.len();
+    match m.triangles[t].iter().all(|&v| (v as usize) < np) {
+        true => Aabb::from_points(m.corners(t).iter()),
+        false => Aabb::EMPTY,
+    }
 }
 
 /// A hash of triangle `t`'s corner positions that does not depend on their order
