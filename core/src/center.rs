@@ -243,6 +243,16 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
             }
         }
     }
+    // The margin stays background whatever the rounding above did, so that every
+    // foreground pixel has all 8 neighbours inside the image (the peel's fast count).
+    for i in 0..w {
+        img[i] = false;
+        img[(h - 1) * w + i] = false;
+    }
+    for j in 0..h {
+        img[j * w] = false;
+        img[j * w + w - 1] = false;
+    }
     let mut fg: Vec<usize> = (0..w * h).filter(|&k| img[k]).collect();
     if fg.is_empty() {
         return Err(Error::Section(
@@ -250,7 +260,7 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
                 .into(),
         ));
     }
-    peel(&mut img, w, h, &mut fg);
+    peel(&mut img, w, &mut fg);
     let mean = fg
         .iter()
         .map(|&k| center_of(k % w, k / w))
@@ -275,6 +285,7 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
 }
 
 /// Foreground pixels of the `w × h` image `img` among the 8 around pixel `k`.
+#[cfg(test)]
 fn neighbours(img: &[bool], w: usize, h: usize, k: usize) -> usize {
     let (i, j) = ((k % w) as isize, (k / w) as isize);
     let mut n = 0;
@@ -297,22 +308,39 @@ fn neighbours(img: &[bool], w: usize, h: usize, k: usize) -> usize {
     n
 }
 
-/// The K3M peel of `img` (`w × h`, foreground `fg` in ascending order): rounds of
+/// [`neighbours`] of a pixel off the image's border (every foreground pixel of the K3M
+/// raster, whose margin is background): no bounds to test.
+fn neighbours_inside(img: &[bool], w: usize, k: usize) -> usize {
+    debug_assert!(k > w && k + w + 1 < img.len() && k % w != 0 && k % w != w - 1);
+    let at = |i: usize| usize::from(img[i]);
+    at(k - w - 1)
+        + at(k - w)
+        + at(k - w + 1)
+        + at(k - 1)
+        + at(k + 1)
+        + at(k + w - 1)
+        + at(k + w)
+        + at(k + w + 1)
+}
+
+/// The K3M peel of `img` (`w` wide, foreground `fg` in ascending order): rounds of
 /// removing the boundary pixels with 2–7 neighbours, all at once, until nothing goes or
 /// the last layer would; `fg` is left holding what stays, in ascending order.
-fn peel(img: &mut [bool], w: usize, h: usize, fg: &mut Vec<usize>) {
+/// Precondition: the image's border pixels are background.
+fn peel(img: &mut [bool], w: usize, fg: &mut Vec<usize>) {
     // The peel. Only boundary pixels (1–7 neighbours) can go, and a pixel only becomes one
     // when a neighbour goes, so each round looks at the last round's boundary and the
     // neighbours of what it removed, not at every pixel (the same rounds, in a fraction of
     // the time).
     let mut count = fg.len();
+    // Every pixel counted below is foreground, so off the border (`neighbours_inside`).
     let mut marked: Vec<usize> = fg
         .iter()
         .copied()
-        .filter(|&k| (1..=7).contains(&neighbours(img, w, h, k)))
+        .filter(|&k| (1..=7).contains(&neighbours_inside(img, w, k)))
         .collect();
     let mut remove: Vec<usize> = Vec::new();
-    let mut seen = vec![false; w * h];
+    let mut seen = vec![false; img.len()];
     let mut next: Vec<usize> = Vec::new();
     while count > 1 {
         // Phase 1: of the boundary pixels, the ones with 2–7 neighbours, judged on the
@@ -323,7 +351,7 @@ fn peel(img: &mut [bool], w: usize, h: usize, fg: &mut Vec<usize>) {
             marked
                 .iter()
                 .copied()
-                .filter(|&k| (2..=7).contains(&neighbours(img, w, h, k))),
+                .filter(|&k| (2..=7).contains(&neighbours_inside(img, w, k))),
         );
         if remove.is_empty() || remove.len() == count {
             // Nothing left to peel, or the last layer would go at once: stop here.
@@ -346,20 +374,25 @@ fn peel(img: &mut [bool], w: usize, h: usize, fg: &mut Vec<usize>) {
             consider(k, &mut next);
         }
         for &k in &remove {
-            let (i, j) = ((k % w) as isize, (k / w) as isize);
-            for dj in -1..=1 {
-                for di in -1..=1 {
-                    let (x, y) = (i + di, j + dj);
-                    if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
-                        consider(y as usize * w + x as usize, &mut next);
-                    }
-                }
+            // A removed pixel was foreground, so off the border: its 8 neighbours are
+            // inside the image.
+            for n in [
+                k - w - 1,
+                k - w,
+                k - w + 1,
+                k - 1,
+                k + 1,
+                k + w - 1,
+                k + w,
+                k + w + 1,
+            ] {
+                consider(n, &mut next);
             }
         }
         for &k in &next {
             seen[k] = false;
         }
-        next.retain(|&k| (1..=7).contains(&neighbours(img, w, h, k)));
+        next.retain(|&k| (1..=7).contains(&neighbours_inside(img, w, k)));
         next.sort_unstable();
         std::mem::swap(&mut marked, &mut next);
     }
@@ -414,9 +447,18 @@ mod peel_tests {
             for (i, j) in specks {
                 img[j * w + i] = true;
             }
+            // The peel's precondition: a background margin, as the K3M raster has.
+            for i in 0..w {
+                img[i] = false;
+                img[(h - 1) * w + i] = false;
+            }
+            for j in 0..h {
+                img[j * w] = false;
+                img[j * w + w - 1] = false;
+            }
             let mut fg: Vec<usize> = (0..w * h).filter(|&k| img[k]).collect();
             let (mut img2, mut fg2) = (img.clone(), fg.clone());
-            peel(&mut img, w, h, &mut fg);
+            peel(&mut img, w, &mut fg);
             peel_full_scan(&mut img2, w, h, &mut fg2);
             prop_assert_eq!(fg, fg2);
             prop_assert_eq!(img, img2);

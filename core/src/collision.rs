@@ -319,26 +319,34 @@ fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangle
     // One pass over the vertices and one over the triangles, on both cores: a few flops
     // each, cheaper than building a hierarchy over a piece that was just cut (and is
     // asked this once).
-    let local: Vec<DVec3> = mesh
+    // Per vertex also where it lies outside the square around the cylinder of `r_max`
+    // (a bit per side), so that a triangle whose corners' box misses it is rejected on
+    // three bytes, without reading its corners.
+    let (local, outside): (Vec<DVec3>, Vec<u8>) = mesh
         .positions
         .par_iter()
         .with_min_len(1 << 14)
-        .map(|&p| inv * (p - origin))
-        .collect();
+        .map(|&p| {
+            let l = inv * (p - origin);
+            let code = u8::from(l.x > r_max)
+                | u8::from(l.x < -r_max) << 1
+                | u8::from(l.z > r_max) << 2
+                | u8::from(l.z < -r_max) << 3;
+            (l, code)
+        })
+        .unzip();
     let tris = mesh
         .triangles
         .par_iter()
         .with_min_len(1 << 13)
         .filter_map(|t| {
-            let c = t.map(|i| local[i as usize]);
-            let q = c.map(|p| DVec2::new(p.x, p.z));
-            // Cheap rejection first: the corners' box misses the square around the
-            // cylinder of `r_max`.
-            let lo = q[0].min(q[1]).min(q[2]);
-            let hi = q[0].max(q[1]).max(q[2]);
-            if lo.x > r_max || lo.y > r_max || hi.x < -r_max || hi.y < -r_max {
+            // Cheap rejection first: all three corners beyond one side of the square.
+            let code = |i: u32| outside.get(i as usize).copied().unwrap_or(0);
+            if code(t[0]) & code(t[1]) & code(t[2]) != 0 {
                 return None;
             }
+            let c = t.map(|i| local[i as usize]);
+            let q = c.map(|p| DVec2::new(p.x, p.z));
             let r_min = tri_min_radius(&q);
             if r_min > r_max {
                 return None;

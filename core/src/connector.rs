@@ -6,7 +6,7 @@ use glam::{DMat3, DVec3};
 use serde::{Deserialize, Serialize};
 
 use crate::boolean::{BoolOp, BooleanEngine};
-use crate::construct::{self, Footprint, Join, Refusal};
+use crate::construct::{self, Footprint, Join, PartScan, Refusal};
 use crate::error::{Error, Result};
 use crate::geom::rotation_between;
 use crate::mesh::Mesh;
@@ -355,13 +355,36 @@ pub fn build_by(
     let carrier = if carrier_is_m1 { m1 } else { m2 };
     let tol_recv = face_tolerance(receiver);
     let tol_carr = face_tolerance(carrier);
+    let first = sizing(spec, inscribed_r_mm, spec.kind);
+    // Each part read once for every question the sizing and the construction ask of it:
+    // sizes only shrink, so the first size's wall cylinder bounds them all (a question
+    // outside it reads the part afresh). The bolt stands along `dir`, the holes go
+    // along `dir` into the receiver and, for a stud, along `-dir` into the carrier.
+    let (r_first, h_first) = first_wall_cylinder(spec, &first);
+    let reach = |d: DVec3| {
+        wall::Cylinder {
+            origin,
+            dir: d,
+            radius_mm: r_first,
+            height_mm: h_first,
+        }
+        .bounds()
+    };
+    let carrier_reach = match first.kind {
+        ConnectorKind::Stud => reach(-dir),
+        _ => reach(dir),
+    };
+    let (recv_scan, carr_scan) = (
+        construct::scan(receiver, origin, -dir, tol_recv, reach(dir)),
+        construct::scan(carrier, origin, dir, tol_carr, carrier_reach),
+    );
     let (sz, length, mut warnings) = size_with_wall(
         receiver,
         carrier,
         origin,
         dir,
-        (tol_recv, tol_carr),
-        sizing(spec, inscribed_r_mm, spec.kind),
+        (Near::of(&recv_scan), Near::of(&carr_scan)),
+        first,
         spec,
     )?;
     let c = spec.clearance_mm;
@@ -385,8 +408,8 @@ pub fn build_by(
     let (new_carrier, new_receiver, stud) = match sz.kind {
         ConnectorKind::Bolt | ConnectorKind::Dowel => {
             let (b, h) = (shapes.pin(), shapes.hole());
-            let (nc, bolt) = joiner.join(carrier, tol_carr, &b, dir, Join::Add)?;
-            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
+            let (nc, bolt) = joiner.join(carrier, &carr_scan, &b, dir, Join::Add)?;
+            let (nr, hole) = joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract)?;
             solids.bolt = Some(bolt);
             solids.hole = Some(hole);
             (nc, nr, None)
@@ -398,8 +421,8 @@ pub fn build_by(
                 dir,
             );
             let h = shapes.hole();
-            let (nr, hole) = joiner.join(receiver, tol_recv, &h, dir, Join::Subtract)?;
-            let (nc, hole_m1) = joiner.join(carrier, tol_carr, &h, -dir, Join::Subtract)?;
+            let (nr, hole) = joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract)?;
+            let (nc, hole_m1) = joiner.join(carrier, &carr_scan, &h, -dir, Join::Subtract)?;
             solids.stud = Some(s.clone());
             solids.hole = Some(hole);
             solids.hole_m1 = Some(hole_m1);
@@ -455,38 +478,18 @@ fn size_with_wall(
     carrier: &Mesh,
     origin: DVec3,
     dir: DVec3,
-    (tol_recv, tol_carr): (f64, f64),
+    (recv, carr): (Near, Near),
     mut sz: Sizing,
     spec: &ConnectorSpec,
 ) -> Result<(Sizing, f64, Vec<String>)> {
     let mut warnings = Vec::new();
     // Find a size whose hole fits with the wall; step down the standard sizes if needed.
     // The wall proof is exact (`wall`): no triangle of the receiver comes within the wall
-    // of the hole's solid. Sizes only shrink, so the first one's cylinder bounds every
-    // question: its candidate triangles are gathered once.
-    let (r_first, h_first) = {
-        let wanted = spec
-            .length_mm
-            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
-            .max(0.5);
-        let r = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
-        (r, wanted + TIP_GAP_MM + r)
-    };
-    let near = |part: &Mesh, dir: DVec3| {
-        let cyl = wall::Cylinder {
-            origin,
-            dir,
-            radius_mm: r_first,
-            height_mm: h_first,
-        };
-        wall::candidates(part, &cyl)
-    };
-    let recv_near = near(receiver, dir);
-    let carr_near = if sz.kind == ConnectorKind::Stud {
-        near(carrier, -dir)
-    } else {
-        Vec::new()
-    };
+    // of the hole's solid. Sizes only shrink, so the first one's cylinder
+    // ([`first_wall_cylinder`]) bounds every question: its candidate triangles were
+    // gathered once.
+    let (tol_recv, tol_carr) = (recv.plane_tol_mm, carr.plane_tol_mm);
+    let (recv_near, carr_near) = (recv.cands, carr.cands);
     let length = loop {
         let wanted = spec
             .length_mm
@@ -508,9 +511,9 @@ fn size_with_wall(
         };
         // The wall also caps the hole's tip.
         let mut len =
-            (free(receiver, &recv_near, dir, tol_recv) - extra - spec.min_wall_mm).min(wanted);
+            (free(receiver, recv_near, dir, tol_recv) - extra - spec.min_wall_mm).min(wanted);
         if sz.kind == ConnectorKind::Stud {
-            let free1 = free(carrier, &carr_near, -dir, tol_carr);
+            let free1 = free(carrier, carr_near, -dir, tol_carr);
             len = len.min(free1 - extra - spec.min_wall_mm);
         }
         let min_len = (2.0 * sz.pitch_mm).max(0.5 * sz.d_mm).max(2.0);
@@ -559,13 +562,48 @@ fn size_with_wall(
     Ok((sz, length, warnings))
 }
 
+/// What the sizing loop knows of one part: the triangles near the first size's wall
+/// cylinder ([`wall::candidates`] for it; unused for a bolt's carrier) and the plane's
+/// tolerance, mm.
+#[derive(Clone, Copy)]
+struct Near<'a> {
+    cands: &'a [usize],
+    plane_tol_mm: f64,
+}
+
+impl<'a> Near<'a> {
+    fn of(scan: &'a PartScan) -> Near<'a> {
+        Near {
+            cands: scan.near(),
+            plane_tol_mm: scan.plane_tol_mm(),
+        }
+    }
+}
+
+/// The wall cylinder of the first size the sizing loop tries (radius, height, mm): the
+/// hole's radius plus clearance and wall, up the wanted length, the tip gap and the tip's
+/// wall. Every later size is smaller, so this bounds every question the loop asks.
+fn first_wall_cylinder(spec: &ConnectorSpec, sz: &Sizing) -> (f64, f64) {
+    let wanted = spec
+        .length_mm
+        .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
+        .max(0.5);
+    let r = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
+    (r, wanted + TIP_GAP_MM + r)
+}
+
 /// Bisection precision of the wall proof's free depth, mm.
 const WALL_PRECISION_MM: f64 = 0.01;
 
 /// Corners this close to the cut plane lie on the cut face: [`crate::tolerance::CUT_FACE_REL`]
 /// of the part's diagonal.
 fn face_tolerance(part: &Mesh) -> f64 {
-    let b = crate::geom::Aabb::from_points(part.positions.iter());
+    use rayon::prelude::*;
+    let b = part
+        .positions
+        .par_chunks(1 << 14)
+        .map(crate::geom::Aabb::from_points)
+        .reduce(|| crate::geom::Aabb::EMPTY, |a, b| a.union(&b));
     crate::tolerance::CUT_FACE_REL * (b.max - b.min).length()
 }
 
@@ -719,25 +757,29 @@ struct Joiner<'a> {
 }
 
 impl Joiner<'_> {
+    /// `scanned`: the part's [`construct::scan`] for this face.
     fn join(
         &mut self,
         part: &Mesh,
-        tol: f64,
+        scanned: &PartScan,
         shape: &Shape,
         dir: DVec3,
         join: Join,
     ) -> Result<(Mesh, Mesh)> {
+        let tol = scanned.plane_tol_mm();
         if self.how == BuiltBy::Construction {
             let (surface, ring_len) = shape.open();
+            // The solid it amounts to: the same surface closed on the face (what
+            // `shape.closed(0.0)` makes, without making the surface twice).
+            let solid = thread::close_bottom(surface.clone(), ring_len);
             let fp = Footprint {
                 surface: place(surface, self.origin, dir),
                 ring_len,
                 origin: self.origin,
                 dir,
             };
-            match construct::attach(part, &fp, join, tol) {
-                // The solid it amounts to: the same surface closed on the face.
-                Ok(m) => return Ok((m, place(shape.closed(0.0), self.origin, dir))),
+            match construct::attach_scanned(part, scanned, &fp, join) {
+                Ok(m) => return Ok((m, place(solid, self.origin, dir))),
                 Err(Refusal(why)) => self.refusals.push(why),
             }
         }
@@ -835,9 +877,32 @@ pub fn sized(
         BoltSide::M1 => (m2, m1, -normal),
         BoltSide::M2 => (m1, m2, normal),
     };
-    let tols = (face_tolerance(receiver), face_tolerance(carrier));
     let start = sizing(spec, inscribed_r_mm, spec.kind);
-    let (sz, length, _) = size_with_wall(receiver, carrier, origin, dir, tols, start, spec)?;
+    let (r_first, h_first) = first_wall_cylinder(spec, &start);
+    let near = |part: &Mesh, dir: DVec3| {
+        let cyl = wall::Cylinder {
+            origin,
+            dir,
+            radius_mm: r_first,
+            height_mm: h_first,
+        };
+        wall::candidates(part, &cyl)
+    };
+    let recv_near = near(receiver, dir);
+    let (carr_near, tol_carr) = match start.kind {
+        ConnectorKind::Stud => (near(carrier, -dir), face_tolerance(carrier)),
+        _ => (Vec::new(), 0.0),
+    };
+    let recv = Near {
+        cands: &recv_near,
+        plane_tol_mm: face_tolerance(receiver),
+    };
+    let carr = Near {
+        cands: &carr_near,
+        plane_tol_mm: tol_carr,
+    };
+    let (sz, length, _) =
+        size_with_wall(receiver, carrier, origin, dir, (recv, carr), start, spec)?;
     Ok(NominalConnector {
         kind: sz.kind,
         diameter_mm: sz.d_mm,

@@ -21,7 +21,7 @@ use rustc_hash::FxHashMap as HashMap;
 use glam::{DVec2, DVec3};
 use spade::{ConstrainedDelaunayTriangulation, Point2, PositionInTriangulation, Triangulation};
 
-use crate::geom::PlaneFrame;
+use crate::geom::{Aabb, PlaneFrame};
 use crate::mesh::Mesh;
 use crate::wall::{self, Cylinder};
 
@@ -58,14 +58,151 @@ pub struct Refusal(pub String);
 /// vertex that far from the plane still lies on it (the cut's on-plane tolerance).
 /// Preconditions: `part` closed and oriented.
 pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Result<Mesh, Refusal> {
-    let refuse = |why: &str| Err(Refusal(why.to_string()));
-    // The face's outward normal: the surface grows out of the part along it for a bolt,
-    // into the part against it for a hole.
-    let n = match join {
+    let n = face_normal(fp, join);
+    let (top, reach) = surface_extent(&fp.surface, fp.origin, fp.dir);
+    let cyl = Cylinder {
+        origin: fp.origin,
+        dir: fp.dir,
+        radius_mm: reach,
+        height_mm: top,
+    };
+    let scanned = scan(part, fp.origin, n, plane_tol_mm, cyl.bounds());
+    attach_scanned(part, &scanned, fp, join)
+}
+
+/// The face's outward normal: the surface grows out of the part along it for a bolt,
+/// into the part against it for a hole.
+fn face_normal(fp: &Footprint, join: Join) -> DVec3 {
+    match join {
         Join::Add => fp.dir,
         Join::Subtract => -fp.dir,
-    };
+    }
+}
+
+/// What one pass over a part finds for connectors standing on its cut face, so that
+/// sizing a connector and attaching it read the part's triangles once.
+#[derive(Clone, Debug)]
+pub struct PartScan {
+    /// The plane: a point of it, mm, and the face's outward unit normal.
+    origin: DVec3,
+    normal: DVec3,
+    /// A vertex this far from the plane lies on it, mm.
+    plane_tol_mm: f64,
+    /// The triangles with every corner on the plane, facing along the normal (sorted).
+    on_face: Vec<usize>,
+    /// The box the scan gathered [`PartScan::near`] for, mm.
+    reach: Aabb,
+    /// The triangles whose boxes meet `reach` (sorted): [`wall::candidates`] for it.
+    near: Vec<usize>,
+    /// Every vertex of the part is a corner of one of its triangles.
+    all_used: bool,
+}
+
+impl PartScan {
+    /// The triangles whose boxes meet `reach` (sorted): [`wall::candidates`] for it.
+    pub fn near(&self) -> &[usize] {
+        &self.near
+    }
+    /// The plane's tolerance the scan was made with, mm.
+    pub fn plane_tol_mm(&self) -> f64 {
+        self.plane_tol_mm
+    }
+    /// [`wall::candidates`] for a cylinder: filtered from the scan when its box lies in
+    /// the scan's, else gathered afresh (the same set either way).
+    pub fn candidates(&self, part: &Mesh, cyl: &Cylinder) -> Vec<usize> {
+        let b = cyl.bounds();
+        if !(self.reach.min.cmple(b.min).all() && b.max.cmple(self.reach.max).all()) {
+            return wall::candidates(part, cyl);
+        }
+        self.near
+            .iter()
+            .copied()
+            .filter(|&t| wall::triangle_meets_box(part, t, &b))
+            .collect()
+    }
+}
+
+/// One pass (on both cores) over `part` for a cut face through `origin` facing along the
+/// unit `normal`: the triangles on it, those near `reach` ([`wall::candidates`]), and
+/// whether every vertex is used. `plane_tol_mm`: as for [`attach`].
+pub fn scan(part: &Mesh, origin: DVec3, normal: DVec3, plane_tol_mm: f64, reach: Aabb) -> PartScan {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let frame = PlaneFrame::new(origin, normal);
+    // A byte per vertex (where it lies outside `reach`, and whether on the plane), then
+    // three bytes per triangle.
+    const ON_PLANE: u8 = 1 << 7;
+    let codes = wall::outcodes(&part.positions, &reach, |p| {
+        if frame.height(p).abs() <= plane_tol_mm {
+            ON_PLANE
+        } else {
+            0
+        }
+    });
+    let used: Vec<AtomicBool> = (0..part.positions.len())
+        .map(|_| AtomicBool::new(false))
+        .collect();
+    const CHUNK: usize = 1 << 14;
+    let chunks: Vec<(Vec<usize>, Vec<usize>)> = part
+        .triangles
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(k, tris)| {
+            let (mut on_face, mut near) = (Vec::new(), Vec::new());
+            for (i, &tri) in tris.iter().enumerate() {
+                let t = k * CHUNK + i;
+                let mut all = ON_PLANE;
+                for v in tri {
+                    if let Some(u) = used.get(v as usize) {
+                        u.store(true, Ordering::Relaxed);
+                    }
+                    all &= codes.get(v as usize).copied().unwrap_or(0);
+                }
+                if all == ON_PLANE {
+                    let c = part.corners(t);
+                    if (c[1] - c[0]).cross(c[2] - c[0]).dot(frame.n) >= 0.0 {
+                        on_face.push(t);
+                    }
+                }
+                if wall::codes_meet_box(&codes, tri) {
+                    near.push(t);
+                }
+            }
+            (on_face, near)
+        })
+        .collect();
+    let (mut on_face, mut near) = (Vec::new(), Vec::new());
+    for (f, n) in chunks {
+        on_face.extend(f);
+        near.extend(n);
+    }
+    let all_used = used.par_iter().all(|u| u.load(Ordering::Relaxed));
+    PartScan {
+        origin,
+        normal: frame.n,
+        plane_tol_mm,
+        on_face,
+        reach,
+        near,
+        all_used,
+    }
+}
+
+/// [`attach`] on a part already scanned for this face ([`scan`] with the footprint's
+/// origin, the face's outward normal and the plane's tolerance; else it scans afresh).
+pub fn attach_scanned(
+    part: &Mesh,
+    scanned: &PartScan,
+    fp: &Footprint,
+    join: Join,
+) -> Result<Mesh, Refusal> {
+    let refuse = |why: &str| Err(Refusal(why.to_string()));
+    let n = face_normal(fp, join);
+    let plane_tol_mm = scanned.plane_tol_mm;
     let frame = PlaneFrame::new(fp.origin, n);
+    if scanned.origin != fp.origin || scanned.normal != frame.n {
+        return attach(part, fp, join, plane_tol_mm);
+    }
     let ring: Vec<DVec2> = fp.surface.positions[..fp.ring_len]
         .iter()
         .map(|&p| frame.to_2d(p))
@@ -74,7 +211,7 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
         return refuse("the connector's footprint is degenerate");
     }
     let ring_r = ring.iter().map(|q| q.length()).fold(0.0, f64::max);
-    let face = face_under_axis(part, &frame, plane_tol_mm)?;
+    let face = face_under_axis(part, &scanned.on_face, &frame)?;
 
     // Nothing of the part may touch the surface except the face along the ring: a bolt
     // outside the carrier, a hole (and what it reaches) inside the receiver.
@@ -85,7 +222,7 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
         radius_mm: reach,
         height_mm: top,
     };
-    if !wall::is_clear(part, &wall::candidates(part, &cyl), &cyl, plane_tol_mm) {
+    if !wall::is_clear(part, &scanned.candidates(part, &cyl), &cyl, plane_tol_mm) {
         return refuse("the part comes within the connector's reach off the cut face");
     }
 
@@ -179,25 +316,23 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
         cap.push(ids);
     }
 
-    // Assemble: the part less its face, the new face, the surface.
-    let mut in_face = vec![false; part.triangles.len()];
-    for &t in &face {
-        in_face[t] = true;
-    }
+    // Assemble: the part less its face (the runs between the face's sorted triangles,
+    // copied whole), the new face, the surface.
+    let mut positions = Vec::with_capacity(part.positions.len() + fp.surface.positions.len());
+    positions.extend_from_slice(&part.positions);
+    positions.extend_from_slice(&fp.surface.positions);
     let mut out = Mesh {
-        positions: part.positions.clone(),
+        positions,
         triangles: Vec::with_capacity(
             part.triangles.len() - face.len() + cap.len() + fp.surface.triangles.len(),
         ),
     };
-    out.positions.extend_from_slice(&fp.surface.positions);
-    out.triangles.extend(
-        part.triangles
-            .iter()
-            .zip(&in_face)
-            .filter(|(_, &f)| !f)
-            .map(|(t, _)| *t),
-    );
+    let mut from = 0;
+    for &t in &face {
+        out.triangles.extend_from_slice(&part.triangles[from..t]);
+        from = t + 1;
+    }
+    out.triangles.extend_from_slice(&part.triangles[from..]);
     let new_from = out.triangles.len();
     out.triangles.extend_from_slice(&cap);
     out.triangles.extend(fp.surface.triangles.iter().map(|t| {
@@ -233,15 +368,10 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
         .iter()
         .flat_map(|&t| part.triangles[t])
         .any(|v| !on_outline.contains(&v));
-    let all_used = !inner && {
-        let mut used = vec![false; out.positions.len()];
-        for &v in out.triangles.iter().flatten() {
-            if let Some(u) = used.get_mut(v as usize) {
-                *u = true;
-            }
-        }
-        used.iter().all(|&u| u)
-    };
+    // The new face uses every outline corner (each outline edge borders one of its
+    // triangles) and the surface every one of its vertices, so without inner vertices
+    // the assembled mesh uses every vertex exactly when the part did.
+    let all_used = !inner && scanned.all_used;
     Ok(match all_used {
         true => out,
         false => crate::cut::compact(&out.positions, out.triangles),
@@ -252,19 +382,9 @@ pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Res
 /// (through shared edges) to the one under the frame's origin.
 fn face_under_axis(
     part: &Mesh,
+    on_face: &[usize],
     frame: &PlaneFrame,
-    plane_tol_mm: f64,
 ) -> Result<Vec<usize>, Refusal> {
-    use rayon::prelude::*;
-    let on_face: Vec<usize> = (0..part.triangles.len())
-        .into_par_iter()
-        .with_min_len(1 << 14)
-        .filter(|&t| {
-            let c = part.corners(t);
-            c.iter().all(|p| frame.height(*p).abs() <= plane_tol_mm)
-                && (c[1] - c[0]).cross(c[2] - c[0]).dot(frame.n) >= 0.0
-        })
-        .collect();
     let under = on_face.iter().copied().find(|&t| {
         let [a, b, c] = part.corners(t).map(|p| frame.to_2d(p));
         let s = |p: DVec2, q: DVec2| (q - p).perp_dot(-p);
@@ -277,7 +397,7 @@ fn face_under_axis(
     // Flood through shared edges.
     let mut by_edge: HashMap<(u32, u32), usize> =
         HashMap::with_capacity_and_hasher(on_face.len() * 3, Default::default());
-    for &t in &on_face {
+    for &t in on_face {
         let [a, b, c] = part.triangles[t];
         for e in [(a, b), (b, c), (c, a)] {
             by_edge.insert(e, t);

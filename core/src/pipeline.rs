@@ -280,9 +280,13 @@ pub fn run_cut_with(
         }
     };
     timings.segmentation = ms(t);
-    let v_all = mesh.signed_volume();
-    let v1 = pieces.m1.signed_volume();
-    let v2 = pieces.m2.signed_volume();
+    let (v1, v2) = rayon::join(|| pieces.m1.signed_volume(), || pieces.m2.signed_volume());
+    // The exact cut conserves the volume (checked in debug builds below): the whole is the
+    // sum of its pieces, without a third pass over the model.
+    let v_all = match params.method {
+        SegmentationMethod::Exact => v1 + v2,
+        SegmentationMethod::Paper => mesh.signed_volume(),
+    };
     let min_v = tol.min_part_volume_rel * v_all.abs();
     if v1 <= min_v || v2 <= min_v {
         return Err(Error::Section(
@@ -301,7 +305,8 @@ pub fn run_cut_with(
             );
         }
         if params.method == SegmentationMethod::Exact {
-            debug_assert!(((v1 + v2) - v_all).abs() <= 1e-9 * v_all.abs().max(1.0));
+            let whole = mesh.signed_volume();
+            debug_assert!(((v1 + v2) - whole).abs() <= 1e-9 * whole.abs().max(1.0));
         }
     }
 

@@ -175,11 +175,17 @@ impl ThreadedSolid {
         let n = segments.max(8);
         let zs = rows(self.z_start_mm, self.z_end_mm, self.profile.pitch_mm / 16.0);
         let mut positions = Vec::with_capacity(zs.len() * n + 1);
-        for &z in &zs {
-            for i in 0..n {
+        // The angles and their sines and cosines once, not per row.
+        let angles: Vec<(f64, f64, f64)> = (0..n)
+            .map(|i| {
                 let th = 2.0 * PI * i as f64 / n as f64;
+                (th, th.cos(), th.sin())
+            })
+            .collect();
+        for &z in &zs {
+            for &(th, cos, sin) in &angles {
                 let r = self.radius(th, z).max(1e-3);
-                positions.push(DVec3::new(r * th.cos(), r * th.sin(), z));
+                positions.push(DVec3::new(r * cos, r * sin, z));
             }
         }
         let mut triangles = Vec::with_capacity(2 * zs.len() * n);
@@ -234,7 +240,7 @@ fn rows(z0: f64, z1: f64, dz: f64) -> Vec<f64> {
 
 /// Closes an open-bottom tube (ring `0..n` at its lowest row, see
 /// [`ThreadedSolid::mesh_open_bottom`]) with a fan to the ring's centre on the axis.
-fn close_bottom(mut m: Mesh, n: usize) -> Mesh {
+pub(crate) fn close_bottom(mut m: Mesh, n: usize) -> Mesh {
     let z0 = m.positions.first().map_or(0.0, |p| p.z);
     let bottom = m.positions.len() as u32;
     m.positions.push(DVec3::new(0.0, 0.0, z0));

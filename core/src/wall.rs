@@ -30,7 +30,8 @@ pub struct Cylinder {
 }
 
 impl Cylinder {
-    fn bounds(&self) -> Aabb {
+    /// The box around the cylinder, mm.
+    pub fn bounds(&self) -> Aabb {
         let a = self.origin;
         let b = self.origin + self.dir * self.height_mm;
         let r = DVec3::splat(self.radius_mm);
@@ -47,16 +48,57 @@ impl Cylinder {
 pub fn candidates(mesh: &Mesh, cyl: &Cylinder) -> Vec<usize> {
     use rayon::prelude::*;
     let b = cyl.bounds();
+    // A byte per vertex, then three bytes per triangle: the triangles' corners are read
+    // from a table a twenty-fourth the size of the positions.
+    let codes = outcodes(&mesh.positions, &b, |_| 0);
     (0..mesh.triangles.len())
         .into_par_iter()
         .with_min_len(1 << 14)
-        .filter(|&t| {
-            let [p, q, r] = mesh.corners(t);
-            let lo = p.min(q).min(r);
-            let hi = p.max(q).max(r);
-            lo.cmple(b.max).all() && hi.cmpge(b.min).all()
+        .filter(|&t| codes_meet_box(&codes, mesh.triangles[t]))
+        .collect()
+}
+
+/// Bits of an [`outcodes`] byte saying where a vertex lies outside the box: bit 2k below
+/// it along axis k, bit 2k + 1 above it. The last two bits are the caller's.
+pub const OUTSIDE_BITS: u8 = 0b0011_1111;
+
+/// Per vertex (on both cores), where it lies outside `b` ([`OUTSIDE_BITS`]), or-ed with
+/// `extra(p)` (which must keep to the two high bits).
+pub fn outcodes(positions: &[DVec3], b: &Aabb, extra: impl Fn(DVec3) -> u8 + Sync) -> Vec<u8> {
+    use rayon::prelude::*;
+    positions
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|&p| {
+            let below = p.cmplt(b.min).bitmask() as u8;
+            let above = p.cmpgt(b.max).bitmask() as u8;
+            let mut code = 0;
+            for k in 0..3 {
+                code |= ((below >> k) & 1) << (2 * k) | ((above >> k) & 1) << (2 * k + 1);
+            }
+            code | extra(p)
         })
         .collect()
+}
+
+/// Does the box of the triangle with these corners meet the box `codes` were made for
+/// ([`outcodes`]; touching counts)? Exactly when no axis has all three corners below the
+/// box, or all three above it — the same answer as [`corners_meet_box`].
+pub fn codes_meet_box(codes: &[u8], tri: [u32; 3]) -> bool {
+    let code = |v: u32| codes.get(v as usize).copied().unwrap_or(OUTSIDE_BITS);
+    code(tri[0]) & code(tri[1]) & code(tri[2]) & OUTSIDE_BITS == 0
+}
+
+/// Does the box of triangle `t` meet `b` (touching counts)?
+pub fn triangle_meets_box(mesh: &Mesh, t: usize, b: &Aabb) -> bool {
+    corners_meet_box(mesh.corners(t), b)
+}
+
+/// Does the box of the triangle with corners `c` meet `b` (touching counts)?
+pub fn corners_meet_box([p, q, r]: [DVec3; 3], b: &Aabb) -> bool {
+    let lo = p.min(q).min(r);
+    let hi = p.max(q).max(r);
+    lo.cmple(b.max).all() && hi.cmpge(b.min).all()
 }
 
 /// The triangles among `cands` (see [`candidates`]) that enter `cyl` (sorted), ignoring
@@ -130,6 +172,22 @@ pub fn free_height(
 /// Does the triangle `t` (in the cylinder's frame: axis = z) meet the solid cylinder of
 /// radius `r` over `0 ≤ z ≤ h`?
 fn enters(t: [DVec3; 3], r: f64, h: f64) -> bool {
+    // The clipped polygon lies in the triangle's box: a box above or below the slab, or
+    // farther than r from the axis, answers at once (most candidates).
+    let lo = t[0].min(t[1]).min(t[2]);
+    let hi = t[0].max(t[1]).max(t[2]);
+    if hi.z < 0.0 || lo.z > h {
+        return false;
+    }
+    let nearest = DVec2::ZERO.clamp(lo.truncate(), hi.truncate());
+    if nearest.length_squared() > r * r {
+        return false;
+    }
+    enters_clipped(t, r, h)
+}
+
+/// [`enters`] without its early answers: the slab clip and the polygon's distance.
+fn enters_clipped(t: [DVec3; 3], r: f64, h: f64) -> bool {
     let poly = clip_slab(&t, 0.0, h);
     let q = poly.corners();
     if q.is_empty() {
@@ -219,6 +277,58 @@ fn clip_slab(t: &[DVec3; 3], z0: f64, z1: f64) -> SlabPolygon {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Points anywhere, or on a half-millimetre grid (where corners touch the cylinder,
+    /// the slab's planes and the boxes exactly).
+    fn point() -> impl Strategy<Value = DVec3> {
+        prop_oneof![
+            (-6.0..6.0f64, -6.0..6.0f64, -3.0..13.0f64).prop_map(|(x, y, z)| DVec3::new(x, y, z)),
+            (-12..12i32, -12..12i32, -6..26i32)
+                .prop_map(|(x, y, z)| DVec3::new(x as f64, y as f64, z as f64) * 0.5),
+        ]
+    }
+    /// A point whose z is a fraction of the slab's height: 0 or 1 (on its planes), just
+    /// outside, or anywhere from below to above it.
+    fn slab_point() -> impl Strategy<Value = DVec3> {
+        let xy = prop_oneof![-6.0..6.0f64, (-12..12i32).prop_map(|k| k as f64 * 0.5)];
+        let frac = prop_oneof![
+            -0.3..1.3f64,
+            Just(0.0),
+            Just(1.0),
+            Just(-1e-3),
+            Just(1.0 + 1e-3)
+        ];
+        (xy.clone(), xy, frac).prop_map(|(x, y, z)| DVec3::new(x, y, z))
+    }
+    fn length() -> impl Strategy<Value = f64> {
+        prop_oneof![0.1..4.0f64, (1..8i32).prop_map(|k| k as f64 * 0.5)]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+        /// The early answers of `enters` (the triangle's box above, below or beside the
+        /// cylinder) never change its verdict.
+        #[test]
+        fn the_early_answers_agree_with_the_clip(
+            a in slab_point(), b in slab_point(), c in slab_point(), r in length(), h in length(),
+        ) {
+            // Heights as fractions of h: on the slab's planes, just outside, or anywhere.
+            let t = [a, b, c].map(|p| DVec3::new(p.x, p.y, p.z * h));
+            prop_assert_eq!(enters(t, r, h), enters_clipped(t, r, h));
+        }
+
+        /// A triangle's outcodes decide whether its box meets a box exactly as its corners
+        /// do.
+        #[test]
+        fn outcodes_decide_the_box_test_as_the_corners_do(
+            a in point(), b in point(), c in point(), lo in point(), size in point(),
+        ) {
+            let bx = Aabb { min: lo, max: lo + size.abs() };
+            let codes = outcodes(&[a, b, c], &bx, |_| 0);
+            prop_assert_eq!(codes_meet_box(&codes, [0, 1, 2]), corners_meet_box([a, b, c], &bx));
+        }
+    }
 
     fn tri(a: [f64; 3], b: [f64; 3], c: [f64; 3]) -> [DVec3; 3] {
         [a.into(), b.into(), c.into()]

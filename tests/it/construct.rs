@@ -212,6 +212,47 @@ fn the_constructed_connector_keeps_every_triangle_off_the_cut_face() {
     }
 }
 
+/// The one pass over a part (`construct::scan`) answers the wall proof's questions as a
+/// fresh pass over every triangle does: its triangles near the box it was made for, and
+/// for any cylinder (inside that box: filtered from them; beyond it: gathered afresh).
+#[test]
+fn the_part_scan_gathers_what_a_full_pass_gathers() {
+    use screwsplit_core::construct;
+    use screwsplit_core::wall::{self, Cylinder};
+    let m = demo_300();
+    let tol = Tolerances::default();
+    let mut p = CutParams::new(Section::parse("85,45,5,1,0,0").unwrap());
+    p.collision = CollisionMethod::Off;
+    let o = run_cut(&m, &p, &tol, &ManifoldEngine::default()).unwrap();
+    let (c, n) = (o.info.center_mm, o.info.normal);
+    let cyl = |dir: DVec3, radius_mm: f64, height_mm: f64| Cylinder {
+        origin: c,
+        dir,
+        radius_mm,
+        height_mm,
+    };
+    for (part, dir) in [(&o.split[0], -n), (&o.split[1], n)] {
+        let reach = cyl(dir, 12.0, 30.0);
+        let scanned = construct::scan(part, c, -dir, 1e-6, reach.bounds());
+        let full = wall::candidates(part, &reach);
+        assert!(
+            full.len() > 20 && full.len() < part.triangles.len() / 2,
+            "the reach holds some triangles, not most ({} of {})",
+            full.len(),
+            part.triangles.len()
+        );
+        assert_eq!(scanned.near(), &full[..]);
+        for q in [
+            cyl(dir, 6.0, 10.0),
+            cyl(dir, 12.0, 30.0),
+            cyl(-dir, 6.0, 10.0),
+            cyl(dir, 20.0, 60.0),
+        ] {
+            assert_eq!(scanned.candidates(part, &q), wall::candidates(part, &q));
+        }
+    }
+}
+
 /// Random sections over three models: the constructed connector and the Boolean one it
 /// replaces give the same volumes (to 1e-6) and closed parts.
 #[test]
