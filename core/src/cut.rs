@@ -14,6 +14,8 @@ use rustc_hash::{FxHashMap as HashMap, FxHashSet as HashSet};
 use glam::DVec3;
 use spade::{ConstrainedDelaunayTriangulation, Point2, Triangulation};
 
+use rayon::prelude::*;
+
 use crate::contour::{Contour, Node};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
@@ -95,11 +97,19 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         })
     };
     let mut tris: Vec<[u32; 3]> = Vec::with_capacity(mesh.triangles.len() + 3 * cut_tris.len());
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        if !crossed[t] {
-            tris.push(*tri);
-            continue;
-        }
+    // The crossed triangles in order; the runs between them are copied whole.
+    let mut crossed_in_order: Vec<usize> = cut_tris
+        .iter()
+        .map(|&t| t as usize)
+        .filter(|&t| t < mesh.triangles.len())
+        .collect();
+    crossed_in_order.sort_unstable();
+    crossed_in_order.dedup();
+    let mut from = 0;
+    for &t in &crossed_in_order {
+        tris.extend_from_slice(&mesh.triangles[from..t]);
+        from = t + 1;
+        let tri = &mesh.triangles[t];
         let s = [pos(tri[0]), pos(tri[1]), pos(tri[2])];
         // Rotate so the lone vertex comes first.
         let lone = if s[0] != s[1] && s[0] != s[2] {
@@ -123,6 +133,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             }
         }
     }
+    tris.extend_from_slice(&mesh.triangles[from..]);
     // 3. Flood from the +side of every contour half-edge without crossing the contour,
     // through a vertex → triangles table (two counting passes, no hashing). The table
     // first holds only the triangles with a corner on the plane's positive side (or on
@@ -131,6 +142,8 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
     // plane through another region), it starts again on the whole table.
     let on_plus = |v: u32| heights.get(v as usize).is_none_or(|&h| h >= 0.0);
     let near: Vec<u32> = (0..tris.len() as u32)
+        .into_par_iter()
+        .with_min_len(1 << 14)
         .filter(|&t| tris[t as usize].iter().any(|&v| on_plus(v)))
         .collect();
     let flood = |vt: &VertexTriangles| -> Option<Vec<u8>> {
@@ -174,18 +187,25 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
         }
         Some(side)
     };
-    let partial = VertexTriangles::new(positions.len(), &tris, &near, true);
-    let (vt, side) = match flood(&partial) {
-        Some(side) => (partial, side),
-        None => {
-            let all: Vec<u32> = (0..tris.len() as u32).collect();
-            let vt = VertexTriangles::new(positions.len(), &tris, &all, false);
-            let side = flood(&vt).ok_or_else(|| {
-                Error::Section("internal: the flood of the whole mesh stopped".into())
-            })?;
-            (vt, side)
-        }
-    };
+    // The flood, and beside it the cap (which needs only the contour).
+    let (flooded, cap) = rayon::join(
+        || -> Result<(VertexTriangles, Vec<u8>)> {
+            let partial = VertexTriangles::new(positions.len(), &tris, &near, true);
+            Ok(match flood(&partial) {
+                Some(side) => (partial, side),
+                None => {
+                    let all: Vec<u32> = (0..tris.len() as u32).collect();
+                    let vt = VertexTriangles::new(positions.len(), &tris, &all, false);
+                    let side = flood(&vt).ok_or_else(|| {
+                        Error::Section("internal: the flood of the whole mesh stopped".into())
+                    })?;
+                    (vt, side)
+                }
+            })
+        },
+        || triangulate_region(contour, region, &node_vertex),
+    );
+    let ((vt, side), cap) = (flooded?, cap?);
     // The triangle across each contour edge has both its ends on the plane, so it is in
     // a partial table too.
     for &(a, b) in &seeds {
@@ -197,8 +217,7 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             }
         }
     }
-    // 4. Caps.
-    let cap = triangulate_region(contour, region, &node_vertex)?;
+    // 4. Caps (triangulated above).
     let cap_area_mm2: f64 = cap
         .iter()
         .map(|t| {
@@ -210,27 +229,31 @@ pub fn exact_cut(mesh: &Mesh, contour: &Contour, region: usize) -> Result<CutPie
             0.5 * (b - a).cross(c - a).length()
         })
         .sum();
-    let mut t1: Vec<[u32; 3]> = Vec::new();
-    let mut t2: Vec<[u32; 3]> = Vec::new();
-    for (t, tri) in tris.iter().enumerate() {
-        if side[t] == 1 {
-            t1.push(*tri);
-        } else {
-            t2.push(*tri);
-        }
-    }
-    if t1.is_empty() || t2.is_empty() {
+    let n1 = side.iter().filter(|&&s| s == 1).count();
+    if n1 == 0 || n1 == tris.len() {
         return Err(Error::Section(
             "the section only touches the model; move it into the model".into(),
         ));
     }
-    for c in &cap {
-        t2.push(*c);
-        t1.push([c[0], c[2], c[1]]);
-    }
+    // Each piece gathered and compacted on its own core.
+    let piece = |on_m1: bool| {
+        let mut out: Vec<[u32; 3]> =
+            Vec::with_capacity(if on_m1 { n1 } else { tris.len() - n1 } + cap.len());
+        out.extend(
+            tris.iter()
+                .zip(&side)
+                .filter(|(_, &s)| (s == 1) == on_m1)
+                .map(|(t, _)| *t),
+        );
+        out.extend(cap.iter().map(|c| match on_m1 {
+            true => [c[0], c[2], c[1]],
+            false => *c,
+        }));
+        compact(&positions, out)
+    };
     let face_probe_mm = region_loops[0].points[0];
     let cap_triangles = cap.len();
-    let (m1, m2) = rayon::join(|| compact(&positions, t1), || compact(&positions, t2));
+    let (m1, m2) = rayon::join(|| piece(true), || piece(false));
     Ok(CutPieces {
         m1,
         m2,
