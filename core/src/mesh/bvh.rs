@@ -431,11 +431,11 @@ impl Bvh {
         if limit == 0 || n == 0 {
             return Vec::new();
         }
-        // Corners by position: the same mesh with coincident vertices merged (triangle
-        // order, and so every index the scan reports, unchanged).
-        let mut welded = mesh.clone();
-        welded.weld_exact();
-        let mesh = &welded;
+        // Corners by position: the same mesh with every vertex named after the first at
+        // its position (triangle order, and so every index the scan reports, unchanged);
+        // the mesh itself when no two vertices coincide (a mesh as loaded).
+        let renamed = same_corners_by_position(mesh);
+        let mesh = renamed.as_ref().unwrap_or(mesh);
         let np = mesh.positions.len();
         let valid: Vec<bool> = mesh
             .triangles
@@ -770,6 +770,40 @@ impl Bvh {
         }
         ControlFlow::Continue(())
     }
+}
+
+/// `mesh` with each vertex index replaced by the least index of a vertex at the same
+/// position (bit-equal after `+0.0`), so that corners at one position are one corner;
+/// `None` when no two vertices coincide. A parallel sort, not a hash table.
+fn same_corners_by_position(mesh: &Mesh) -> Option<Mesh> {
+    use rayon::prelude::*;
+    let mut by_position: Vec<([u64; 3], u32)> = mesh
+        .positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, &p)| (super::position_key(p), i as u32))
+        .collect();
+    by_position.par_sort_unstable();
+    let mut first: Option<Vec<u32>> = None;
+    for group in by_position.chunk_by(|a, b| a.0 == b.0) {
+        if let [(_, least), rest @ ..] = group {
+            for &(_, i) in rest {
+                let names = first.get_or_insert_with(|| (0..mesh.positions.len() as u32).collect());
+                names[i as usize] = *least;
+            }
+        }
+    }
+    let names = first?;
+    let triangles = mesh
+        .triangles
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|t| t.map(|v| names.get(v as usize).copied().unwrap_or(v)))
+        .collect();
+    Some(Mesh {
+        positions: mesh.positions.clone(),
+        triangles,
+    })
 }
 
 /// A step of the scan's descent: a node pair to look at, or a leaf pair to test.
@@ -1312,23 +1346,37 @@ struct Obb {
     half: DVec3,
 }
 
-/// Per node of the hierarchy, for the self-intersection descent.
-#[derive(Clone, Copy, Debug)]
+/// Per node of the hierarchy, for the self-intersection descent: 32 bytes, so that the
+/// descent's node reads stay in cache (the sums its boxes are made from are passed up
+/// while they are built, [`NodeStats`], not kept).
+#[derive(Clone, Debug)]
 struct NodeInfo {
     /// Holds at least one valid triangle.
     live: bool,
     /// Corners common to all its triangles, sorted, [`NONE`]-padded.
     common: [u32; 3],
+    /// Corner count of its valid triangles.
+    n: f64,
     /// Oriented bounding box of its triangles (where its axis-aligned one is loose),
     /// padded; coordinates relative to the mesh centre.
-    obb: Option<Obb>,
-    /// Area of its triangles, mm².
+    obb: Option<Box<Obb>>,
+}
+
+/// What a node's parent needs of it to make its own box: the area of its triangles, mm²,
+/// and the mean and covariance (xx, yy, zz, xy, xz, yz) of their corners.
+#[derive(Clone, Copy, Debug)]
+struct NodeStats {
     area: f64,
-    /// Corner count, mean and covariance (xx, yy, zz, xy, xz, yz) of its triangles'
-    /// corners, for the children's boxes to merge.
-    n: f64,
     mean: DVec3,
     cov: [f64; 6],
+}
+
+impl NodeStats {
+    const ZERO: NodeStats = NodeStats {
+        area: 0.0,
+        mean: DVec3::ZERO,
+        cov: [0.0; 6],
+    };
 }
 
 fn shares_corner(a: &[u32; 3], b: &[u32; 3]) -> bool {
@@ -1362,16 +1410,35 @@ struct ScanInfo {
 impl ScanInfo {
     /// The node's oriented box, or its axis-aligned box as one.
     fn obb(&self, ni: u32, node: &Node) -> Obb {
-        self.nodes[ni as usize].obb.unwrap_or_else(|| Obb {
-            center: node.bbox.center() - self.origin,
-            axes: [DVec3::X, DVec3::Y, DVec3::Z],
-            half: node.bbox.size() * 0.5 + DVec3::splat(self.pad),
-        })
+        obb_or_box(&self.nodes[ni as usize], node, self.origin, self.pad)
     }
 }
 
-/// Common corners and, where worth it, covariance-aligned boxes (children before
-/// parents: they follow their parent in `nodes`).
+impl NodeInfo {
+    const EMPTY: NodeInfo = NodeInfo {
+        live: false,
+        common: [NONE; 3],
+        n: 0.0,
+        obb: None,
+    };
+}
+
+/// A node's oriented box, or its axis-aligned box (relative to `origin`, padded) as one.
+fn obb_or_box(info: &NodeInfo, node: &Node, origin: DVec3, pad: f64) -> Obb {
+    match &info.obb {
+        Some(b) => **b,
+        None => Obb {
+            center: node.bbox.center() - origin,
+            axes: [DVec3::X, DVec3::Y, DVec3::Z],
+            half: node.bbox.size() * 0.5 + DVec3::splat(pad),
+        },
+    }
+}
+
+/// Common corners and, where worth it, covariance-aligned boxes. The nodes are in
+/// preorder (a node, its left subtree, its right subtree: as `build_tree` lays them out),
+/// so the two subtrees are built on both cores into the two halves of the slice after
+/// their parent, children before parents.
 fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
     let bbox = mesh.bbox();
     let origin = bbox.center();
@@ -1379,32 +1446,55 @@ fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
     // much, far more than the rounding of their computation, so no touching pair is
     // pruned.
     let pad = crate::tolerance::SAMPLE_REL * bbox.diagonal();
-    let empty = NodeInfo {
-        live: false,
-        common: [NONE; 3],
-        obb: None,
-        area: 0.0,
-        n: 0.0,
-        mean: DVec3::ZERO,
-        cov: [0.0; 6],
-    };
     let mut out = ScanInfo {
-        nodes: vec![empty; bvh.nodes.len()],
+        nodes: vec![NodeInfo::EMPTY; bvh.nodes.len()],
         origin,
         pad,
     };
-    let mut pts: Vec<DVec3> = Vec::new();
-    for ni in (0..bvh.nodes.len()).rev() {
-        let node = &bvh.nodes[ni];
-        let mut me = empty;
+    if !bvh.nodes.is_empty() {
+        let ctx = InfoContext {
+            bvh,
+            mesh,
+            valid,
+            origin,
+            pad,
+        };
+        let mut pts = Vec::new();
+        ctx.subtree(0, &mut out.nodes, &mut pts);
+    }
+    out
+}
+
+/// What building the scan's node info reads.
+struct InfoContext<'a> {
+    bvh: &'a Bvh,
+    mesh: &'a Mesh,
+    valid: &'a [bool],
+    origin: DVec3,
+    pad: f64,
+}
+
+/// Subtrees of more nodes than this are built beside their sibling.
+const PARALLEL_INFO_NODES: usize = 1 << 12;
+
+impl InfoContext<'_> {
+    /// Fills `out` (node `ni` and its subtree, `out[0]` being `ni`) and returns `ni`'s
+    /// sums. `pts` is scratch space.
+    fn subtree(&self, ni: usize, out: &mut [NodeInfo], pts: &mut Vec<DVec3>) -> NodeStats {
+        let node = &self.bvh.nodes[ni];
+        let Some((me_slot, below)) = out.split_first_mut() else {
+            return NodeStats::ZERO;
+        };
         pts.clear();
+        let (mut me, mut stats) = (NodeInfo::EMPTY, NodeStats::ZERO);
         if node.count > 0 {
             let mut common: Option<[u32; 3]> = None;
-            for &t in &bvh.order[node.start as usize..(node.start + node.count) as usize] {
-                if !valid[t as usize] {
+            let tris = &self.bvh.order[node.start as usize..(node.start + node.count) as usize];
+            for &t in tris {
+                if !self.valid[t as usize] {
                     continue;
                 }
-                let mut sorted = mesh.triangles[t as usize];
+                let mut sorted = self.mesh.triangles[t as usize];
                 sorted.sort_unstable();
                 if sorted[1] == sorted[0] {
                     sorted[1] = NONE;
@@ -1414,74 +1504,116 @@ fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
                 }
                 sorted.sort_unstable();
                 common = Some(common.map_or(sorted, |c| intersect_common(&c, &sorted)));
-                let [a, b, c] = mesh.corners(t as usize).map(|q| q - origin);
-                me.area += 0.5 * (b - a).cross(c - a).length();
+                let [a, b, c] = self.mesh.corners(t as usize).map(|q| q - self.origin);
+                stats.area += 0.5 * (b - a).cross(c - a).length();
                 pts.extend([a, b, c]);
             }
             let Some(common) = common else {
-                continue;
+                *me_slot = me;
+                return stats;
             };
             me.live = true;
             me.common = common;
             me.n = pts.len() as f64;
-            me.mean = pts.iter().sum::<DVec3>() / me.n;
-            for q in &pts {
-                add_outer(&mut me.cov, *q - me.mean, 1.0 / me.n);
+            stats.mean = pts.iter().sum::<DVec3>() / me.n;
+            for q in pts.iter() {
+                add_outer(&mut stats.cov, *q - stats.mean, 1.0 / me.n);
             }
         } else {
-            let (l, r) = (
-                &out.nodes[node.left as usize],
-                &out.nodes[node.right as usize],
-            );
-            match (l.live, r.live) {
-                (false, false) => continue,
-                (true, false) => me = *l,
-                (false, true) => me = *r,
+            let (l, r) = (node.left as usize, node.right as usize);
+            debug_assert!(l == ni + 1 && r > l && r - ni <= below.len() + 1);
+            if l != ni + 1 || r <= l || r - ni > below.len() + 1 {
+                // Not the preorder layout this relies on: leave the node empty (its
+                // pairs are then not pruned but never looked at: a dead node).
+                *me_slot = me;
+                return stats;
+            }
+            let (left_out, right_out) = below.split_at_mut(r - l);
+            let (ls, rs) = if left_out.len() + right_out.len() > PARALLEL_INFO_NODES {
+                rayon::join(
+                    || self.subtree(l, left_out, &mut Vec::new()),
+                    || self.subtree(r, right_out, &mut Vec::new()),
+                )
+            } else {
+                let ls = self.subtree(l, left_out, pts);
+                (ls, self.subtree(r, right_out, pts))
+            };
+            pts.clear();
+            let (li, ri) = (&left_out[0], &right_out[0]);
+            match (li.live, ri.live) {
+                (false, false) => {
+                    *me_slot = me;
+                    return stats;
+                }
+                (true, false) => {
+                    (me.live, me.common, me.n, stats) = (true, li.common, li.n, ls);
+                }
+                (false, true) => {
+                    (me.live, me.common, me.n, stats) = (true, ri.common, ri.n, rs);
+                }
                 (true, true) => {
                     me.live = true;
-                    me.common = intersect_common(&l.common, &r.common);
-                    me.area = l.area + r.area;
-                    me.n = l.n + r.n;
-                    me.mean = (l.mean * l.n + r.mean * r.n) / me.n;
-                    for c in [l, r] {
+                    me.common = intersect_common(&li.common, &ri.common);
+                    stats.area = ls.area + rs.area;
+                    me.n = li.n + ri.n;
+                    stats.mean = (ls.mean * li.n + rs.mean * ri.n) / me.n;
+                    for (c, cs) in [(li, &ls), (ri, &rs)] {
                         let w = c.n / me.n;
                         for k in 0..6 {
-                            me.cov[k] += c.cov[k] * w;
+                            stats.cov[k] += cs.cov[k] * w;
                         }
-                        add_outer(&mut me.cov, c.mean - me.mean, w);
+                        add_outer(&mut stats.cov, cs.mean - stats.mean, w);
                     }
                 }
             }
-            me.obb = None;
+            if self.loose(node, &stats) {
+                for (c, info) in [(l, li), (r, ri)] {
+                    if info.live {
+                        pts.extend(obb_corners(&self.obb_of(c, info)));
+                    }
+                }
+                me.obb = Some(self.fitted_box(&stats, pts));
+            }
+            *me_slot = me;
+            return stats;
         }
+        if self.loose(node, &stats) {
+            me.obb = Some(self.fitted_box(&stats, pts));
+        }
+        *me_slot = me;
+        stats
+    }
+
+    /// Is the node's axis-aligned box loose about its triangles (its largest face more
+    /// than [`LOOSE_BOX`] times their area)?
+    fn loose(&self, node: &Node, stats: &NodeStats) -> bool {
         let size = node.bbox.size();
         let face = (size.x * size.y).max(size.y * size.z).max(size.z * size.x);
-        if face > LOOSE_BOX * me.area {
-            if node.count == 0 {
-                for c in [node.left, node.right] {
-                    if out.nodes[c as usize].live {
-                        pts.extend(obb_corners(&out.obb(c, &bvh.nodes[c as usize])));
-                    }
-                }
-            }
-            let axes = eigenvectors(me.cov);
-            let mut lo = DVec3::splat(f64::INFINITY);
-            let mut hi = DVec3::splat(f64::NEG_INFINITY);
-            for q in &pts {
-                let d = DVec3::new(q.dot(axes[0]), q.dot(axes[1]), q.dot(axes[2]));
-                lo = lo.min(d);
-                hi = hi.max(d);
-            }
-            let mid = (lo + hi) * 0.5;
-            me.obb = Some(Obb {
-                center: axes[0] * mid.x + axes[1] * mid.y + axes[2] * mid.z,
-                axes,
-                half: (hi - lo) * 0.5 + DVec3::splat(pad),
-            });
-        }
-        out.nodes[ni] = me;
+        face > LOOSE_BOX * stats.area
     }
-    out
+
+    /// The box along the covariance's axes around `pts`, padded.
+    fn fitted_box(&self, stats: &NodeStats, pts: &[DVec3]) -> Box<Obb> {
+        let axes = eigenvectors(stats.cov);
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for q in pts {
+            let d = DVec3::new(q.dot(axes[0]), q.dot(axes[1]), q.dot(axes[2]));
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+        let mid = (lo + hi) * 0.5;
+        Box::new(Obb {
+            center: axes[0] * mid.x + axes[1] * mid.y + axes[2] * mid.z,
+            axes,
+            half: (hi - lo) * 0.5 + DVec3::splat(self.pad),
+        })
+    }
+
+    /// Node `ni`'s oriented box, or its axis-aligned box as one ([`ScanInfo::obb`]).
+    fn obb_of(&self, ni: usize, info: &NodeInfo) -> Obb {
+        obb_or_box(info, &self.bvh.nodes[ni], self.origin, self.pad)
+    }
 }
 
 /// True when the corners `q` of a triangle (relative to the mesh centre) all lie beyond
