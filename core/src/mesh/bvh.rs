@@ -1435,10 +1435,10 @@ fn obb_or_box(info: &NodeInfo, node: &Node, origin: DVec3, pad: f64) -> Obb {
     }
 }
 
-/// Common corners and, where worth it, covariance-aligned boxes. The nodes are in
-/// preorder (a node, its left subtree, its right subtree: as `build_tree` lays them out),
-/// so the two subtrees are built on both cores into the two halves of the slice after
-/// their parent, children before parents.
+/// Common corners and, where worth it, covariance-aligned boxes, children before
+/// parents. Where the nodes are in preorder (a node, its left subtree, its right subtree:
+/// as `build_tree` lays them out; checked), the two subtrees of a large node are built on
+/// both cores, each into its own part of the vector.
 fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
     let bbox = mesh.bbox();
     let origin = bbox.center();
@@ -1458,9 +1458,10 @@ fn node_info(bvh: &Bvh, mesh: &Mesh, valid: &[bool]) -> ScanInfo {
             valid,
             origin,
             pad,
+            preorder: is_preorder(&bvh.nodes),
         };
         let mut pts = Vec::new();
-        ctx.subtree(0, &mut out.nodes, &mut pts);
+        ctx.subtree(0, &mut out.nodes, 0, &mut pts);
     }
     out
 }
@@ -1472,22 +1473,46 @@ struct InfoContext<'a> {
     valid: &'a [bool],
     origin: DVec3,
     pad: f64,
+    /// The nodes are in preorder ([`is_preorder`]): a subtree is a run of them.
+    preorder: bool,
+}
+
+/// Is every subtree a run of nodes: a node, then its left subtree, then its right one?
+fn is_preorder(nodes: &[Node]) -> bool {
+    // One past the last node of each node's subtree, children (later) before parents.
+    let mut end = vec![0usize; nodes.len()];
+    for i in (0..nodes.len()).rev() {
+        let n = &nodes[i];
+        if n.count > 0 {
+            end[i] = i + 1;
+            continue;
+        }
+        let (l, r) = (n.left as usize, n.right as usize);
+        if l != i + 1 || r <= l || r >= nodes.len() || end[l] != r {
+            return false;
+        }
+        end[i] = end[r];
+    }
+    end.first() == Some(&nodes.len())
 }
 
 /// Subtrees of more nodes than this are built beside their sibling.
 const PARALLEL_INFO_NODES: usize = 1 << 12;
 
 impl InfoContext<'_> {
-    /// Fills `out` (node `ni` and its subtree, `out[0]` being `ni`) and returns `ni`'s
-    /// sums. `pts` is scratch space.
-    fn subtree(&self, ni: usize, out: &mut [NodeInfo], pts: &mut Vec<DVec3>) -> NodeStats {
+    /// Fills node `ni`'s subtree in `out`, where `out[k]` is node `offset + k`, and returns
+    /// `ni`'s sums. `pts` is scratch space.
+    fn subtree(
+        &self,
+        ni: usize,
+        out: &mut [NodeInfo],
+        offset: usize,
+        pts: &mut Vec<DVec3>,
+    ) -> NodeStats {
         let node = &self.bvh.nodes[ni];
-        let Some((me_slot, below)) = out.split_first_mut() else {
-            return NodeStats::ZERO;
-        };
-        pts.clear();
         let (mut me, mut stats) = (NodeInfo::EMPTY, NodeStats::ZERO);
         if node.count > 0 {
+            pts.clear();
             let mut common: Option<[u32; 3]> = None;
             let tris = &self.bvh.order[node.start as usize..(node.start + node.count) as usize];
             for &t in tris {
@@ -1508,79 +1533,65 @@ impl InfoContext<'_> {
                 stats.area += 0.5 * (b - a).cross(c - a).length();
                 pts.extend([a, b, c]);
             }
-            let Some(common) = common else {
-                *me_slot = me;
-                return stats;
-            };
-            me.live = true;
-            me.common = common;
-            me.n = pts.len() as f64;
-            stats.mean = pts.iter().sum::<DVec3>() / me.n;
-            for q in pts.iter() {
-                add_outer(&mut stats.cov, *q - stats.mean, 1.0 / me.n);
-            }
-        } else {
-            let (l, r) = (node.left as usize, node.right as usize);
-            debug_assert!(l == ni + 1 && r > l && r - ni <= below.len() + 1);
-            if l != ni + 1 || r <= l || r - ni > below.len() + 1 {
-                // Not the preorder layout this relies on: leave the node empty (its
-                // pairs are then not pruned but never looked at: a dead node).
-                *me_slot = me;
-                return stats;
-            }
-            let (left_out, right_out) = below.split_at_mut(r - l);
-            let (ls, rs) = if left_out.len() + right_out.len() > PARALLEL_INFO_NODES {
-                rayon::join(
-                    || self.subtree(l, left_out, &mut Vec::new()),
-                    || self.subtree(r, right_out, &mut Vec::new()),
-                )
-            } else {
-                let ls = self.subtree(l, left_out, pts);
-                (ls, self.subtree(r, right_out, pts))
-            };
-            pts.clear();
-            let (li, ri) = (&left_out[0], &right_out[0]);
-            match (li.live, ri.live) {
-                (false, false) => {
-                    *me_slot = me;
-                    return stats;
+            if let Some(common) = common {
+                me.live = true;
+                me.common = common;
+                me.n = pts.len() as f64;
+                stats.mean = pts.iter().sum::<DVec3>() / me.n;
+                for q in pts.iter() {
+                    add_outer(&mut stats.cov, *q - stats.mean, 1.0 / me.n);
                 }
-                (true, false) => {
-                    (me.live, me.common, me.n, stats) = (true, li.common, li.n, ls);
-                }
-                (false, true) => {
-                    (me.live, me.common, me.n, stats) = (true, ri.common, ri.n, rs);
-                }
-                (true, true) => {
-                    me.live = true;
-                    me.common = intersect_common(&li.common, &ri.common);
-                    stats.area = ls.area + rs.area;
-                    me.n = li.n + ri.n;
-                    stats.mean = (ls.mean * li.n + rs.mean * ri.n) / me.n;
-                    for (c, cs) in [(li, &ls), (ri, &rs)] {
-                        let w = c.n / me.n;
-                        for k in 0..6 {
-                            stats.cov[k] += cs.cov[k] * w;
-                        }
-                        add_outer(&mut stats.cov, cs.mean - stats.mean, w);
-                    }
+                if self.loose(node, &stats) {
+                    me.obb = Some(self.fitted_box(&stats, pts));
                 }
             }
-            if self.loose(node, &stats) {
-                for (c, info) in [(l, li), (r, ri)] {
-                    if info.live {
-                        pts.extend(obb_corners(&self.obb_of(c, info)));
-                    }
-                }
-                me.obb = Some(self.fitted_box(&stats, pts));
-            }
-            *me_slot = me;
+            out[ni - offset] = me;
             return stats;
         }
-        if self.loose(node, &stats) {
+        let (l, r) = (node.left as usize, node.right as usize);
+        let (ls, rs) = if self.preorder && r - ni > PARALLEL_INFO_NODES {
+            // Preorder: the left subtree is the run [l, r) after `ni`, the right one the
+            // rest of this subtree's run.
+            let (_, below) = out.split_at_mut(l - offset);
+            let (left_out, right_out) = below.split_at_mut(r - l);
+            rayon::join(
+                || self.subtree(l, left_out, l, &mut Vec::new()),
+                || self.subtree(r, right_out, r, &mut Vec::new()),
+            )
+        } else {
+            let ls = self.subtree(l, out, offset, pts);
+            (ls, self.subtree(r, out, offset, pts))
+        };
+        pts.clear();
+        let (li, ri) = (&out[l - offset], &out[r - offset]);
+        match (li.live, ri.live) {
+            (false, false) => {}
+            (true, false) => (me.live, me.common, me.n, stats) = (true, li.common, li.n, ls),
+            (false, true) => (me.live, me.common, me.n, stats) = (true, ri.common, ri.n, rs),
+            (true, true) => {
+                me.live = true;
+                me.common = intersect_common(&li.common, &ri.common);
+                stats.area = ls.area + rs.area;
+                me.n = li.n + ri.n;
+                stats.mean = (ls.mean * li.n + rs.mean * ri.n) / me.n;
+                for (c, cs) in [(li, &ls), (ri, &rs)] {
+                    let w = c.n / me.n;
+                    for k in 0..6 {
+                        stats.cov[k] += cs.cov[k] * w;
+                    }
+                    add_outer(&mut stats.cov, cs.mean - stats.mean, w);
+                }
+            }
+        }
+        if me.live && self.loose(node, &stats) {
+            for (c, info) in [(l, li), (r, ri)] {
+                if info.live {
+                    pts.extend(obb_corners(&self.obb_of(c, info)));
+                }
+            }
             me.obb = Some(self.fitted_box(&stats, pts));
         }
-        *me_slot = me;
+        out[ni - offset] = me;
         stats
     }
 
@@ -1783,6 +1794,54 @@ mod tests {
             .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
             .collect();
         Mesh::new(positions, triangles)
+    }
+
+    /// The hierarchies are laid out in preorder (what the scan's node facts are built on
+    /// both cores by), and a layout that is not is told apart.
+    #[test]
+    fn hierarchies_are_in_preorder() {
+        let mut m = cube(DVec3::ZERO, 10.0);
+        for _ in 0..7 {
+            m = m.subdivided();
+        }
+        assert!(
+            m.triangles.len() > 100_000,
+            "big enough for the parallel build"
+        );
+        let by_boxes = Bvh::build(&m);
+        let boxes = (0..m.triangles.len())
+            .map(|t| triangle_box(&m, t))
+            .collect();
+        let order = (0..m.triangles.len() as u32).collect();
+        let by_centres = Bvh::from_boxes(boxes, order, SplitBy::Centers);
+        for b in [&by_boxes, &by_centres] {
+            assert!(b.nodes.len() > PARALLEL_INFO_NODES);
+            assert!(is_preorder(&b.nodes));
+        }
+        // Built on both cores or in one pass, the scan's node facts are the same.
+        let valid = vec![true; m.triangles.len()];
+        let serial = {
+            let bbox = m.bbox();
+            let ctx = InfoContext {
+                bvh: &by_centres,
+                mesh: &m,
+                valid: &valid,
+                origin: bbox.center(),
+                pad: crate::tolerance::SAMPLE_REL * bbox.diagonal(),
+                preorder: false,
+            };
+            let mut nodes = vec![NodeInfo::EMPTY; by_centres.nodes.len()];
+            ctx.subtree(0, &mut nodes, 0, &mut Vec::new());
+            nodes
+        };
+        let parallel = node_info(&by_centres, &m, &valid).nodes;
+        assert!(parallel.iter().filter(|n| n.obb.is_some()).count() > 0);
+        assert_eq!(format!("{serial:?}"), format!("{parallel:?}"));
+        let mut swapped = by_centres.nodes.clone();
+        let root = swapped[0];
+        swapped[0].left = root.right;
+        swapped[0].right = root.left;
+        assert!(!is_preorder(&swapped));
     }
 
     fn two(a: Mesh, b: &Mesh) -> Mesh {
