@@ -64,17 +64,18 @@ impl RenderMesh {
             }
         }
         let cos_crease = CREASE_DEG.to_radians().cos();
+        // Each face's unit normal once, not once per corner of every face around it.
+        let unit: Vec<DVec3> = face_n.iter().map(|n| n.normalize_or_zero()).collect();
         let mut positions = Vec::with_capacity(mesh.triangles.len() * 3);
         let mut normals = Vec::with_capacity(mesh.triangles.len() * 3);
         for (f, t) in mesh.triangles.iter().enumerate() {
-            let nf = face_n[f].normalize_or_zero();
+            let nf = unit[f];
             for &v in t {
                 let v = v as usize;
                 let mut n = DVec3::ZERO;
                 for &g in &faces[start[v]..start[v + 1]] {
-                    let ng = face_n[g as usize];
-                    if ng.normalize_or_zero().dot(nf) >= cos_crease {
-                        n += ng;
+                    if unit[g as usize].dot(nf) >= cos_crease {
+                        n += face_n[g as usize];
                     }
                 }
                 let n = if n.length_squared() > 0.0 {
