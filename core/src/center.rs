@@ -245,14 +245,7 @@ pub fn k3m_center(poly: &PolygonWithHoles, resolution_px: usize) -> Result<Cente
     }
     // The margin stays background whatever the rounding above did, so that every
     // foreground pixel has all 8 neighbours inside the image (the peel's fast count).
-    for i in 0..w {
-        img[i] = false;
-        img[(h - 1) * w + i] = false;
-    }
-    for j in 0..h {
-        img[j * w] = false;
-        img[j * w + w - 1] = false;
-    }
+    clear_border(&mut img, w, h);
     let mut fg: Vec<usize> = (0..w * h).filter(|&k| img[k]).collect();
     if fg.is_empty() {
         return Err(Error::Section(
@@ -306,6 +299,22 @@ fn neighbours(img: &[bool], w: usize, h: usize, k: usize) -> usize {
         }
     }
     n
+}
+
+/// Sets the border pixels of the `w × h` image `img` to background ([`peel`]'s
+/// precondition).
+fn clear_border(img: &mut [bool], w: usize, h: usize) {
+    if w == 0 || h == 0 {
+        return;
+    }
+    for i in 0..w {
+        img[i] = false;
+        img[(h - 1) * w + i] = false;
+    }
+    for j in 0..h {
+        img[j * w] = false;
+        img[j * w + w - 1] = false;
+    }
 }
 
 /// [`neighbours`] of a pixel off the image's border (every foreground pixel of the K3M
@@ -448,14 +457,7 @@ mod peel_tests {
                 img[j * w + i] = true;
             }
             // The peel's precondition: a background margin, as the K3M raster has.
-            for i in 0..w {
-                img[i] = false;
-                img[(h - 1) * w + i] = false;
-            }
-            for j in 0..h {
-                img[j * w] = false;
-                img[j * w + w - 1] = false;
-            }
+            clear_border(&mut img, w, h);
             let mut fg: Vec<usize> = (0..w * h).filter(|&k| img[k]).collect();
             let (mut img2, mut fg2) = (img.clone(), fg.clone());
             peel(&mut img, w, &mut fg);

@@ -360,16 +360,7 @@ pub fn build_by(
     // sizes only shrink, so the first size's wall cylinder bounds them all (a question
     // outside it reads the part afresh). The bolt stands along `dir`, the holes go
     // along `dir` into the receiver and, for a stud, along `-dir` into the carrier.
-    let (r_first, h_first) = first_wall_cylinder(spec, &first);
-    let reach = |d: DVec3| {
-        wall::Cylinder {
-            origin,
-            dir: d,
-            radius_mm: r_first,
-            height_mm: h_first,
-        }
-        .bounds()
-    };
+    let reach = |d: DVec3| first_wall_cylinder(spec, &first, origin, d).bounds();
     let carrier_reach = match first.kind {
         ConnectorKind::Stud => reach(-dir),
         _ => reach(dir),
@@ -491,10 +482,7 @@ fn size_with_wall(
     let (tol_recv, tol_carr) = (recv.plane_tol_mm, carr.plane_tol_mm);
     let (recv_near, carr_near) = (recv.cands, carr.cands);
     let length = loop {
-        let wanted = spec
-            .length_mm
-            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
-            .max(0.5);
+        let wanted = wanted_length(spec, sz.d_mm);
         let r_check = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
         let extra = TIP_GAP_MM + sz.d_mm / 2.0 + spec.clearance_mm;
         let free = |part: &Mesh, cands: &[usize], dir: DVec3, tol: f64| {
@@ -580,16 +568,32 @@ impl<'a> Near<'a> {
     }
 }
 
-/// The wall cylinder of the first size the sizing loop tries (radius, height, mm): the
-/// hole's radius plus clearance and wall, up the wanted length, the tip gap and the tip's
-/// wall. Every later size is smaller, so this bounds every question the loop asks.
-fn first_wall_cylinder(spec: &ConnectorSpec, sz: &Sizing) -> (f64, f64) {
-    let wanted = spec
-        .length_mm
-        .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
-        .max(0.5);
+/// The wall cylinder of the first size the sizing loop tries, on the axis from `origin`
+/// along unit `dir`: the hole's radius plus clearance and wall, up the wanted length, the
+/// tip gap and the tip's wall. Every later size is smaller, so this bounds every question
+/// the loop asks.
+fn first_wall_cylinder(
+    spec: &ConnectorSpec,
+    sz: &Sizing,
+    origin: DVec3,
+    dir: DVec3,
+) -> wall::Cylinder {
     let r = sz.d_mm / 2.0 + spec.clearance_mm + spec.min_wall_mm;
-    (r, wanted + TIP_GAP_MM + r)
+    wall::Cylinder {
+        origin,
+        dir,
+        radius_mm: r,
+        height_mm: wanted_length(spec, sz.d_mm) + TIP_GAP_MM + r,
+    }
+}
+
+/// The engagement length a connector of nominal diameter `d_mm` asks for before the wall
+/// proof shortens it, mm: the spec's, or 1.5 × d up to [`DEFAULT_MAX_LENGTH_MM`]; at
+/// least 0.5.
+fn wanted_length(spec: &ConnectorSpec, d_mm: f64) -> f64 {
+    spec.length_mm
+        .unwrap_or((1.5 * d_mm).min(DEFAULT_MAX_LENGTH_MM))
+        .max(0.5)
 }
 
 /// Bisection precision of the wall proof's free depth, mm.
@@ -854,10 +858,7 @@ pub fn nominal(spec: &ConnectorSpec, r_mm: f64) -> NominalConnector {
         kind: sz.kind,
         diameter_mm: sz.d_mm,
         pitch_mm: sz.pitch_mm,
-        length_mm: spec
-            .length_mm
-            .unwrap_or((1.5 * sz.d_mm).min(DEFAULT_MAX_LENGTH_MM))
-            .max(0.5),
+        length_mm: wanted_length(spec, sz.d_mm),
         fallback: sz.fallback,
     }
 }
@@ -878,15 +879,8 @@ pub fn sized(
         BoltSide::M2 => (m1, m2, normal),
     };
     let start = sizing(spec, inscribed_r_mm, spec.kind);
-    let (r_first, h_first) = first_wall_cylinder(spec, &start);
     let near = |part: &Mesh, dir: DVec3| {
-        let cyl = wall::Cylinder {
-            origin,
-            dir,
-            radius_mm: r_first,
-            height_mm: h_first,
-        };
-        wall::candidates(part, &cyl)
+        wall::candidates(part, &first_wall_cylinder(spec, &start, origin, dir))
     };
     let recv_near = near(receiver, dir);
     let (carr_near, tol_carr) = match start.kind {

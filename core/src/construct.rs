@@ -59,15 +59,26 @@ pub struct Refusal(pub String);
 /// Preconditions: `part` closed and oriented.
 pub fn attach(part: &Mesh, fp: &Footprint, join: Join, plane_tol_mm: f64) -> Result<Mesh, Refusal> {
     let n = face_normal(fp, join);
+    let scanned = scan(
+        part,
+        fp.origin,
+        n,
+        plane_tol_mm,
+        reach_cylinder(fp).bounds(),
+    );
+    attach_scanned(part, &scanned, fp, join)
+}
+
+/// The cylinder on the connector's axis that holds its surface: up to the surface's
+/// highest point above the face, out to its farthest point from the axis.
+fn reach_cylinder(fp: &Footprint) -> Cylinder {
     let (top, reach) = surface_extent(&fp.surface, fp.origin, fp.dir);
-    let cyl = Cylinder {
+    Cylinder {
         origin: fp.origin,
         dir: fp.dir,
         radius_mm: reach,
         height_mm: top,
-    };
-    let scanned = scan(part, fp.origin, n, plane_tol_mm, cyl.bounds());
-    attach_scanned(part, &scanned, fp, join)
+    }
 }
 
 /// The face's outward normal: the surface grows out of the part along it for a bolt,
@@ -215,13 +226,7 @@ pub fn attach_scanned(
 
     // Nothing of the part may touch the surface except the face along the ring: a bolt
     // outside the carrier, a hole (and what it reaches) inside the receiver.
-    let (top, reach) = surface_extent(&fp.surface, fp.origin, fp.dir);
-    let cyl = Cylinder {
-        origin: fp.origin,
-        dir: fp.dir,
-        radius_mm: reach,
-        height_mm: top,
-    };
+    let cyl = reach_cylinder(fp);
     if !wall::is_clear(part, &scanned.candidates(part, &cyl), &cyl, plane_tol_mm) {
         return refuse("the part comes within the connector's reach off the cut face");
     }
