@@ -353,8 +353,6 @@ pub fn build_by(
     };
     let receiver = if carrier_is_m1 { m2 } else { m1 };
     let carrier = if carrier_is_m1 { m1 } else { m2 };
-    let tol_recv = face_tolerance(receiver);
-    let tol_carr = face_tolerance(carrier);
     let first = sizing(spec, inscribed_r_mm, spec.kind);
     // Each part read once for every question the sizing and the construction ask of it:
     // sizes only shrink, so the first size's wall cylinder bounds them all (a question
@@ -365,9 +363,10 @@ pub fn build_by(
         ConnectorKind::Stud => reach(-dir),
         _ => reach(dir),
     };
-    let (recv_scan, carr_scan) = (
-        construct::scan(receiver, origin, -dir, tol_recv, reach(dir)),
-        construct::scan(carrier, origin, dir, tol_carr, carrier_reach),
+    // The two parts side by side: each pass is memory-bound and partly serial.
+    let (recv_scan, carr_scan) = rayon::join(
+        || construct::scan(receiver, origin, -dir, face_tolerance(receiver), reach(dir)),
+        || construct::scan(carrier, origin, dir, face_tolerance(carrier), carrier_reach),
     );
     let (sz, length, mut warnings) = size_with_wall(
         receiver,
@@ -390,17 +389,23 @@ pub fn build_by(
         detail,
     };
     let mut solids = ConnectorSolids::default();
-    let mut joiner = Joiner {
+    let joiner = Joiner {
         engine,
         how,
         origin,
-        refusals: Vec::new(),
     };
+    // The two parts are joined side by side; their refusals are kept in the order the
+    // joins are listed in.
+    let mut refusals = Vec::new();
     let (new_carrier, new_receiver, stud) = match sz.kind {
         ConnectorKind::Bolt | ConnectorKind::Dowel => {
             let (b, h) = (shapes.pin(), shapes.hole());
-            let (nc, bolt) = joiner.join(carrier, &carr_scan, &b, dir, Join::Add)?;
-            let (nr, hole) = joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract)?;
+            let (carried, received) = rayon::join(
+                || joiner.join(carrier, &carr_scan, &b, dir, Join::Add),
+                || joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract),
+            );
+            let ((nc, bolt), (nr, hole)) =
+                (carried.take(&mut refusals)?, received.take(&mut refusals)?);
             solids.bolt = Some(bolt);
             solids.hole = Some(hole);
             (nc, nr, None)
@@ -412,8 +417,12 @@ pub fn build_by(
                 dir,
             );
             let h = shapes.hole();
-            let (nr, hole) = joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract)?;
-            let (nc, hole_m1) = joiner.join(carrier, &carr_scan, &h, -dir, Join::Subtract)?;
+            let (received, carried) = rayon::join(
+                || joiner.join(receiver, &recv_scan, &h, dir, Join::Subtract),
+                || joiner.join(carrier, &carr_scan, &h, -dir, Join::Subtract),
+            );
+            let ((nr, hole), (nc, hole_m1)) =
+                (received.take(&mut refusals)?, carried.take(&mut refusals)?);
             solids.stud = Some(s.clone());
             solids.hole = Some(hole);
             solids.hole_m1 = Some(hole_m1);
@@ -433,7 +442,7 @@ pub fn build_by(
     } else {
         0.0
     };
-    let built_by = match (how, joiner.refusals.is_empty()) {
+    let built_by = match (how, refusals.is_empty()) {
         (BuiltBy::Construction, true) => BuiltBy::Construction,
         _ => BuiltBy::Boolean,
     };
@@ -455,7 +464,7 @@ pub fn build_by(
             direction: dir,
             warnings,
             built_by,
-            boolean_because: (!joiner.refusals.is_empty()).then(|| joiner.refusals.join("; ")),
+            boolean_because: (!refusals.is_empty()).then(|| refusals.join("; ")),
         },
         solids,
     })
@@ -757,20 +766,34 @@ struct Joiner<'a> {
     engine: &'a dyn BooleanEngine,
     how: BuiltBy,
     origin: DVec3,
-    refusals: Vec<String>,
+}
+
+/// A part joined with a connector shape: the new part and the shape's solid, and why the
+/// construction refused it (the Boolean then made it), if it did.
+struct Joined {
+    made: Result<(Mesh, Mesh)>,
+    refusal: Option<String>,
+}
+
+impl Joined {
+    /// What was made, its refusal (if any) appended to `refusals`.
+    fn take(self, refusals: &mut Vec<String>) -> Result<(Mesh, Mesh)> {
+        refusals.extend(self.refusal);
+        self.made
+    }
 }
 
 impl Joiner<'_> {
     /// `scanned`: the part's [`construct::scan`] for this face.
     fn join(
-        &mut self,
+        &self,
         part: &Mesh,
         scanned: &PartScan,
         shape: &Shape,
         dir: DVec3,
         join: Join,
-    ) -> Result<(Mesh, Mesh)> {
-        let tol = scanned.plane_tol_mm();
+    ) -> Joined {
+        let mut refusal = None;
         if self.how == BuiltBy::Construction {
             let (surface, ring_len) = shape.open();
             // The solid it amounts to: the same surface closed on the face (what
@@ -783,17 +806,26 @@ impl Joiner<'_> {
                 dir,
             };
             match construct::attach_scanned(part, scanned, &fp, join) {
-                Ok(m) => return Ok((m, place(solid, self.origin, dir))),
-                Err(Refusal(why)) => self.refusals.push(why),
+                Ok(m) => {
+                    return Joined {
+                        made: Ok((m, place(solid, self.origin, dir))),
+                        refusal,
+                    }
+                }
+                Err(Refusal(why)) => refusal = Some(why),
             }
         }
+        let tol = scanned.plane_tol_mm();
         let depth = base_overlap(part, shape, self.origin, dir, tol);
         let solid = place(shape.closed(-depth), self.origin, dir);
         let op = match join {
             Join::Add => BoolOp::Union,
             Join::Subtract => BoolOp::Difference,
         };
-        Ok((self.engine.apply(part, &solid, op)?, solid))
+        Joined {
+            made: self.engine.apply(part, &solid, op).map(|m| (m, solid)),
+            refusal,
+        }
     }
 }
 

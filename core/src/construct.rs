@@ -1,20 +1,22 @@
 //! The connector by construction (SPEC §2.7): a bolt, pin or hole joined to a part's
 //! planar cut face by re-triangulating that face around the connector's footprint — no
-//! Boolean. Every triangle of the part off the face stays bit-identical.
+//! Boolean. Every triangle of the part off the face, and of the face away from the
+//! footprint, stays bit-identical.
 //!
 //! The connector's surface is an open mesh whose one boundary, the ring, lies in the cut
 //! plane (`thread::ThreadedSolid::mesh_open_bottom`, `thread::cylinder_open_bottom`).
 //! [`attach`] finds the face (the part's triangles in the plane facing out of it,
-//! connected to the one under the axis), triangulates the face minus the ring's inside
-//! with the face's own outline and the ring as constraints (spade's CDT, exact
+//! connected to the one under the axis) and its patch near the footprint (the face's
+//! triangles whose box meets the ring's square), triangulates the patch minus the ring's
+//! inside with the patch's own outline and the ring as constraints (spade's CDT, exact
 //! predicates), and joins the surface along the ring: as it is for a bolt or pin, turned
 //! inside out for a hole.
 //!
 //! It refuses (and the caller falls back to the Boolean) whenever it cannot prove the
 //! result: the ring not strictly inside the face, the face's outline not simple, the
 //! surface meeting the part anywhere but along the ring ([`crate::wall`]), or the output
-//! failing its checks — the new triangles close up exactly along the face's old outline,
-//! and the new face's area is the old one's less the ring's.
+//! failing its checks — the new triangles close up exactly along the patch's old outline,
+//! and the new patch's area is the old one's less the ring's.
 
 use rustc_hash::FxHashMap as HashMap;
 
@@ -231,10 +233,16 @@ pub fn attach_scanned(
         return refuse("the part comes within the connector's reach off the cut face");
     }
 
-    // The face's outline: directed edges of its triangles without their reverse.
+    // Only the face's triangles near the footprint are triangulated anew (every other
+    // triangle of the part is kept as it is): those whose box meets the footprint's
+    // square. They cover the footprint (each of its points lies in a face triangle, whose
+    // box holds it), and a corner of theirs inside the footprint is inside the patch too
+    // (every triangle around it meets the footprint), unless it is on the face's outline.
+    let patch = footprint_patch(part, &face, &frame, ring_r + plane_tol_mm);
+    // The patch's outline: directed edges of its triangles without their reverse.
     let mut edges: HashMap<(u32, u32), u32> =
-        HashMap::with_capacity_and_hasher(face.len() * 3, Default::default());
-    for &t in &face {
+        HashMap::with_capacity_and_hasher(patch.len() * 3, Default::default());
+    for &t in &patch {
         let [a, b, c] = part.triangles[t];
         for e in [(a, b), (b, c), (c, a)] {
             *edges.entry(e).or_insert(0) += 1;
@@ -321,7 +329,7 @@ pub fn attach_scanned(
         cap.push(ids);
     }
 
-    // Assemble: the part less its face (the runs between the face's sorted triangles,
+    // Assemble: the part less its patch (the runs between the patch's sorted triangles,
     // copied whole), the new face, the surface.
     let mut positions = Vec::with_capacity(part.positions.len() + fp.surface.positions.len());
     positions.extend_from_slice(&part.positions);
@@ -329,11 +337,11 @@ pub fn attach_scanned(
     let mut out = Mesh {
         positions,
         triangles: Vec::with_capacity(
-            part.triangles.len() - face.len() + cap.len() + fp.surface.triangles.len(),
+            part.triangles.len() - patch.len() + cap.len() + fp.surface.triangles.len(),
         ),
     };
     let mut from = 0;
-    for &t in &face {
+    for &t in &patch {
         out.triangles.extend_from_slice(&part.triangles[from..t]);
         from = t + 1;
     }
@@ -362,14 +370,14 @@ pub fn attach_scanned(
     }
     seam.sort_unstable();
     check_seam(&out.triangles[new_from..surface_start], &seam)?;
-    check_area(part, &face, &out, &cap, &ring, &frame)?;
+    check_area(part, &patch, &out, &cap, &ring, &frame)?;
     // Without the old face's inner vertices, if it had any, or any vertex the part left
     // unused (every kept triangle as it was). A face whose corners all lie on its outline
     // (the exact cut's caps) on a part with every vertex used leaves the mesh as
     // assembled: a copy fewer.
     let on_outline: rustc_hash::FxHashSet<u32> =
         outline.iter().flat_map(|&(a, b)| [a, b]).collect();
-    let inner = face
+    let inner = patch
         .iter()
         .flat_map(|&t| part.triangles[t])
         .any(|v| !on_outline.contains(&v));
@@ -381,6 +389,20 @@ pub fn attach_scanned(
         true => out,
         false => crate::cut::compact(&out.positions, out.triangles),
     })
+}
+
+/// The triangles of `face` (sorted; it stays so) whose box in `frame`'s plane meets the
+/// square of half-side `reach_mm` about the frame's origin.
+fn footprint_patch(part: &Mesh, face: &[usize], frame: &PlaneFrame, reach_mm: f64) -> Vec<usize> {
+    face.iter()
+        .copied()
+        .filter(|&t| {
+            let q = part.corners(t).map(|p| frame.to_2d(p));
+            let lo = q[0].min(q[1]).min(q[2]);
+            let hi = q[0].max(q[1]).max(q[2]);
+            lo.cmple(DVec2::splat(reach_mm)).all() && hi.cmpge(DVec2::splat(-reach_mm)).all()
+        })
+        .collect()
 }
 
 /// The part's triangles in the plane of `frame` facing along its normal, connected

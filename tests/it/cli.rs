@@ -1,6 +1,6 @@
 //! The `screwsplit` command line, run in-process: info, cut, run, and its errors.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde_json::Value;
 
@@ -19,10 +19,9 @@ pub(crate) fn cli(args: &[&str]) -> (i32, String, String) {
     )
 }
 
-pub fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ss-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A scratch path for one test's output (not created; removed when it drops).
+pub fn tmp(name: &str) -> Scratch {
+    Scratch::new(&format!("cli-{name}"))
 }
 
 fn s(p: &Path) -> &str {
@@ -273,7 +272,7 @@ fn export_refuses_a_folder_holding_the_source_model() {
 
 /// `cut @demo --section SECTION EXTRA… --out DIR --json`: the folder, the first cut's JSON
 /// and stderr (asserting success).
-fn cut_demo_json(name: &str, section: &str, extra: &[&str]) -> (PathBuf, Value, String) {
+fn cut_demo_json(name: &str, section: &str, extra: &[&str]) -> (Scratch, Value, String) {
     let dir = tmp(name);
     let mut args = vec!["cut", "@demo", "--section", section];
     args.extend_from_slice(extra);

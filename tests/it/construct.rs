@@ -208,6 +208,30 @@ fn the_constructed_connector_keeps_every_triangle_off_the_cut_face() {
             n += 1;
         }
         assert!(n > 1000);
+        // On the face, only the triangles near the footprint are made anew: one whose
+        // box in the plane lies beyond the connector's square is kept as it was.
+        let reach = o.info.connector.nominal_diameter_mm + 2.0;
+        let far = before.triangles.iter().filter(|&&t| {
+            let q = t.map(|v| plane.to_2d(before.positions[v as usize]));
+            t.iter()
+                .all(|&v| plane.height(before.positions[v as usize]).abs() < 1e-6)
+                && (q.iter().all(|p| p.x > reach)
+                    || q.iter().all(|p| p.x < -reach)
+                    || q.iter().all(|p| p.y > reach)
+                    || q.iter().all(|p| p.y < -reach))
+        });
+        let mut n_far = 0;
+        for &t in far {
+            assert!(
+                kept.contains(&key(before, t)),
+                "a face triangle far from the connector changed"
+            );
+            n_far += 1;
+        }
+        assert!(
+            n_far >= 3,
+            "{n_far} face triangles lie beyond the connector"
+        );
         assert_solid(after, "constructed part");
     }
 }

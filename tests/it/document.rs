@@ -93,8 +93,7 @@ fn a_project_file_saved_and_reopened_recomputes_identical_parts() {
     .unwrap();
     let before = files(&s);
     assert!(before.iter().any(|(f, _)| f == "01-right-arm.stl"));
-    let dir = std::env::temp_dir().join(format!("ss-doc-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::support::Scratch::dir("doc");
     let f = dir.join("bear.screwsplit");
     s.project().save(&f).unwrap();
     let p = Project::load(&f).unwrap();

@@ -258,9 +258,7 @@ fn a_click_on_the_model_places_the_thinnest_section() {
 #[test]
 fn save_open_and_export_from_the_editor() {
     use screwsplit_app::editor::DialogKind;
-    let dir = std::env::temp_dir().join(format!("ss-editor-files-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::support::Scratch::dir("editor-files");
     let mut h = harness();
     h.run_steps(2);
     cut_right_arm(&mut h);
@@ -515,18 +513,16 @@ fn a_cut_pressed_before_the_preview_cuts_only_the_section_pressed_and_a_late_cli
 fn a_crashed_sessions_recovery_file_waits_for_the_users_answer() {
     use screwsplit_core::document::{Command, Project};
     let wait = std::time::Duration::from_secs(120);
-    let dir = std::env::temp_dir().join(format!("ss-editor-recovery-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::support::Scratch::dir("editor-recovery");
     // A crashed session's recovery file: the demo with one rename.
-    let mut crashed = Editor::demo(Some(dir.clone())).unwrap();
+    let mut crashed = Editor::demo(Some(dir.to_path_buf())).unwrap();
     crashed.rename(PartId::Root, "crashed-bear".into());
     assert!(crashed.settle(wait));
     let file = dir.join("recovery.screwsplit");
     let saved = std::fs::read(&file).unwrap();
     std::mem::forget(crashed); // no clean quit
                                // The next start offers it; working before answering does not overwrite it.
-    let mut ed = Editor::demo(Some(dir.clone())).unwrap();
+    let mut ed = Editor::demo(Some(dir.to_path_buf())).unwrap();
     assert!(ed.files.pending_restore.is_some());
     ed.apply(Command::RenamePart {
         part: PartId::Root,
@@ -590,9 +586,7 @@ fn a_broken_model_opens_with_the_offer_to_repair_it_and_the_repair_is_shown() {
 #[test]
 fn typing_a_size_resizes_the_parts_and_undo_and_a_saved_project_keep_it() {
     use screwsplit_app::editor::DialogKind;
-    let dir = std::env::temp_dir().join(format!("ss-editor-size-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::support::Scratch::dir("editor-size");
     let mut h = harness();
     h.run_steps(2);
     // One cut through the right arm, so there are parts to follow the size.
@@ -758,14 +752,14 @@ fn split_to_fit_plans_shows_and_applies_the_cuts_as_one_undo_step() {
 #[test]
 fn the_coupon_button_writes_the_coupon_folder() {
     use screwsplit_app::editor::DialogKind;
-    let dir = std::env::temp_dir().join(format!("ss-editor-coupon-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = crate::support::Scratch::new("editor-coupon");
     let mut h = harness();
     h.run_steps(2);
     h.get_by_label("Printer").click();
     h.run_steps(2);
     h.get_by_label("Fit-test coupon…");
-    h.state_mut().file_chosen(DialogKind::Coupon, dir.clone());
+    h.state_mut()
+        .file_chosen(DialogKind::Coupon, dir.to_path_buf());
     settle(&mut h);
     assert_eq!(errors(&h), Vec::<String>::new());
     let md = std::fs::read_to_string(dir.join("COUPON.md")).unwrap();

@@ -6,11 +6,8 @@ use std::path::Path;
 
 use screwsplit_core::document::{save_json, write_atomic, write_atomic_with};
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ss-files-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> crate::support::Scratch {
+    crate::support::Scratch::dir(&format!("files-{name}"))
 }
 
 /// The names in `dir`, sorted.

@@ -146,13 +146,7 @@ fn the_demo_bear_at_300_mm_fits_220_by_220_by_250_in_at_most_the_readmes_six_par
 /// Saves `session`'s project, reopens it from the file and checks that every part comes
 /// back byte for byte.
 fn assert_reopens_identical(what: &str, session: &Session) {
-    let dir = std::env::temp_dir().join(format!(
-        "ss-fit-{}-{}",
-        std::process::id(),
-        what.replace(|c: char| !c.is_ascii_alphanumeric(), "-")
-    ));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = crate::support::Scratch::dir(&format!("fit-{what}"));
     let file = dir.join("plan.screwsplit");
     session.project().save(&file).expect("save");
     let reopened = screwsplit_core::open::open_project_file(&file).expect("reopen");
@@ -269,8 +263,7 @@ fn a_build_volume_too_small_for_any_thread_is_refused_or_reported() {
 
 #[test]
 fn screwsplit_fit_exports_a_plan_whose_parts_all_fit() {
-    let out = std::env::temp_dir().join(format!("ss-fit-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = crate::support::Scratch::new("fit-cli");
     let args: Vec<String> = [
         "screwsplit",
         "fit",

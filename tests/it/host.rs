@@ -56,11 +56,8 @@ fn run(h: &mut HostHandle, r: Request) -> Result<Outcome, HostError> {
     h.wait(t, WAIT).expect("a reply").result
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("ss-host-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> crate::support::Scratch {
+    crate::support::Scratch::dir(&format!("host-{name}"))
 }
 
 #[test]

@@ -119,11 +119,8 @@ fn accepted(args: &[&str]) -> Ended {
     e
 }
 
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("ss-hostile-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn dir(name: &str) -> Scratch {
+    Scratch::dir(&format!("hostile-{name}"))
 }
 
 fn s(p: &Path) -> &str {

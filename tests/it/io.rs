@@ -30,8 +30,7 @@ fn demo_loads_welded_and_closed() {
 #[test]
 fn stl_binary_ascii_obj_ply_round_trip() {
     let m = demo_300();
-    let dir = std::env::temp_dir().join(format!("ss-io-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = crate::support::Scratch::dir("io");
     // Binary STL is f32: compare volumes, and topology exactly (welding restores it).
     let stl = dir.join("a.stl");
     io::save(&m, &stl).unwrap();

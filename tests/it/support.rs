@@ -1,6 +1,6 @@
 //! Shared test helpers: model paths, loading at print size, solid checks, limb finding.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use screwsplit_core::contour::{self, Section};
@@ -8,6 +8,55 @@ use screwsplit_core::document::{self, Scaling};
 use screwsplit_core::mesh::report::MeshReport;
 use screwsplit_core::tolerance::Tolerances;
 use screwsplit_core::Mesh;
+
+/// A path under the system's temporary folder for one test (`ss-<name>-<pid>`), removed
+/// (file or folder, whichever it is) when the guard drops: at the test's end, and while
+/// a failing test unwinds. Anything already there from an earlier run is removed first.
+pub struct Scratch(PathBuf);
+
+impl Scratch {
+    /// The path, not yet created.
+    pub fn new(name: &str) -> Scratch {
+        let name = name.replace(|c: char| !(c.is_ascii_alphanumeric() || c == '.'), "-");
+        let p = std::env::temp_dir().join(format!("ss-{name}-{}", std::process::id()));
+        remove(&p);
+        Scratch(p)
+    }
+
+    /// The path, created as an empty folder.
+    pub fn dir(name: &str) -> Scratch {
+        let s = Scratch::new(name);
+        std::fs::create_dir_all(&s.0).unwrap();
+        s
+    }
+}
+
+fn remove(p: &Path) {
+    match std::fs::symlink_metadata(p) {
+        Ok(m) if m.is_dir() => drop(std::fs::remove_dir_all(p)),
+        Ok(_) => drop(std::fs::remove_file(p)),
+        Err(_) => {}
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        remove(&self.0);
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
 
 pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
