@@ -557,30 +557,40 @@ impl RingBuckets {
     /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
     fn ring(&self, j: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
         let here = &self.spans[self.start[j] as usize..self.start[j + 1] as usize];
-        fn each(sp: &Span, n: usize, mut f: impl FnMut(usize)) {
-            let mut k = sp.k_start as usize;
-            for _ in 0..sp.span {
-                f(k);
-                k += 1;
-                if k == n {
-                    k = 0;
+        // A span (at most `n` angles) is one run of angles, or two where it wraps round.
+        let runs = |sp: &Span| {
+            let (a, end) = (sp.k_start as usize, sp.k_start as usize + sp.span as usize);
+            match end <= n {
+                true => [a..end, 0..0],
+                false => [a..n, 0..end - n],
+            }
+        };
+        // The count per angle from each run's two ends (a difference array), not from
+        // every angle of every run.
+        let mut diff = vec![0i32; n + 1];
+        for sp in here {
+            for r in runs(sp) {
+                if !r.is_empty() {
+                    diff[r.start] += 1;
+                    diff[r.end] -= 1;
                 }
             }
         }
         let mut start = vec![0u32; n + 1];
-        for sp in here {
-            each(sp, n, |k| start[k + 1] += 1);
-        }
+        let mut live = 0i32;
         for k in 0..n {
-            start[k + 1] += start[k];
+            live += diff[k];
+            start[k + 1] = start[k] + live as u32;
         }
         let mut fill = start.clone();
         let mut ids = vec![0u32; start[n] as usize];
         for sp in here {
-            each(sp, n, |k| {
-                ids[fill[k] as usize] = sp.t;
-                fill[k] += 1;
-            });
+            for r in runs(sp) {
+                for k in r {
+                    ids[fill[k] as usize] = sp.t;
+                    fill[k] += 1;
+                }
+            }
         }
         (start, ids)
     }
@@ -700,14 +710,16 @@ fn circle_arcs(q: &[DVec2; 3], inv_area: f64, r: f64, out: &mut Vec<(f64, f64)>)
     }
 }
 
-/// The solid's intervals along line (j, k): sorted, disjoint `[a, b]` in axial height.
-/// `hits` is scratch space (reused across lines).
+/// The solid's intervals along line (j, k): sorted, disjoint `[a, b]` in axial height,
+/// appended to `out`. `hits` is scratch space (reused across lines, as `out` may be: the
+/// check makes no allocation per line).
 fn line_intervals(
     tris: &AxialTriangles,
     ids: &[u32],
     p: DVec2,
     hits: &mut Vec<(f64, i32)>,
-) -> Vec<(f64, f64)> {
+    out: &mut Vec<(f64, f64)>,
+) {
     hits.clear();
     for &t in ids {
         let tri = &tris.tris[t as usize];
@@ -725,7 +737,6 @@ fn line_intervals(
         hits.push((y, if tri.inv_area < 0.0 { -1 } else { 1 }));
     }
     hits.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    let mut out = Vec::new();
     let mut wind = 0;
     let mut start = 0.0;
     for &(y, s) in hits.iter() {
@@ -737,7 +748,6 @@ fn line_intervals(
             out.push((start, y));
         }
     }
-    out
 }
 
 fn union_intervals(mut v: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
@@ -863,16 +873,21 @@ impl RevolveScene {
                 let nphi = lines.nphi;
                 let mut scratch = Vec::new();
                 let (s1, r1) = b1.ring(j, nphi);
-                let m1_lines: Vec<Vec<(f64, f64)>> = (0..nphi)
-                    .map(|k| {
-                        let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
-                        line_intervals(t1, ids, lines.point(j, k), &mut scratch)
-                    })
-                    .collect();
+                // M1's intervals on every line of the ring, in one list: line k's are
+                // `m1_all[m1_start[k]..m1_start[k + 1]]`.
+                let mut m1_all: Vec<(f64, f64)> = Vec::new();
+                let mut m1_start: Vec<usize> = Vec::with_capacity(nphi + 1);
+                m1_start.push(0);
+                for k in 0..nphi {
+                    let ids = &r1[s1[k] as usize..s1[k + 1] as usize];
+                    line_intervals(t1, ids, lines.point(j, k), &mut scratch, &mut m1_all);
+                    m1_start.push(m1_all.len());
+                }
+                let m1_line = |k: usize| &m1_all[m1_start[k]..m1_start[k + 1]];
                 let stretch = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
                     union_intervals(v.iter().map(|&(a, b)| (a, b + travel)).collect())
                 };
-                let all = union_intervals(m1_lines.iter().flatten().copied().collect());
+                let all = union_intervals(m1_all.clone());
                 let swept_all = stretch(&all);
                 let mut hits = Vec::new();
                 if swept_all.is_empty() {
@@ -881,6 +896,7 @@ impl RevolveScene {
                 }
                 let band = (swept_all[0].0, swept_all[swept_all.len() - 1].1);
                 let (s2, r2) = b2.ring(j, nphi);
+                let mut w = Vec::new();
                 for k in 0..nphi {
                     let ids = &r2[s2[k] as usize..s2[k + 1] as usize];
                     // An interval of M2 meets the sweep only if it ends above the sweep's
@@ -891,12 +907,13 @@ impl RevolveScene {
                     if !(above() && below()) {
                         continue;
                     }
-                    let w = line_intervals(t2, ids, lines.point(j, k), &mut scratch);
+                    w.clear();
+                    line_intervals(t2, ids, lines.point(j, k), &mut scratch, &mut w);
                     // Filter: the full revolution (a superset of the sweep) at this radius.
                     let filter = if rotates {
                         &swept_all
                     } else {
-                        &stretch(&m1_lines[k])
+                        &stretch(m1_line(k))
                     };
                     let candidate = w
                         .iter()
@@ -915,7 +932,7 @@ impl RevolveScene {
                     for &(a, b) in &w {
                         if !rotates {
                             // A pulled dowel touches when its top reaches the interval.
-                            for &(c, d) in &m1_lines[k] {
+                            for &(c, d) in m1_line(k) {
                                 meet(a.max(c), b.min(d + travel), (a - d).max(0.0));
                             }
                             continue;
@@ -925,7 +942,8 @@ impl RevolveScene {
                         // s0 = s_Δ + m·pitch then. Only the passes that can meet [a, b] are
                         // visited: from the last one below it, while the interval's bottom
                         // stays under b.
-                        for (k2, base) in m1_lines.iter().enumerate() {
+                        for k2 in 0..nphi {
+                            let base = m1_line(k2);
                             let steps = (sgn * (k2 as i64 - k as i64)).rem_euclid(nphi as i64);
                             let s_delta = steps as f64 / nphi as f64 * pitch;
                             for &(c, d) in base {
