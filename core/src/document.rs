@@ -298,8 +298,12 @@ pub fn source_from_bytes(
     builtin: Option<&str>,
     scaling: Scaling,
 ) -> Result<(Mesh, SourceModel)> {
-    let mut mesh =
-        crate::mesh::io::load_bytes(bytes, crate::mesh::io::Format::from_path(name), name)?;
+    // The file's hash beside the parse (both read every byte; neither needs the other).
+    let (sha, mesh) = rayon::join(
+        || Sha256::digest(bytes),
+        || crate::mesh::io::load_bytes(bytes, crate::mesh::io::Format::from_path(name), name),
+    );
+    let mut mesh = mesh?;
     let factor = match scaling {
         Scaling::None => 1.0,
         Scaling::Factor(f) => limits::SCALE.check(f)?,
@@ -322,7 +326,6 @@ pub fn source_from_bytes(
     if factor != 1.0 {
         mesh.scale(factor);
     }
-    let sha = Sha256::digest(bytes);
     let source = SourceModel {
         path: builtin.is_none().then(|| name.to_path_buf()),
         builtin: builtin.map(|s| s.to_string()),

@@ -121,8 +121,18 @@ impl Mesh {
     }
     /// Merges vertices at exactly the same position (bit-equal after `+0.0`), rewrites
     /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
-    /// deterministic.
+    /// deterministic. Corner indices out of range are left as they are. On every core for
+    /// a big mesh ([`Mesh::weld_exact_sharded`], the same result).
     pub fn weld_exact(&mut self) {
+        if self.triangles.len() < WELD_SHARDED_FROM {
+            self.weld_exact_serial();
+        } else {
+            self.weld_exact_sharded();
+        }
+    }
+
+    /// [`Mesh::weld_exact`] in one pass on this thread.
+    fn weld_exact_serial(&mut self) {
         // A closed mesh has about half as many vertices as triangles; a triangle soup
         // (STL) has six times that many positions. Sizing the table for the vertices, not
         // the positions, keeps it in cache (it grows if a mesh shares fewer corners).
@@ -155,6 +165,70 @@ impl Mesh {
         }
         self.positions = new_pos;
     }
+    /// [`Mesh::weld_exact`] with the positions split among the cores by a hash of their
+    /// key: each core finds, for the corners whose position falls to it, the first corner
+    /// at that position; the new vertices are then numbered in the order of those first
+    /// corners, which is the order the serial weld numbers them in.
+    fn weld_exact_sharded(&mut self) {
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
+        let n = self.positions.len();
+        let corners = self.triangles.len() * 3;
+        if corners >= u32::MAX as usize {
+            return self.weld_exact_serial();
+        }
+        let shards = rayon::current_num_threads().clamp(1, 8);
+        let shard_of = |k: &[u64; 3]| {
+            let h = (k[0] ^ k[1].rotate_left(21) ^ k[2].rotate_left(42))
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            ((h >> 32) as usize * shards) >> 32
+        };
+        // Per corner, the first corner at its position (`NONE`: its index is out of range).
+        const NONE: u32 = u32::MAX;
+        let first_of: Vec<AtomicU32> = (0..corners).map(|_| AtomicU32::new(NONE)).collect();
+        let (positions, triangles) = (&self.positions, &self.triangles);
+        let expected = n.min(triangles.len() / 2 + 1024) / shards + 1;
+        (0..shards).into_par_iter().for_each(|s| {
+            let mut map: HashMap<[u64; 3], u32> =
+                HashMap::with_capacity_and_hasher(expected, Default::default());
+            for (t, tri) in triangles.iter().enumerate() {
+                for (k, &i) in tri.iter().enumerate() {
+                    let Some(&p) = positions.get(i as usize) else {
+                        continue;
+                    };
+                    let key = position_key(p);
+                    if shard_of(&key) != s {
+                        continue;
+                    }
+                    let c = (3 * t + k) as u32;
+                    first_of[c as usize].store(*map.entry(key).or_insert(c), Relaxed);
+                }
+            }
+        });
+        // The new index of each first corner, in corner order.
+        let mut id_of = vec![NONE; corners];
+        let mut new_pos = Vec::with_capacity(n.min(corners));
+        for (c, f) in first_of.iter().enumerate() {
+            if f.load(Relaxed) == c as u32 {
+                id_of[c] = new_pos.len() as u32;
+                new_pos.push(positions[triangles[c / 3][c % 3] as usize]);
+            }
+        }
+        self.triangles
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(1 << 14)
+            .for_each(|(t, tri)| {
+                for (k, i) in tri.iter_mut().enumerate() {
+                    let f = first_of[3 * t + k].load(Relaxed);
+                    if f != NONE {
+                        *i = id_of[f as usize];
+                    }
+                }
+            });
+        self.positions = new_pos;
+    }
+
     /// Merges vertices closer than `tol_mm` (grid-hashed, deterministic), then drops
     /// triangles that became degenerate by index.
     pub fn weld(&mut self, tol_mm: f64) {
@@ -331,11 +405,38 @@ pub fn sort_by_vertex<T: Ord + Copy + Default>(
     items.copy_from_slice(&out);
 }
 
+/// Triangles from which [`Mesh::weld_exact`] runs on every core (below it the one pass
+/// on this thread is as fast).
+const WELD_SHARDED_FROM: usize = 1 << 15;
+
 #[cfg(test)]
 mod sort_tests {
     use proptest::prelude::*;
 
     proptest! {
+        /// The weld on every core gives the serial weld's mesh: the same vertices in the
+        /// same order, the same triangles, out-of-range corners (index ≥ 40) kept.
+        #[test]
+        fn the_sharded_weld_is_the_serial_weld(
+            tris in proptest::collection::vec([0u32..44, 0u32..44, 0u32..44], 0..300),
+            coords in proptest::collection::vec((0u8..4, 0u8..4, prop_oneof![Just(0.0), Just(-0.0), Just(1.0)]), 40),
+        ) {
+            let positions = coords
+                .iter()
+                .map(|&(x, y, z)| glam::DVec3::new(x as f64, y as f64, z))
+                .collect();
+            let mesh = super::Mesh { positions, triangles: tris };
+            let (mut a, mut b) = (mesh.clone(), mesh);
+            a.weld_exact_serial();
+            b.weld_exact_sharded();
+            prop_assert_eq!(&a.triangles, &b.triangles);
+            let bits = |m: &super::Mesh| {
+                m.positions.iter().map(|p| p.to_array().map(f64::to_bits)).collect::<Vec<_>>()
+            };
+            prop_assert_eq!(bits(&a), bits(&b));
+            prop_assert!(a.positions.len() <= 40);
+        }
+
         /// The counting sort by vertex gives `sort_unstable`'s order, indices out of range
         /// (past `nv`) included.
         #[test]
