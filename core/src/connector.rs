@@ -809,7 +809,7 @@ impl Joiner<'_> {
                 Ok(m) => {
                     return Joined {
                         made: Ok((m, place(solid, self.origin, dir))),
-                        refusal,
+                        refusal: None,
                     }
                 }
                 Err(Refusal(why)) => refusal = Some(why),
