@@ -293,18 +293,17 @@ fn finish(mut c: Collision, motion: &Motion, t: std::time::Instant) -> Collision
 }
 
 /// One triangle seen in the axis frame: its corners' (x, z) in the plane ⟂ axis, their
-/// axial heights, 1 / (twice its signed area in that plane), 0 when the triangle stands
-/// edge-on to the axis (no line crosses it), and its least distance from the axis.
+/// axial heights, and 1 / (twice its signed area in that plane), non-zero (a triangle
+/// edge-on to the axis meets no line and is not kept).
 #[derive(Clone, Copy)]
 struct AxTri {
     q: [DVec2; 3],
     h: [f64; 3],
     inv_area: f64,
-    r_min: f64,
 }
 
-/// A mesh seen in the axis frame: per triangle, its corners' (x, z) in the plane ⟂ axis
-/// and their axial heights.
+/// A mesh seen in the axis frame: the triangles that may contain a sample line, each
+/// with its corners' (x, z) in the plane ⟂ axis and their axial heights.
 struct AxialTriangles {
     tris: Vec<AxTri>,
     /// Per triangle its least and greatest height (a compact copy of `tris[t].h` for the
@@ -312,77 +311,185 @@ struct AxialTriangles {
     span: Vec<(f64, f64)>,
 }
 
-/// `mesh` in the axis frame, without the triangles farther than `r_max` from the axis
-/// (they meet no sample line).
-fn axial(mesh: &Mesh, frame: &DMat3, origin: DVec3, r_max: f64) -> AxialTriangles {
-    let inv = frame.transpose();
-    // One pass over the vertices and one over the triangles, on both cores: a few flops
-    // each, cheaper than building a hierarchy over a piece that was just cut (and is
-    // asked this once).
-    // Per vertex also where it lies outside the square around the cylinder of `r_max`
-    // (a bit per side), so that a triangle whose corners' box misses it is rejected on
-    // three bytes, without reading its corners.
-    let (local, outside): (Vec<DVec3>, Vec<u8>) = mesh
-        .positions
+/// The vertices of `mesh` in the axis frame (`inv` the frame's inverse, `origin` on the
+/// axis), on both cores: a few flops each.
+fn axial_vertices(mesh: &Mesh, inv: &DMat3, origin: DVec3) -> Vec<DVec3> {
+    mesh.positions
         .par_iter()
         .with_min_len(1 << 14)
-        .map(|&p| {
-            let l = inv * (p - origin);
-            let code = u8::from(l.x > r_max)
-                | u8::from(l.x < -r_max) << 1
-                | u8::from(l.z > r_max) << 2
-                | u8::from(l.z < -r_max) << 3;
-            (l, code)
-        })
-        .unzip();
-    let tris = mesh
+        .map(|&p| *inv * (p - origin))
+        .collect()
+}
+
+/// How far M1 reaches: the greatest distance of a corner of one of its triangles from the
+/// axis, and the least and greatest axial height of those corners (`local` its vertices
+/// in the axis frame).
+fn reach(mesh: &Mesh, local: &[DVec3]) -> (f64, f64, f64) {
+    let (r2, lo, hi) = mesh
         .triangles
         .par_iter()
         .with_min_len(1 << 13)
-        .filter_map(|t| {
-            // Cheap rejection first: all three corners beyond one side of the square.
+        .fold(
+            || (0.0f64, f64::INFINITY, f64::NEG_INFINITY),
+            |(r2, lo, hi), t| {
+                t.iter().fold((r2, lo, hi), |(r2, lo, hi), &i| {
+                    let p = local[i as usize];
+                    (r2.max(p.x * p.x + p.z * p.z), lo.min(p.y), hi.max(p.y))
+                })
+            },
+        )
+        .reduce(
+            || (0.0, f64::INFINITY, f64::NEG_INFINITY),
+            |a, b| (a.0.max(b.0), a.1.min(b.1), a.2.max(b.2)),
+        );
+    (r2.sqrt(), lo, hi)
+}
+
+/// `mesh` in the axis frame (`local` its vertices there) and sorted into the rings of
+/// `lines`, in one pass over its triangles on both cores: only the triangles that may
+/// contain a line are kept (most of a fine mesh's triangles lie between the lines, and
+/// are dropped before anything of them is stored).
+fn gather(mesh: &Mesh, local: &[DVec3], lines: &Lines) -> (AxialTriangles, RingBuckets) {
+    // Per vertex its angle and radius in line steps ([`Polar`]), and where it lies outside
+    // the square around the outermost ring (a bit per side), so that a triangle whose
+    // corners' box misses it is rejected on three bytes, without reading its corners.
+    let reach = lines.r(lines.nr - 1) + lines.dr;
+    let (polar, outside): (Vec<Polar>, Vec<u8>) = local
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|l| {
+            let code = u8::from(l.x > reach)
+                | u8::from(l.x < -reach) << 1
+                | u8::from(l.z > reach) << 2
+                | u8::from(l.z < -reach) << 3;
+            (Polar::of(DVec2::new(l.x, l.z), lines), code)
+        })
+        .unzip();
+    let per_block: Vec<Block> = mesh
+        .triangles
+        .par_chunks(1 << 11)
+        .map(|chunk| Block::of(chunk, local, &polar, &outside, lines))
+        .collect();
+    Block::assemble(&per_block, lines)
+}
+
+/// One block of a mesh's triangles, as [`gather`] keeps them: the triangles that may
+/// contain a line, and their spans as (ring, span) with the triangle numbered within the
+/// block.
+struct Block {
+    tris: Vec<AxTri>,
+    spans: Vec<(u32, Span)>,
+}
+
+impl Block {
+    /// The triangles of `chunk` that may contain a line of `lines`, given their mesh's
+    /// vertices in the axis frame (`local`), as [`Polar`]s and as outside codes.
+    fn of(
+        chunk: &[[u32; 3]],
+        local: &[DVec3],
+        polar: &[Polar],
+        outside: &[u8],
+        lines: &Lines,
+    ) -> Block {
+        let (mut tris, mut spans) = (Vec::new(), Vec::new());
+        for t in chunk {
             let code = |i: u32| outside.get(i as usize).copied().unwrap_or(0);
             if code(t[0]) & code(t[1]) & code(t[2]) != 0 {
-                return None;
+                continue;
+            }
+            // Most triangles of a fine mesh lie between the lines: their corners' angles
+            // and radii say so before their positions are read.
+            let quick = quick_cover(&t.map(|i| polar[i as usize]), lines);
+            if quick == Some(None) {
+                continue;
             }
             let c = t.map(|i| local[i as usize]);
             let q = c.map(|p| DVec2::new(p.x, p.z));
-            let r_min = tri_min_radius(&q);
-            if r_min > r_max {
-                return None;
-            }
-            let h = [c[0].y, c[1].y, c[2].y];
             let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
-            let inv_area = if area == 0.0 { 0.0 } else { 1.0 / area };
-            Some(AxTri {
+            if area == 0.0 {
+                // Edge-on to the axis: no line crosses it.
+                continue;
+            }
+            let cover = match quick {
+                Some(Some(partial)) => partial.with_least_radius(tri_min_radius(&q), lines),
+                _ => cover(&q, lines),
+            };
+            let Some(cover) = cover else {
+                continue;
+            };
+            let tri = AxTri {
                 q,
-                h,
-                inv_area,
-                r_min,
+                h: [c[0].y, c[1].y, c[2].y],
+                inv_area: 1.0 / area,
+            };
+            let before = spans.len();
+            spans_of(&tri, &cover, tris.len() as u32, lines, &mut spans);
+            if spans.len() > before {
+                tris.push(tri);
+            }
+        }
+        Block { tris, spans }
+    }
+
+    /// The blocks' triangles in one list (in block order) and their spans by ring.
+    fn assemble(per_block: &[Block], lines: &Lines) -> (AxialTriangles, RingBuckets) {
+        let mut offset = Vec::with_capacity(per_block.len());
+        let mut kept = 0u32;
+        for b in per_block {
+            offset.push(kept);
+            kept += b.tris.len() as u32;
+        }
+        let mut tris = Vec::with_capacity(kept as usize);
+        for b in per_block {
+            tris.extend_from_slice(&b.tris);
+        }
+        let span = tris
+            .iter()
+            .map(|t| {
+                (
+                    t.h[0].min(t.h[1]).min(t.h[2]),
+                    t.h[0].max(t.h[1]).max(t.h[2]),
+                )
             })
-        })
-        .collect::<Vec<AxTri>>();
-    let span = tris
-        .iter()
-        .map(|t| {
-            (
-                t.h[0].min(t.h[1]).min(t.h[2]),
-                t.h[0].max(t.h[1]).max(t.h[2]),
-            )
-        })
-        .collect();
-    AxialTriangles { tris, span }
+            .collect();
+        let mut start = vec![0u32; lines.nr + 1];
+        for b in per_block {
+            for (j, _) in &b.spans {
+                start[*j as usize + 1] += 1;
+            }
+        }
+        for j in 0..lines.nr {
+            start[j + 1] += start[j];
+        }
+        let mut fill = start.clone();
+        let mut spans = vec![Span::default(); start[lines.nr] as usize];
+        for (b, &off) in per_block.iter().zip(&offset) {
+            for &(j, sp) in &b.spans {
+                spans[fill[j as usize] as usize] = Span {
+                    t: sp.t + off,
+                    ..sp
+                };
+                fill[j as usize] += 1;
+            }
+        }
+        (AxialTriangles { tris, span }, RingBuckets { start, spans })
+    }
 }
 
-fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
-    let o = DVec2::ZERO;
-    let s = |a: DVec2, b: DVec2| (b - a).perp_dot(o - a);
+/// Whether the triangle `q` contains the origin (on its boundary included).
+fn contains_origin(q: &[DVec2; 3]) -> bool {
+    let s = |a: DVec2, b: DVec2| (b - a).perp_dot(-a);
     let (s0, s1, s2) = (s(q[0], q[1]), s(q[1], q[2]), s(q[2], q[0]));
-    if (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0) {
+    (s0 >= 0.0 && s1 >= 0.0 && s2 >= 0.0) || (s0 <= 0.0 && s1 <= 0.0 && s2 <= 0.0)
+}
+
+/// The triangle's least distance from the origin (0 when it contains it).
+fn tri_min_radius(q: &[DVec2; 3]) -> f64 {
+    if contains_origin(q) {
         return 0.0;
     }
     (0..3)
-        .map(|i| crate::geom::point_segment_distance(o, q[i], q[(i + 1) % 3]))
+        .map(|i| crate::geom::point_segment_distance(DVec2::ZERO, q[i], q[(i + 1) % 3]))
         .fold(f64::INFINITY, f64::min)
 }
 
@@ -435,7 +542,7 @@ impl Lines {
 
 /// The lines a triangle covers: rings `j0..=j1`, and on each of them `span` angles from
 /// `k_start` on (wrapping round).
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq, Debug)]
 struct Cover {
     j0: usize,
     j1: usize,
@@ -444,18 +551,51 @@ struct Cover {
 }
 
 /// The lines a triangle can contain: the rings whose radius lies within its radii, and
-/// the angles within its angular extent (with [`COVER_SLACK`]). `r_min` is
-/// [`tri_min_radius`]`(q)`.
-fn cover(q: &[DVec2; 3], r_min: f64, lines: &Lines) -> Option<Cover> {
+/// the angles within its angular extent (with [`COVER_SLACK`]). The cheap questions come
+/// first (the angles, the greatest radius), the least radius ([`tri_min_radius`]) only for
+/// a triangle they keep; the answer is the same in any order.
+fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
+    let n = lines.nphi;
+    let around = contains_origin(q);
+    let (k_start, span) = match around {
+        true => (0, n),
+        false => {
+            // The fast arctangent: a cover wider by its error only adds candidates, which
+            // the exact line tests reject.
+            let a0 = fast_atan2(q[0].y, q[0].x);
+            let mut lo: f64 = 0.0;
+            let mut hi: f64 = 0.0;
+            for p in &q[1..] {
+                let mut d = fast_atan2(p.y, p.x) - a0;
+                while d > std::f64::consts::PI {
+                    d -= TAU;
+                }
+                while d <= -std::f64::consts::PI {
+                    d += TAU;
+                }
+                lo = lo.min(d);
+                hi = hi.max(d);
+            }
+            // Angle k is (k + PHI_OFFSET)·dphi.
+            let n = n as i64;
+            let k0 = ceil_i64((a0 + lo) / lines.dphi() - PHI_OFFSET - ARC_SLACK);
+            let k1 = floor_i64((a0 + hi) / lines.dphi() - PHI_OFFSET + ARC_SLACK).min(k0 + n - 1);
+            if k1 < k0 {
+                return None;
+            }
+            (k0.rem_euclid(n) as usize, (k1 - k0) as usize + 1)
+        }
+    };
     let r_max = q.iter().map(|p| p.length()).fold(0.0, f64::max);
     // Ring j has radius (j + R_OFFSET)·dr.
-    let j0 = (r_min / lines.dr - R_OFFSET - COVER_SLACK).ceil().max(0.0) as usize;
-    let j1 = (r_max / lines.dr - R_OFFSET + COVER_SLACK).floor();
-    if j1 < 0.0 || j0 >= lines.nr {
+    let j1 = floor_i64(r_max / lines.dr - R_OFFSET + COVER_SLACK);
+    if j1 < 0 {
         return None;
     }
+    let r_min = if around { 0.0 } else { tri_min_radius(q) };
+    let j0 = ceil_i64(r_min / lines.dr - R_OFFSET - COVER_SLACK).max(0) as usize;
     let j1 = (j1 as usize).min(lines.nr - 1);
-    if j0 > j1 {
+    if j0 >= lines.nr || j0 > j1 {
         return None;
     }
     if r_min == 0.0 {
@@ -466,35 +606,125 @@ fn cover(q: &[DVec2; 3], r_min: f64, lines: &Lines) -> Option<Cover> {
             span: lines.nphi,
         });
     }
-    // The fast arctangent: a cover wider by its error only adds candidates, which the
-    // exact line tests reject.
-    let a0 = fast_atan2(q[0].y, q[0].x);
-    let mut lo: f64 = 0.0;
-    let mut hi: f64 = 0.0;
-    for p in &q[1..] {
-        let mut d = fast_atan2(p.y, p.x) - a0;
-        while d > std::f64::consts::PI {
-            d -= TAU;
-        }
-        while d <= -std::f64::consts::PI {
-            d += TAU;
-        }
-        lo = lo.min(d);
-        hi = hi.max(d);
-    }
-    // Angle k is (k + PHI_OFFSET)·dphi.
-    let n = lines.nphi as i64;
-    let k0 = ((a0 + lo) / lines.dphi() - PHI_OFFSET - ARC_SLACK).ceil() as i64;
-    let k1 = (((a0 + hi) / lines.dphi() - PHI_OFFSET + ARC_SLACK).floor() as i64).min(k0 + n - 1);
-    if k1 < k0 {
-        return None;
-    }
     Some(Cover {
         j0,
         j1,
-        k_start: k0.rem_euclid(n) as usize,
-        span: (k1 - k0) as usize + 1,
+        k_start,
+        span,
     })
+}
+
+/// A vertex seen from the axis in units of the sample lines: its angle in angle steps
+/// (`fast_atan2 / dphi`, in (−n/2, n/2]) and its distance from the axis in ring widths.
+#[derive(Clone, Copy, Default)]
+struct Polar {
+    angle: f64,
+    radius: f64,
+}
+
+impl Polar {
+    /// The point `q` of the plane ⟂ axis (mm), seen in `lines`' units.
+    fn of(q: DVec2, lines: &Lines) -> Polar {
+        Polar {
+            angle: fast_atan2(q.y, q.x) * (lines.nphi as f64 / TAU),
+            radius: q.length() / lines.dr,
+        }
+    }
+}
+
+/// A triangle's cover without its first ring: the angles and the last ring, from its
+/// corners' [`Polar`]s alone.
+#[derive(Clone, Copy, PartialEq, Debug)]
+struct PartialCover {
+    j1: i64,
+    k_start: usize,
+    span: usize,
+}
+
+impl PartialCover {
+    /// The cover, given the triangle's least distance from the axis (mm).
+    fn with_least_radius(self, r_min: f64, lines: &Lines) -> Option<Cover> {
+        let j0 = ceil_i64(r_min / lines.dr - R_OFFSET - COVER_SLACK).max(0) as usize;
+        let j1 = (self.j1 as usize).min(lines.nr - 1);
+        if j0 >= lines.nr || j0 > j1 {
+            return None;
+        }
+        let (k_start, span) = match r_min == 0.0 {
+            true => (0, lines.nphi),
+            false => (self.k_start, self.span),
+        };
+        Some(Cover {
+            j0,
+            j1,
+            k_start,
+            span,
+        })
+    }
+}
+
+/// [`cover`] from the corners' angles and radii, as far as they tell it: `Some(None)`
+/// when the triangle covers no line, `Some(Some(_))` its angles and last ring, `None` when
+/// a corner's angle alone cannot say (an edge seen from the axis under a quarter turn or
+/// more, which a triangle around the axis has). The angles are the same fast arctangent's
+/// as [`cover`]'s, so the answer is [`cover`]'s up to the rounding of a division, far
+/// inside the slacks.
+fn quick_cover(p: &[Polar; 3], lines: &Lines) -> Option<Option<PartialCover>> {
+    let n = lines.nphi as f64;
+    let wrap = |mut d: f64| {
+        while d > 0.5 * n {
+            d -= n;
+        }
+        while d <= -0.5 * n {
+            d += n;
+        }
+        d
+    };
+    let r_max = p[0].radius.max(p[1].radius).max(p[2].radius);
+    // Ring j has radius (j + R_OFFSET)·dr.
+    let j1 = floor_i64(r_max - R_OFFSET + COVER_SLACK);
+    if j1 < 0 {
+        return Some(None);
+    }
+    let (d1, d2) = (wrap(p[1].angle - p[0].angle), wrap(p[2].angle - p[0].angle));
+    // A triangle around the axis sees its edges under a whole turn, so one of them under
+    // a third of a turn at least: edges all under a quarter turn keep the axis outside.
+    let quarter = 0.25 * n;
+    if d1.abs() >= quarter || d2.abs() >= quarter || wrap(d2 - d1).abs() >= quarter {
+        return None;
+    }
+    let (lo, hi) = (d1.min(d2).min(0.0), d1.max(d2).max(0.0));
+    // Angle k is (k + PHI_OFFSET)·dphi.
+    let k0 = ceil_i64(p[0].angle + lo - PHI_OFFSET - ARC_SLACK);
+    let k1 = floor_i64(p[0].angle + hi - PHI_OFFSET + ARC_SLACK).min(k0 + lines.nphi as i64 - 1);
+    if k1 < k0 {
+        return Some(None);
+    }
+    Some(Some(PartialCover {
+        j1,
+        k_start: k0.rem_euclid(lines.nphi as i64) as usize,
+        span: (k1 - k0) as usize + 1,
+    }))
+}
+
+/// `x.floor()` as an integer, saturating (NaN gives 0), without the library call that
+/// `f64::floor` is on the baseline x86-64 target.
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) > x {
+        i - 1
+    } else {
+        i
+    }
+}
+
+/// `x.ceil()` as an integer, saturating (NaN gives 0), see [`floor_i64`].
+fn ceil_i64(x: f64) -> i64 {
+    let i = x as i64;
+    if (i as f64) < x {
+        i.saturating_add(1)
+    } else {
+        i
+    }
 }
 
 /// A triangle whose (r, φ) box covers more lines than this is rasterized exactly, ring by
@@ -520,39 +750,6 @@ struct Span {
 }
 
 impl RingBuckets {
-    fn of(tris: &AxialTriangles, lines: &Lines) -> RingBuckets {
-        // Per triangle its spans, as (ring, span), in parallel over blocks of triangles.
-        let per_block: Vec<Vec<(u32, Span)>> = tris
-            .tris
-            .par_chunks(1 << 11)
-            .enumerate()
-            .map(|(b, chunk)| {
-                let mut out = Vec::new();
-                for (i, tri) in chunk.iter().enumerate() {
-                    let t = (b << 11) + i;
-                    if tri.inv_area != 0.0 {
-                        spans_of(tri, t as u32, lines, &mut out);
-                    }
-                }
-                out
-            })
-            .collect();
-        let mut start = vec![0u32; lines.nr + 1];
-        for (j, _) in per_block.iter().flatten() {
-            start[*j as usize + 1] += 1;
-        }
-        for j in 0..lines.nr {
-            start[j + 1] += start[j];
-        }
-        let mut fill = start.clone();
-        let mut spans = vec![Span::default(); start[lines.nr] as usize];
-        for &(j, sp) in per_block.iter().flatten() {
-            spans[fill[j as usize] as usize] = sp;
-            fill[j as usize] += 1;
-        }
-        RingBuckets { start, spans }
-    }
-
     /// Ring `j`'s triangles by angle index: the triangles that may contain line (j, k),
     /// as compressed rows (angle `k` owns `ids[start[k]..start[k + 1]]`).
     fn ring(&self, j: usize, n: usize) -> (Vec<u32>, Vec<u32>) {
@@ -598,11 +795,9 @@ impl RingBuckets {
 
 /// Appends triangle `t`'s spans, one or more per ring, to `out`: its (r, φ) box on every
 /// ring it spans, or, when that box covers more than [`EXACT_COVER_LINES`] lines, the
-/// angles of each ring's circle inside the triangle ([`circle_arcs`]).
-fn spans_of(tri: &AxTri, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
-    let Some(c) = cover(&tri.q, tri.r_min, lines) else {
-        return;
-    };
+/// angles of each ring's circle inside the triangle ([`circle_arcs`]). `c` is the
+/// triangle's [`cover`].
+fn spans_of(tri: &AxTri, c: &Cover, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
     let n = lines.nphi;
     let push = |out: &mut Vec<(u32, Span)>, j: usize, k_start: usize, span: usize| {
         out.push((
@@ -625,9 +820,8 @@ fn spans_of(tri: &AxTri, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
         circle_arcs(&tri.q, tri.inv_area, lines.r(j), &mut arcs);
         for &(a, b) in &arcs {
             // Angle k is (k + PHI_OFFSET)·dphi; b ≥ a, b − a ≤ 2π.
-            let k0 = (a / lines.dphi() - PHI_OFFSET - ARC_SLACK).ceil() as i64;
-            let k1 =
-                ((b / lines.dphi() - PHI_OFFSET + ARC_SLACK).floor() as i64).min(k0 + n as i64 - 1);
+            let k0 = ceil_i64(a / lines.dphi() - PHI_OFFSET - ARC_SLACK);
+            let k1 = floor_i64(b / lines.dphi() - PHI_OFFSET + ARC_SLACK).min(k0 + n as i64 - 1);
             if k1 >= k0 {
                 push(
                     out,
@@ -802,25 +996,14 @@ impl RevolveScene {
         let axis = axis.normalize();
         let axes = section_axes(axis);
         let o = origin_mm;
-        let t1 = axial(m1, &axes, o, f64::INFINITY);
-        let r_max = t1
-            .tris
-            .iter()
-            .flat_map(|t| t.q.iter().map(|p| p.length()))
-            .fold(0.0, f64::max);
-        let (h_lo, h_hi) = t1
-            .tris
-            .iter()
-            .flat_map(|t| t.h)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), h| {
-                (a.min(h), b.max(h))
-            });
+        let inv = axes.transpose();
+        let l1 = axial_vertices(m1, &inv, o);
+        let (r_max, h_lo, h_hi) = reach(m1, &l1);
         let lines = Lines::new(r_max, s.radii.max(1), s.angles.max(4));
         // All of M2 within reach: a line's intervals need every crossing, even far ones.
-        let t2 = axial(m2, &axes, o, r_max);
-        let (b1, b2) = rayon::join(
-            || RingBuckets::of(&t1, &lines),
-            || RingBuckets::of(&t2, &lines),
+        let ((t1, b1), (t2, b2)) = rayon::join(
+            || gather(m1, &l1, &lines),
+            || gather(m2, &axial_vertices(m2, &inv, o), &lines),
         );
         RevolveScene {
             axes,
@@ -1565,5 +1748,63 @@ mod tests {
             (in_arcs as f64) < 1.01 * inside as f64,
             "{in_arcs} in arcs, {inside} inside"
         );
+    }
+
+    /// Whether line (j, k) passes inside the triangle `q` (its barycentric test).
+    fn line_inside(q: &[DVec2; 3], lines: &Lines, j: usize, k: usize) -> bool {
+        let p = lines.point(j, k);
+        let inv_area = 1.0 / (q[1] - q[0]).perp_dot(q[2] - q[0]);
+        let w0 = (q[1] - p).perp_dot(q[2] - p) * inv_area;
+        let w1 = (q[2] - p).perp_dot(q[0] - p) * inv_area;
+        w0 >= 0.0 && w1 >= 0.0 && 1.0 - w0 - w1 >= 0.0
+    }
+
+    fn in_cover(c: &Option<Cover>, lines: &Lines, j: usize, k: usize) -> bool {
+        c.is_some_and(|c| {
+            (c.j0..=c.j1).contains(&j) && (k + lines.nphi - c.k_start) % lines.nphi < c.span
+        })
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
+        /// The cover from the corners' angles and radii alone (what the scene asks of
+        /// every triangle) holds every line inside the triangle, says "none" only where
+        /// none is, leaves the triangles around the axis to [`cover`], and is [`cover`]'s
+        /// answer.
+        #[test]
+        fn the_quick_cover_is_the_cover(
+            r in 0.0f64..70.0,
+            phi in 0.0f64..TAU,
+            log_size in -3.0f64..2.0,
+            corners in proptest::collection::vec((-1.0f64..1.0, -1.0f64..1.0), 3),
+        ) {
+            let lines = Lines::new(50.0, 160, 120);
+            let c = DVec2::new(phi.cos(), phi.sin()) * r;
+            let size = 10f64.powf(log_size);
+            let q = [0, 1, 2].map(|i| c + DVec2::new(corners[i].0, corners[i].1) * size);
+            let area = (q[1] - q[0]).perp_dot(q[2] - q[0]);
+            proptest::prop_assume!(area.abs() > 1e-12 * size * size);
+            let exact = cover(&q, &lines);
+            let quick = quick_cover(&q.map(|p| Polar::of(p, &lines)), &lines);
+            let got = match quick {
+                None => exact,
+                Some(None) => None,
+                Some(Some(partial)) => {
+                    proptest::prop_assert!(!contains_origin(&q), "a triangle around the axis got a partial cover");
+                    partial.with_least_radius(tri_min_radius(&q), &lines)
+                }
+            };
+            proptest::prop_assert_eq!(got, exact, "quick {:?}", quick);
+            // Every line inside the triangle is covered (the rings its radii can reach).
+            let r_hi = q.iter().map(|p| p.length()).fold(0.0, f64::max);
+            let j_hi = ((r_hi / lines.dr) as usize + 1).min(lines.nr - 1);
+            for j in 0..=j_hi {
+                for k in 0..lines.nphi {
+                    if line_inside(&q, &lines, j, k) {
+                        proptest::prop_assert!(in_cover(&got, &lines, j, k), "line ({}, {}) inside but not covered by {:?}", j, k, got);
+                    }
+                }
+            }
+        }
     }
 }
