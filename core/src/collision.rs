@@ -553,7 +553,9 @@ struct Cover {
 /// The lines a triangle can contain: the rings whose radius lies within its radii, and
 /// the angles within its angular extent (with [`COVER_SLACK`]). The cheap questions come
 /// first (the angles, the greatest radius), the least radius ([`tri_min_radius`]) only for
-/// a triangle they keep; the answer is the same in any order.
+/// a triangle they keep; the answer is the same in any order (but for a triangle whose
+/// least radius underflows to 0 without its containing the axis, below 1e-150 mm, which
+/// no longer gets every angle: it holds no line either way).
 fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
     let n = lines.nphi;
     let around = contains_origin(q);
@@ -615,7 +617,7 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
 }
 
 /// A vertex seen from the axis in units of the sample lines: its angle in angle steps
-/// (`fast_atan2 / dphi`, in (−n/2, n/2]) and its distance from the axis in ring widths.
+/// (`fast_atan2 / dphi`, in [−n/2, n/2]) and its distance from the axis in ring widths.
 #[derive(Clone, Copy, Default)]
 struct Polar {
     angle: f64,
@@ -664,10 +666,11 @@ impl PartialCover {
 
 /// [`cover`] from the corners' angles and radii, as far as they tell it: `Some(None)`
 /// when the triangle covers no line, `Some(Some(_))` its angles and last ring, `None` when
-/// a corner's angle alone cannot say (an edge seen from the axis under a quarter turn or
-/// more, which a triangle around the axis has). The angles are the same fast arctangent's
-/// as [`cover`]'s, so the answer is [`cover`]'s up to the rounding of a division, far
-/// inside the slacks.
+/// a corner's angle alone cannot say: a corner on the axis (its angle is made up) or an
+/// edge seen from the axis under a quarter turn or more, which a triangle around the axis
+/// has. The angles are the same fast arctangent's as [`cover`]'s, so the answer is
+/// [`cover`]'s up to the rounding of a division, far inside the slacks. (A NaN corner
+/// passes the quarter-turn test and gets [`cover`]'s answer for it too.)
 fn quick_cover(p: &[Polar; 3], lines: &Lines) -> Option<Option<PartialCover>> {
     let n = lines.nphi as f64;
     let wrap = |mut d: f64| {
@@ -684,6 +687,9 @@ fn quick_cover(p: &[Polar; 3], lines: &Lines) -> Option<Option<PartialCover>> {
     let j1 = floor_i64(r_max - R_OFFSET + COVER_SLACK);
     if j1 < 0 {
         return Some(None);
+    }
+    if p.iter().any(|c| c.radius == 0.0) {
+        return None;
     }
     let (d1, d2) = (wrap(p[1].angle - p[0].angle), wrap(p[2].angle - p[0].angle));
     // A triangle around the axis sees its edges under a whole turn, so one of them under
@@ -711,7 +717,7 @@ fn quick_cover(p: &[Polar; 3], lines: &Lines) -> Option<Option<PartialCover>> {
 fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
     if (i as f64) > x {
-        i - 1
+        i.saturating_sub(1)
     } else {
         i
     }
@@ -1765,12 +1771,24 @@ mod tests {
         })
     }
 
+    /// A thin wedge with a corner on the axis lies between two angles: the quick cover
+    /// leaves it to [`cover`] (a corner on the axis has no angle), which gives it every
+    /// angle of its rings, as it does to any triangle touching the axis.
+    #[test]
+    fn a_corner_on_the_axis_is_left_to_the_exact_cover() {
+        let lines = Lines::new(50.0, 160, 120);
+        let q = [DVec2::ZERO, DVec2::new(1.0, 0.001), DVec2::new(1.0, -0.001)];
+        assert_eq!(quick_cover(&q.map(|p| Polar::of(p, &lines)), &lines), None);
+        let c = cover(&q, &lines).expect("the wedge reaches the first rings");
+        assert_eq!((c.j0, c.span), (0, lines.nphi));
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(3000))]
         /// The cover from the corners' angles and radii alone (what the scene asks of
         /// every triangle) holds every line inside the triangle, says "none" only where
         /// none is, leaves the triangles around the axis to [`cover`], and is [`cover`]'s
-        /// answer.
+        /// answer (a corner exactly on the axis: the fixed case above).
         #[test]
         fn the_quick_cover_is_the_cover(
             r in 0.0f64..70.0,
