@@ -538,6 +538,16 @@ impl Lines {
     fn point(&self, j: usize, k: usize) -> DVec2 {
         self.dirs[k] * self.r(j)
     }
+    /// The angles whose lines lie between `lo` and `hi` (angle steps, `lo ≤ hi`, at
+    /// most a turn apart), widened by [`ARC_SLACK`]: `(k_start, span)`, the run of `span`
+    /// angles from `k_start` on (wrapping round), or `None` when there is none.
+    fn angles_between(&self, lo: f64, hi: f64) -> Option<(usize, usize)> {
+        // Angle k is (k + PHI_OFFSET)·dphi.
+        let n = self.nphi as i64;
+        let k0 = ceil_i64(lo - PHI_OFFSET - ARC_SLACK);
+        let k1 = floor_i64(hi - PHI_OFFSET + ARC_SLACK).min(k0 + n - 1);
+        (k1 >= k0).then(|| (k0.rem_euclid(n) as usize, (k1 - k0) as usize + 1))
+    }
 }
 
 /// The lines a triangle covers: rings `j0..=j1`, and on each of them `span` angles from
@@ -578,14 +588,7 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
                 lo = lo.min(d);
                 hi = hi.max(d);
             }
-            // Angle k is (k + PHI_OFFSET)·dphi.
-            let n = n as i64;
-            let k0 = ceil_i64((a0 + lo) / lines.dphi() - PHI_OFFSET - ARC_SLACK);
-            let k1 = floor_i64((a0 + hi) / lines.dphi() - PHI_OFFSET + ARC_SLACK).min(k0 + n - 1);
-            if k1 < k0 {
-                return None;
-            }
-            (k0.rem_euclid(n) as usize, (k1 - k0) as usize + 1)
+            lines.angles_between((a0 + lo) / lines.dphi(), (a0 + hi) / lines.dphi())?
         }
     };
     let r_max = q.iter().map(|p| p.length()).fold(0.0, f64::max);
@@ -595,25 +598,7 @@ fn cover(q: &[DVec2; 3], lines: &Lines) -> Option<Cover> {
         return None;
     }
     let r_min = if around { 0.0 } else { tri_min_radius(q) };
-    let j0 = ceil_i64(r_min / lines.dr - R_OFFSET - COVER_SLACK).max(0) as usize;
-    let j1 = (j1 as usize).min(lines.nr - 1);
-    if j0 >= lines.nr || j0 > j1 {
-        return None;
-    }
-    if r_min == 0.0 {
-        return Some(Cover {
-            j0,
-            j1,
-            k_start: 0,
-            span: lines.nphi,
-        });
-    }
-    Some(Cover {
-        j0,
-        j1,
-        k_start,
-        span,
-    })
+    PartialCover { j1, k_start, span }.with_least_radius(r_min, lines)
 }
 
 /// A vertex seen from the axis in units of the sample lines: its angle in angle steps
@@ -699,17 +684,11 @@ fn quick_cover(p: &[Polar; 3], lines: &Lines) -> Option<Option<PartialCover>> {
         return None;
     }
     let (lo, hi) = (d1.min(d2).min(0.0), d1.max(d2).max(0.0));
-    // Angle k is (k + PHI_OFFSET)·dphi.
-    let k0 = ceil_i64(p[0].angle + lo - PHI_OFFSET - ARC_SLACK);
-    let k1 = floor_i64(p[0].angle + hi - PHI_OFFSET + ARC_SLACK).min(k0 + lines.nphi as i64 - 1);
-    if k1 < k0 {
-        return Some(None);
-    }
-    Some(Some(PartialCover {
-        j1,
-        k_start: k0.rem_euclid(lines.nphi as i64) as usize,
-        span: (k1 - k0) as usize + 1,
-    }))
+    Some(
+        lines
+            .angles_between(p[0].angle + lo, p[0].angle + hi)
+            .map(|(k_start, span)| PartialCover { j1, k_start, span }),
+    )
 }
 
 /// `x.floor()` as an integer, saturating (NaN gives 0), without the library call that
@@ -804,7 +783,6 @@ impl RingBuckets {
 /// angles of each ring's circle inside the triangle ([`circle_arcs`]). `c` is the
 /// triangle's [`cover`].
 fn spans_of(tri: &AxTri, c: &Cover, t: u32, lines: &Lines, out: &mut Vec<(u32, Span)>) {
-    let n = lines.nphi;
     let push = |out: &mut Vec<(u32, Span)>, j: usize, k_start: usize, span: usize| {
         out.push((
             j as u32,
@@ -825,16 +803,10 @@ fn spans_of(tri: &AxTri, c: &Cover, t: u32, lines: &Lines, out: &mut Vec<(u32, S
     for j in c.j0..=c.j1 {
         circle_arcs(&tri.q, tri.inv_area, lines.r(j), &mut arcs);
         for &(a, b) in &arcs {
-            // Angle k is (k + PHI_OFFSET)·dphi; b ≥ a, b − a ≤ 2π.
-            let k0 = ceil_i64(a / lines.dphi() - PHI_OFFSET - ARC_SLACK);
-            let k1 = floor_i64(b / lines.dphi() - PHI_OFFSET + ARC_SLACK).min(k0 + n as i64 - 1);
-            if k1 >= k0 {
-                push(
-                    out,
-                    j,
-                    k0.rem_euclid(n as i64) as usize,
-                    (k1 - k0 + 1) as usize,
-                );
+            // b ≥ a, b − a ≤ 2π.
+            if let Some((k_start, span)) = lines.angles_between(a / lines.dphi(), b / lines.dphi())
+            {
+                push(out, j, k_start, span);
             }
         }
     }

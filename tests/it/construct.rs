@@ -195,39 +195,34 @@ fn the_constructed_connector_keeps_every_triangle_off_the_cut_face() {
             |m: &Mesh, t: [u32; 3]| t.map(|v| m.positions[v as usize].to_array().map(f64::to_bits));
         let kept: std::collections::HashSet<_> =
             after.triangles.iter().map(|&t| key(after, t)).collect();
-        let off_face = before.triangles.iter().filter(|&&t| {
-            !t.iter()
+        // How many of `tris` there are, each asserted kept as it was.
+        let all_kept = |tris: Vec<[u32; 3]>, what: &str| {
+            for &t in &tris {
+                assert!(kept.contains(&key(before, t)), "{what} changed");
+            }
+            tris.len()
+        };
+        let on_face = |t: &[u32; 3]| {
+            t.iter()
                 .all(|&v| plane.height(before.positions[v as usize]).abs() < 1e-6)
-        });
-        let mut n = 0;
-        for &t in off_face {
-            assert!(
-                kept.contains(&key(before, t)),
-                "a triangle off the face changed"
-            );
-            n += 1;
-        }
-        assert!(n > 1000);
+        };
+        let off_face = before.triangles.iter().filter(|t| !on_face(t)).copied();
+        assert!(all_kept(off_face.collect(), "a triangle off the face") > 1000);
         // On the face, only the triangles near the footprint are made anew: one whose
         // box in the plane lies beyond the connector's square is kept as it was.
         let reach = o.info.connector.nominal_diameter_mm + 2.0;
         let far = before.triangles.iter().filter(|&&t| {
             let q = t.map(|v| plane.to_2d(before.positions[v as usize]));
-            t.iter()
-                .all(|&v| plane.height(before.positions[v as usize]).abs() < 1e-6)
+            on_face(&t)
                 && (q.iter().all(|p| p.x > reach)
                     || q.iter().all(|p| p.x < -reach)
                     || q.iter().all(|p| p.y > reach)
                     || q.iter().all(|p| p.y < -reach))
         });
-        let mut n_far = 0;
-        for &t in far {
-            assert!(
-                kept.contains(&key(before, t)),
-                "a face triangle far from the connector changed"
-            );
-            n_far += 1;
-        }
+        let n_far = all_kept(
+            far.copied().collect(),
+            "a face triangle far from the connector",
+        );
         assert!(
             n_far >= 3,
             "{n_far} face triangles lie beyond the connector"
