@@ -140,11 +140,11 @@ impl Bvh {
             .map(|t| Aabb::from_points(mesh.corners(t).iter()))
             .collect();
         let order: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
-        Bvh::from_boxes(tri_boxes, order, SplitBy::Boxes)
+        Bvh::from_boxes(tri_boxes, order)
     }
 
     /// The hierarchy over the triangles `order` with boxes `tri_boxes` (one per triangle).
-    fn from_boxes(tri_boxes: Vec<Aabb>, mut order: Vec<u32>, split: SplitBy) -> Bvh {
+    fn from_boxes(tri_boxes: Vec<Aabb>, mut order: Vec<u32>) -> Bvh {
         use rayon::prelude::*;
         let centers: Vec<DVec3> = tri_boxes
             .par_iter()
@@ -153,7 +153,7 @@ impl Bvh {
             .collect();
         let mut nodes = Vec::with_capacity(2 * order.len() / LEAF + 1);
         if !order.is_empty() {
-            nodes = build_tree(&mut order, 0, &tri_boxes, &centers, split);
+            nodes = build_tree(&mut order, 0, &tri_boxes, &centers);
         }
         Bvh {
             nodes,
@@ -468,7 +468,7 @@ impl Bvh {
                 .map(|t| triangle_box(mesh, t))
                 .collect();
             let order = (0..n as u32).filter(|&t| valid[t as usize]).collect();
-            let scan = Bvh::from_boxes(boxes, order, SplitBy::Centers);
+            let scan = morton_tree(boxes, order);
             let _ = scan.apart_contacts(mesh, &valid, &mut found);
         }
         found.pairs.sort_unstable();
@@ -562,7 +562,7 @@ impl Bvh {
             let np = after.positions.len();
             let tri_box = |t: usize| triangle_box(after, t);
             let boxes: Vec<Aabb> = fresh.iter().map(|&t| tri_box(t as usize)).collect();
-            let near = Bvh::from_boxes(boxes, (0..fresh.len() as u32).collect(), SplitBy::Boxes);
+            let near = Bvh::from_boxes(boxes, (0..fresh.len() as u32).collect());
             let reach = near.nodes.first().map_or(Aabb::EMPTY, |n| n.bbox);
             // The old triangles whose boxes overlap a new one's, with the new ones.
             let mut scanned: Vec<u32> = (0..na as u32)
@@ -818,48 +818,27 @@ enum Work {
 /// cheap.
 const PARALLEL_TASKS: usize = 256;
 
-/// How a node picks its split axis: the longest side of its box (the ray-cast tree), or
-/// of the box of its triangles' centres (the self-intersection scan's tree: long
-/// triangles whose centres are close but which reach far do not keep every box big, so
-/// they end up in different leaves).
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum SplitBy {
-    Boxes,
-    Centers,
-}
-
 /// Below this many triangles a subtree is built on one thread.
 const PARALLEL_BUILD: usize = 1 << 16;
 
 /// The tree over `order` (the slice of the whole order starting at `base`), laid out as
 /// [`build_rec`] lays it out (preorder), with the two halves of large nodes built in
 /// parallel: the same tree, faster.
-fn build_tree(
-    order: &mut [u32],
-    base: usize,
-    boxes: &[Aabb],
-    centers: &[DVec3],
-    split: SplitBy,
-) -> Vec<Node> {
+fn build_tree(order: &mut [u32], base: usize, boxes: &[Aabb], centers: &[DVec3]) -> Vec<Node> {
     let n = order.len();
     if n < PARALLEL_BUILD {
         let mut nodes = Vec::with_capacity(2 * n / LEAF + 1);
-        build_rec(&mut nodes, order, boxes, centers, 0, n, split);
+        build_rec(&mut nodes, order, boxes, centers, 0, n);
         for nd in &mut nodes {
             nd.start += base as u32;
         }
         return nodes;
     }
     let mut bbox = Aabb::EMPTY;
-    let mut cb = Aabb::EMPTY;
     for &t in order.iter() {
         bbox = bbox.union(&boxes[t as usize]);
-        cb.grow(centers[t as usize]);
     }
-    let size = match split {
-        SplitBy::Boxes => bbox.size(),
-        SplitBy::Centers => cb.size(),
-    };
+    let size = bbox.size();
     let axis = if size.x >= size.y && size.x >= size.z {
         0
     } else if size.y >= size.z {
@@ -873,8 +852,8 @@ fn build_tree(
     });
     let (lo, hi) = order.split_at_mut(mid);
     let (left, right) = rayon::join(
-        || build_tree(lo, base, boxes, centers, split),
-        || build_tree(hi, base + mid, boxes, centers, split),
+        || build_tree(lo, base, boxes, centers),
+        || build_tree(hi, base + mid, boxes, centers),
     );
     let mut nodes = Vec::with_capacity(1 + left.len() + right.len());
     nodes.push(Node {
@@ -898,6 +877,207 @@ fn build_tree(
     nodes
 }
 
+/// The self-intersection scan's hierarchy over the triangles `order` (boxes `tri_boxes`):
+/// the triangles sorted by the Morton code of their box centres (21 bits per axis over
+/// the centres' box), each node split where its codes' highest differing bit turns on
+/// (a run of equal codes at its middle), so every node is a run of the sorted order and a
+/// cell of the Morton grid; boxes from the leaves up. Laid out in preorder. A sort and
+/// one pass, where the median split reads every triangle's centre again at every level;
+/// any tree gives the scan the same pairs (only the descent's cost depends on it).
+fn morton_tree(tri_boxes: Vec<Aabb>, order: Vec<u32>) -> Bvh {
+    use rayon::prelude::*;
+    let cb = order
+        .par_iter()
+        .with_min_len(1 << 14)
+        .fold(
+            || Aabb::EMPTY,
+            |mut b, &t| {
+                b.grow(tri_boxes[t as usize].center());
+                b
+            },
+        )
+        .reduce(|| Aabb::EMPTY, |a, b| a.union(&b));
+    const CELLS: f64 = (1u64 << 21) as f64;
+    let size = cb.size();
+    let scale = |s: f64| {
+        if s > 0.0 && s.is_finite() {
+            CELLS / s
+        } else {
+            0.0
+        }
+    };
+    let (lo, k) = (
+        cb.min,
+        DVec3::new(scale(size.x), scale(size.y), scale(size.z)),
+    );
+    let mut keys: Vec<(u64, u32)> = order
+        .par_iter()
+        .with_min_len(1 << 14)
+        .map(|&t| {
+            let q = (tri_boxes[t as usize].center() - lo) * k;
+            // `as` saturates (NaN to 0): every code is in range.
+            let cell = |x: f64| (x as u64).min((1 << 21) - 1);
+            (morton3(cell(q.x), cell(q.y), cell(q.z)), t)
+        })
+        .collect();
+    keys.par_sort_unstable();
+    let codes: Vec<u64> = keys.iter().map(|k| k.0).collect();
+    let order: Vec<u32> = keys.iter().map(|k| k.1).collect();
+    drop(keys);
+    let nodes = if order.is_empty() {
+        Vec::new()
+    } else {
+        morton_nodes(&Sorted {
+            codes: &codes,
+            order: &order,
+            boxes: &tri_boxes,
+        })
+    };
+    Bvh {
+        nodes,
+        order,
+        tri_boxes,
+    }
+}
+
+/// The 63-bit Morton code of the cell `(x, y, z)` (21 bits each).
+fn morton3(x: u64, y: u64, z: u64) -> u64 {
+    fn spread(mut v: u64) -> u64 {
+        v &= 0x1f_ffff;
+        v = (v | v << 32) & 0x1f_0000_0000_ffff;
+        v = (v | v << 16) & 0x1f_0000_ff00_00ff;
+        v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
+        v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
+        v = (v | v << 2) & 0x1249_2492_4924_9249;
+        v
+    }
+    spread(x) | spread(y) << 1 | spread(z) << 2
+}
+
+/// Where the run of sorted `codes` (at least two) splits: at the first code with the
+/// highest bit in which the first and last differ, or in the middle when all are equal.
+fn morton_split(codes: &[u64]) -> usize {
+    let (a, b) = (codes[0], codes[codes.len() - 1]);
+    if a == b {
+        return codes.len() / 2;
+    }
+    let bit = 1u64 << (63 - (a ^ b).leading_zeros());
+    codes.partition_point(|&c| c & bit == 0)
+}
+
+/// The triangles in Morton order: their codes, indices and (by index) boxes.
+struct Sorted<'a> {
+    codes: &'a [u64],
+    order: &'a [u32],
+    boxes: &'a [Aabb],
+}
+
+/// The preorder nodes of the tree over the `sorted` triangles: the nodes of at least
+/// [`PARALLEL_BUILD`] triangles are split here, the subtrees below them are built on all
+/// cores, and the whole is laid out in one pass (no copy per level).
+fn morton_nodes(sorted: &Sorted) -> Vec<Node> {
+    use rayon::prelude::*;
+    /// A node of the tree's top: split here, or the next subtree built on its own.
+    enum Top {
+        Split(Box<Top>, Box<Top>),
+        Subtree,
+    }
+    fn top(codes: &[u64], start: usize, end: usize, subtrees: &mut Vec<(usize, usize)>) -> Top {
+        if end - start < PARALLEL_BUILD {
+            subtrees.push((start, end));
+            return Top::Subtree;
+        }
+        let mid = start + morton_split(&codes[start..end]);
+        let l = top(codes, start, mid, subtrees);
+        let r = top(codes, mid, end, subtrees);
+        Top::Split(Box::new(l), Box::new(r))
+    }
+    let mut ranges = Vec::new();
+    let shape = top(sorted.codes, 0, sorted.codes.len(), &mut ranges);
+    let built: Vec<Vec<Node>> = ranges
+        .par_iter()
+        .map(|&(s, e)| {
+            let mut nodes = Vec::with_capacity(2 * (e - s) / SCAN_LEAF + 1);
+            morton_rec(&mut nodes, sorted, s, e);
+            nodes
+        })
+        .collect();
+    let total = built.iter().map(Vec::len).sum::<usize>() + 2 * built.len();
+    let mut out = Vec::with_capacity(total);
+    let mut next = 0;
+    fn emit(t: &Top, built: &[Vec<Node>], next: &mut usize, out: &mut Vec<Node>) -> usize {
+        let idx = out.len();
+        match t {
+            Top::Subtree => {
+                let by = idx as u32;
+                out.extend(built[*next].iter().map(|nd| {
+                    let mut nd = *nd;
+                    if nd.count == 0 {
+                        nd.left += by;
+                        nd.right += by;
+                    }
+                    nd
+                }));
+                *next += 1;
+            }
+            Top::Split(l, r) => {
+                out.push(Node {
+                    bbox: Aabb::EMPTY,
+                    left: 0,
+                    right: 0,
+                    start: 0,
+                    count: 0,
+                });
+                let li = emit(l, built, next, out);
+                let ri = emit(r, built, next, out);
+                let bbox = out[li].bbox.union(&out[ri].bbox);
+                let start = out[li].start;
+                out[idx] = Node {
+                    bbox,
+                    left: li as u32,
+                    right: ri as u32,
+                    start,
+                    count: 0,
+                };
+            }
+        }
+        idx
+    }
+    emit(&shape, &built, &mut next, &mut out);
+    out
+}
+
+/// [`morton_nodes`] on this thread for `sorted.order[start..end]`; returns the node's
+/// index in `nodes`.
+fn morton_rec(nodes: &mut Vec<Node>, sorted: &Sorted, start: usize, end: usize) -> usize {
+    let idx = nodes.len();
+    nodes.push(Node {
+        bbox: Aabb::EMPTY,
+        left: 0,
+        right: 0,
+        start: start as u32,
+        count: (end - start) as u32,
+    });
+    if end - start <= SCAN_LEAF {
+        let mut bbox = Aabb::EMPTY;
+        for &t in &sorted.order[start..end] {
+            bbox = bbox.union(&sorted.boxes[t as usize]);
+        }
+        nodes[idx].bbox = bbox;
+        return idx;
+    }
+    let mid = start + morton_split(&sorted.codes[start..end]);
+    let l = morton_rec(nodes, sorted, start, mid);
+    let r = morton_rec(nodes, sorted, mid, end);
+    let bbox = nodes[l].bbox.union(&nodes[r].bbox);
+    let nd = &mut nodes[idx];
+    nd.bbox = bbox;
+    nd.left = l as u32;
+    nd.right = r as u32;
+    nd.count = 0;
+    idx
+}
+
 fn build_rec(
     nodes: &mut Vec<Node>,
     order: &mut [u32],
@@ -905,7 +1085,6 @@ fn build_rec(
     centers: &[DVec3],
     start: usize,
     end: usize,
-    split: SplitBy,
 ) -> usize {
     let mut bbox = Aabb::EMPTY;
     for &t in &order[start..end] {
@@ -919,23 +1098,10 @@ fn build_rec(
         start: start as u32,
         count: (end - start) as u32,
     });
-    let leaf = match split {
-        SplitBy::Boxes => LEAF,
-        SplitBy::Centers => SCAN_LEAF,
-    };
-    if end - start <= leaf {
+    if end - start <= LEAF {
         return idx;
     }
-    let size = match split {
-        SplitBy::Boxes => bbox.size(),
-        SplitBy::Centers => {
-            let mut cb = Aabb::EMPTY;
-            for &t in &order[start..end] {
-                cb.grow(centers[t as usize]);
-            }
-            cb.size()
-        }
-    };
+    let size = bbox.size();
     let axis = if size.x >= size.y && size.x >= size.z {
         0
     } else if size.y >= size.z {
@@ -947,8 +1113,8 @@ fn build_rec(
     order[start..end].select_nth_unstable_by(mid - start, |&a, &b| {
         centers[a as usize][axis].total_cmp(&centers[b as usize][axis])
     });
-    let l = build_rec(nodes, order, boxes, centers, start, mid, split);
-    let r = build_rec(nodes, order, boxes, centers, mid, end, split);
+    let l = build_rec(nodes, order, boxes, centers, start, mid);
+    let r = build_rec(nodes, order, boxes, centers, mid, end);
     nodes[idx].left = l as u32;
     nodes[idx].right = r as u32;
     nodes[idx].count = 0;
@@ -1804,6 +1970,10 @@ mod tests {
         for _ in 0..7 {
             m = m.subdivided();
         }
+        // Turned off the axes, so that some nodes' axis-aligned boxes are loose and get
+        // oriented ones.
+        let turn = glam::DMat3::from_axis_angle(DVec3::new(1.0, 2.0, 0.5).normalize(), 0.7);
+        m.transform(turn, DVec3::ZERO);
         assert!(
             m.triangles.len() > 100_000,
             "big enough for the parallel build"
@@ -1813,7 +1983,7 @@ mod tests {
             .map(|t| triangle_box(&m, t))
             .collect();
         let order = (0..m.triangles.len() as u32).collect();
-        let by_centres = Bvh::from_boxes(boxes, order, SplitBy::Centers);
+        let by_centres = morton_tree(boxes, order);
         for b in [&by_boxes, &by_centres] {
             assert!(b.nodes.len() > PARALLEL_INFO_NODES);
             assert!(is_preorder(&b.nodes));
@@ -1962,27 +2132,96 @@ mod tests {
     fn the_parallel_build_makes_the_sequential_tree() {
         let m = bear().subdivided().subdivided();
         assert!(m.triangles.len() > 4 * PARALLEL_BUILD);
-        for split in [SplitBy::Boxes, SplitBy::Centers] {
-            let boxes: Vec<Aabb> = (0..m.triangles.len())
-                .map(|t| Aabb::from_points(m.corners(t).iter()))
-                .collect();
-            let centers: Vec<DVec3> = boxes.iter().map(|b| b.center()).collect();
-            let mut seq_order: Vec<u32> = (0..m.triangles.len() as u32).collect();
-            let mut par_order = seq_order.clone();
-            let mut seq = Vec::new();
-            let n = seq_order.len();
-            build_rec(&mut seq, &mut seq_order, &boxes, &centers, 0, n, split);
-            let par = build_tree(&mut par_order, 0, &boxes, &centers, split);
-            assert_eq!(seq_order, par_order);
-            assert_eq!(seq.len(), par.len());
-            for (a, b) in seq.iter().zip(&par) {
-                assert_eq!(
-                    (a.left, a.right, a.start, a.count),
-                    (b.left, b.right, b.start, b.count)
+        let boxes: Vec<Aabb> = (0..m.triangles.len())
+            .map(|t| Aabb::from_points(m.corners(t).iter()))
+            .collect();
+        let centers: Vec<DVec3> = boxes.iter().map(|b| b.center()).collect();
+        let mut seq_order: Vec<u32> = (0..m.triangles.len() as u32).collect();
+        let mut par_order = seq_order.clone();
+        let mut seq = Vec::new();
+        let n = seq_order.len();
+        build_rec(&mut seq, &mut seq_order, &boxes, &centers, 0, n);
+        let par = build_tree(&mut par_order, 0, &boxes, &centers);
+        assert_eq!(seq_order, par_order);
+        assert_same_nodes(&seq, &par);
+    }
+
+    fn assert_same_nodes(seq: &[Node], par: &[Node]) {
+        assert_eq!(seq.len(), par.len());
+        for (a, b) in seq.iter().zip(par) {
+            assert_eq!(
+                (a.left, a.right, a.start, a.count),
+                (b.left, b.right, b.start, b.count)
+            );
+            assert_eq!((a.bbox.min, a.bbox.max), (b.bbox.min, b.bbox.max));
+        }
+    }
+
+    /// The scan's Morton tree: built on all cores it is the one-thread tree; every node
+    /// is the run of the order its children (or its leaf triangles) make up, in preorder,
+    /// with a box holding theirs; every valid triangle is in exactly one leaf of at most
+    /// [`SCAN_LEAF`], in Morton order of the centres.
+    #[test]
+    fn the_morton_tree_is_a_tree_over_every_triangle() {
+        let m = bear().subdivided().subdivided();
+        assert!(m.triangles.len() > 4 * PARALLEL_BUILD);
+        let boxes: Vec<Aabb> = (0..m.triangles.len())
+            .map(|t| triangle_box(&m, t))
+            .collect();
+        // Every third triangle left out, as the scan leaves out invalid ones.
+        let order: Vec<u32> = (0..m.triangles.len() as u32)
+            .filter(|t| t % 3 != 1)
+            .collect();
+        let tree = morton_tree(boxes.clone(), order.clone());
+        let mut sorted = tree.order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, order, "a permutation of the triangles it was given");
+        assert!(is_preorder(&tree.nodes));
+        // The serial build of the whole.
+        let cb = order.iter().fold(Aabb::EMPTY, |mut b, &t| {
+            b.grow(boxes[t as usize].center());
+            b
+        });
+        let size = cb.size();
+        let code = |t: u32| {
+            let q =
+                (boxes[t as usize].center() - cb.min) * (DVec3::splat((1u64 << 21) as f64) / size);
+            let c = |x: f64| (x as u64).min((1 << 21) - 1);
+            morton3(c(q.x), c(q.y), c(q.z))
+        };
+        let codes: Vec<u64> = tree.order.iter().map(|&t| code(t)).collect();
+        assert!(codes.windows(2).all(|w| w[0] <= w[1]), "in Morton order");
+        let mut serial = Vec::new();
+        let sorted = Sorted {
+            codes: &codes,
+            order: &tree.order,
+            boxes: &boxes,
+        };
+        morton_rec(&mut serial, &sorted, 0, codes.len());
+        assert_same_nodes(&serial, &tree.nodes);
+        // Ranges and boxes.
+        let within = |outer: &Aabb, inner: &Aabb| {
+            outer.min.cmple(inner.min).all() && outer.max.cmpge(inner.max).all()
+        };
+        let mut leaf_sum = 0;
+        for nd in &tree.nodes {
+            if nd.count > 0 {
+                assert!(nd.count as usize <= SCAN_LEAF);
+                leaf_sum += nd.count as usize;
+                for &t in &tree.order[nd.start as usize..(nd.start + nd.count) as usize] {
+                    assert!(within(&nd.bbox, &boxes[t as usize]));
+                }
+            } else {
+                let (l, r) = (
+                    &tree.nodes[nd.left as usize],
+                    &tree.nodes[nd.right as usize],
                 );
-                assert_eq!((a.bbox.min, a.bbox.max), (b.bbox.min, b.bbox.max));
+                assert_eq!(l.start, nd.start);
+                assert!(r.start > l.start);
+                assert!(within(&nd.bbox, &l.bbox) && within(&nd.bbox, &r.bbox));
             }
         }
+        assert_eq!(leaf_sum, order.len(), "every triangle in one leaf");
     }
 
     #[test]
