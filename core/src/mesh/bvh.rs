@@ -19,6 +19,18 @@ struct Node {
     count: u32,
 }
 
+impl Node {
+    /// The node moved `by` places later in its node list (an inner node's children with
+    /// it): how a subtree built on its own is placed in the whole tree.
+    fn shifted(mut self, by: usize) -> Node {
+        if self.count == 0 {
+            self.left += by as u32;
+            self.right += by as u32;
+        }
+        self
+    }
+}
+
 /// A ray hit: distance along the (unit) ray in mm and the triangle index.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Hit {
@@ -863,17 +875,9 @@ fn build_tree(order: &mut [u32], base: usize, boxes: &[Aabb], centers: &[DVec3])
         start: base as u32,
         count: 0,
     });
-    let shift = |nd: &Node, by: usize| {
-        let mut nd = *nd;
-        if nd.count == 0 {
-            nd.left += by as u32;
-            nd.right += by as u32;
-        }
-        nd
-    };
-    nodes.extend(left.iter().map(|nd| shift(nd, 1)));
+    nodes.extend(left.iter().map(|nd| nd.shifted(1)));
     let off = 1 + left.len();
-    nodes.extend(right.iter().map(|nd| shift(nd, off)));
+    nodes.extend(right.iter().map(|nd| nd.shifted(off)));
     nodes
 }
 
@@ -883,7 +887,9 @@ fn build_tree(order: &mut [u32], base: usize, boxes: &[Aabb], centers: &[DVec3])
 /// (a run of equal codes at its middle), so every node is a run of the sorted order and a
 /// cell of the Morton grid; boxes from the leaves up. Laid out in preorder. A sort and
 /// one pass, where the median split reads every triangle's centre again at every level;
-/// any tree gives the scan the same pairs (only the descent's cost depends on it).
+/// any tree gives the scan the same pairs (only the descent's cost depends on it). By
+/// centres, not boxes: long triangles whose centres are close but which reach far do not
+/// keep every box big, so they end up in different leaves.
 fn morton_tree(tri_boxes: Vec<Aabb>, order: Vec<u32>) -> Bvh {
     use rayon::prelude::*;
     let cb = order
@@ -1009,15 +1015,7 @@ fn morton_nodes(sorted: &Sorted) -> Vec<Node> {
         let idx = out.len();
         match t {
             Top::Subtree => {
-                let by = idx as u32;
-                out.extend(built[*next].iter().map(|nd| {
-                    let mut nd = *nd;
-                    if nd.count == 0 {
-                        nd.left += by;
-                        nd.right += by;
-                    }
-                    nd
-                }));
+                out.extend(built[*next].iter().map(|nd| nd.shifted(idx)));
                 *next += 1;
             }
             Top::Split(l, r) => {
