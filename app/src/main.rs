@@ -1,6 +1,10 @@
 //! The `screwsplit` binary: with no subcommand it opens the desktop editor (on the embedded
 //! demo model, or on the model or project given); with one it runs the command line.
 
+/// Big blocks on huge pages: fewer page faults loading and checking big models.
+#[global_allocator]
+static ALLOC: screwsplit_app::alloc::HugePages = screwsplit_app::alloc::HugePages;
+
 fn main() {
     let mut args: Vec<String> = std::env::args().collect();
     // `screwsplit --vr [MODEL | PROJECT]`: the editor, entering VR at once.

@@ -52,9 +52,12 @@ pub struct Bvh {
 }
 
 const LEAF: usize = 4;
-/// Leaf size of the self-intersection scan's tree: one triangle per leaf keeps a
-/// triangle at a fan's apex from dragging its leaf-mates into pairs with the whole fan.
-const SCAN_LEAF: usize = 4;
+/// Leaf size of the self-intersection scan's tree. Leaves of 12 instead of 4 cut the node
+/// pairs the descent expands by about half, for more triangle pairs inside leaf pairs
+/// (each triangle is first tested against the other leaf's box): the scan of the 793k
+/// bull 0.68–0.82 → 0.63–0.72 s, and no slower on the prism capped by two 100 000-gon
+/// fans, whose apex triangles share no corner with their leaf-mates.
+const SCAN_LEAF: usize = 12;
 
 /// Where on a triangle its closest point lies: the face, an edge, or a corner. Edge `i`
 /// joins corners `i` and `(i + 1) % 3`.

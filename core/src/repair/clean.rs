@@ -285,6 +285,10 @@ fn union(p: &mut [u32], a: u32, b: u32) {
 /// Step a: merges every used vertex into the first earlier kept vertex within `tol_mm`
 /// (exact bit equality when `tol_mm` is not positive). Returns the kept positions and,
 /// per input vertex, its merged index (`NONE` for unused vertices).
+///
+/// Close pairs come from one sort along a generic direction ([`merge_by_sweep`]); where
+/// that finds too many candidates (vertices crowded in one slab across that direction),
+/// from a grid ([`merge_by_grid`]). Both give the same answer (a property test).
 fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u32>) {
     let mut used = vec![false; input.len()];
     for t in tris {
@@ -292,9 +296,9 @@ fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u3
             used[i as usize] = true;
         }
     }
-    let mut rep = vec![NONE; input.len()];
-    let mut pos: Vec<DVec3> = Vec::new();
     if !(tol_mm > 0.0 && tol_mm.is_finite()) {
+        let mut rep = vec![NONE; input.len()];
+        let mut pos: Vec<DVec3> = Vec::new();
         let mut map: FxHashMap<[u64; 3], u32> = FxHashMap::default();
         for (i, &p) in input.iter().enumerate() {
             if !used[i] {
@@ -308,6 +312,100 @@ fn merge(input: &[DVec3], tris: &[[u32; 3]], tol_mm: f64) -> (Vec<DVec3>, Vec<u3
         }
         return (pos, rep);
     }
+    merge_by_sweep(input, &used, tol_mm).unwrap_or_else(|| merge_by_grid(input, &used, tol_mm))
+}
+
+/// A direction no axis, diagonal or simple lattice direction lies along (powers of the
+/// plastic number), so that distinct vertices rarely project close to each other.
+const SWEEP_DIRECTION: [f64; 3] = [1.0, 0.754_877_666_246_692_7, 0.569_840_290_998_053_2];
+
+/// [`merge`] (for a positive, finite `tol_mm`) with the candidate pairs from one parallel
+/// sort of the used vertices by their projection on [`SWEEP_DIRECTION`]: two vertices
+/// within `tol_mm` project within `tol_mm` (plus the rounding of the projections), so
+/// the pairs inside such a window, tested exactly, are all the close pairs. A vertex in
+/// no close pair is kept and takes no other; the greedy rule then runs over the close
+/// pairs alone, in vertex order. `None` when the windows hold more than a few candidates
+/// per vertex, or a coordinate is not finite: [`merge_by_grid`] decides then.
+fn merge_by_sweep(input: &[DVec3], used: &[bool], tol_mm: f64) -> Option<(Vec<DVec3>, Vec<u32>)> {
+    use rayon::prelude::*;
+    let d = DVec3::from_array(SWEEP_DIRECTION).normalize();
+    let n = input.len();
+    let mut by_s: Vec<(f64, u32)> = (0..n)
+        .into_par_iter()
+        .with_min_len(1 << 14)
+        .filter(|&i| used[i])
+        .map(|i| (input[i].dot(d), i as u32))
+        .collect();
+    let reach = by_s
+        .par_iter()
+        .map(|&(_, i)| input[i as usize].abs().element_sum())
+        .reduce(|| 0.0, f64::max);
+    if !reach.is_finite() {
+        return None;
+    }
+    by_s.par_sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    // |Δs| ≤ |Δp| ≤ tol; each projection is off by at most a few ulps of `reach`.
+    let window = tol_mm * (1.0 + 1e-9) + 1e-13 * reach;
+    const CHUNK: usize = 1 << 14;
+    // Per chunk of the sorted order: its close pairs (lower vertex, higher), or `None`
+    // past its share of the budget of candidates.
+    let found: Vec<Option<Vec<(u32, u32)>>> = by_s
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, chunk)| {
+            let mut budget = 8 * chunk.len() + 64;
+            let mut close = Vec::new();
+            for (k, &(s, i)) in chunk.iter().enumerate() {
+                for &(t, j) in &by_s[c * CHUNK + k + 1..] {
+                    if t - s > window {
+                        break;
+                    }
+                    budget = budget.checked_sub(1)?;
+                    if (input[i as usize] - input[j as usize]).length() <= tol_mm {
+                        close.push((i.max(j), i.min(j)));
+                    }
+                }
+            }
+            Some(close)
+        })
+        .collect();
+    let mut close: Vec<(u32, u32)> = Vec::new();
+    for f in found {
+        close.extend(f?);
+    }
+    // In vertex order, each merged into its least earlier kept close vertex: `into[i]`.
+    close.sort_unstable();
+    let mut into = vec![NONE; n];
+    for group in close.chunk_by(|a, b| a.0 == b.0) {
+        let i = group[0].0 as usize;
+        into[i] = group
+            .iter()
+            .map(|&(_, j)| j)
+            .find(|&j| into[j as usize] == NONE)
+            .unwrap_or(NONE);
+    }
+    let mut rep = vec![NONE; n];
+    let mut pos: Vec<DVec3> = Vec::with_capacity(by_s.len());
+    for i in 0..n {
+        if !used[i] {
+            continue;
+        }
+        rep[i] = match into[i] {
+            NONE => {
+                pos.push(input[i]);
+                (pos.len() - 1) as u32
+            }
+            j => rep[j as usize],
+        };
+    }
+    Some((pos, rep))
+}
+
+/// [`merge`] (for a positive, finite `tol_mm`) with the candidates from a grid hash:
+/// each used vertex, in order, against the kept vertices in the cells its ball meets.
+fn merge_by_grid(input: &[DVec3], used: &[bool], tol_mm: f64) -> (Vec<DVec3>, Vec<u32>) {
+    let mut rep = vec![NONE; input.len()];
+    let mut pos: Vec<DVec3> = Vec::new();
     // Cells of 16·tol: a ball of radius tol meets at most two cells per axis, and mostly
     // one (a cell of 4·tol made it meet two per axis half the time, ~3.4 lookups a vertex
     // instead of ~1.4), while a cell stays small enough that a cluster of vertices spaced
@@ -1605,6 +1703,87 @@ pub(crate) mod tests {
             prop_assert!(r2.is_empty(), "second clean: {}", r2);
             prop_assert_eq!(a, b);
         }
+    }
+
+    proptest! {
+        /// The sweep's merge is the grid's: vertices in clusters a few tolerances wide
+        /// (chains of merges, ties, exact duplicates, unused vertices), on lattice planes
+        /// and off them.
+        #[test]
+        fn the_sweep_merges_as_the_grid_does(
+            centres in prop::collection::vec((0i32..6, 0i32..6, 0i32..6), 1..12),
+            offsets in prop::collection::vec((0usize..12, -3i32..=3, -3i32..=3, -3i32..=3, any::<bool>()), 1..60),
+            skew in any::<bool>(),
+        ) {
+            let tol_mm = 1e-3;
+            // Offsets in steps of 0.45·tol: neighbours merge, two steps apart do not.
+            let step = 0.45 * tol_mm;
+            let input: Vec<DVec3> = offsets
+                .iter()
+                .map(|&(c, x, y, z, _)| {
+                    let (a, b, e) = centres[c % centres.len()];
+                    let base = DVec3::new(a as f64, b as f64, e as f64);
+                    let base = if skew { base * 0.731 + DVec3::new(0.2, -0.1, 0.05) } else { base };
+                    base + step * DVec3::new(x as f64, y as f64, z as f64)
+                })
+                .collect();
+            let used: Vec<bool> = offsets.iter().map(|o| o.4 || o.1 == 0).collect();
+            let by_grid = merge_by_grid(&input, &used, tol_mm);
+            // `None` (a crowded window: 8 candidates per vertex and 64 more) only where
+            // many vertices coincide.
+            match merge_by_sweep(&input, &used, tol_mm) {
+                Some(by_sweep) => prop_assert_eq!(&by_sweep, &by_grid),
+                None => prop_assert!(offsets.len() > 16),
+            }
+            let tris: Vec<[u32; 3]> = (0..input.len() as u32)
+                .filter(|&i| used[i as usize])
+                .map(|i| [i, i, i])
+                .collect();
+            prop_assert_eq!(merge(&input, &tris, tol_mm), by_grid);
+        }
+    }
+
+    #[test]
+    fn the_sweep_merges_chains_and_leaves_far_vertices() {
+        let tol_mm = 1e-3;
+        // 0–1 and 1–2 are within tol, 0–2 not: 1 joins 0 and 2 stays (the first kept
+        // vertex within tol, not a chain); 4 is 3's twin; 5 is alone; 6 is unused.
+        let input = [
+            DVec3::ZERO,
+            DVec3::new(0.8e-3, 0.0, 0.0),
+            DVec3::new(1.6e-3, 0.0, 0.0),
+            DVec3::new(5.0, 5.0, 5.0),
+            DVec3::new(5.0, 5.0, 5.0),
+            DVec3::new(9.0, 0.0, 0.0),
+            DVec3::new(0.1e-3, 0.0, 0.0),
+        ];
+        let used = [true, true, true, true, true, true, false];
+        let (pos, rep) = merge_by_sweep(&input, &used, tol_mm).expect("few candidates");
+        assert_eq!(rep, vec![0, 0, 1, 2, 2, 3, NONE]);
+        assert_eq!(pos, vec![input[0], input[2], input[3], input[5]]);
+        assert_eq!(merge_by_grid(&input, &used, tol_mm), (pos, rep));
+    }
+
+    #[test]
+    fn a_slab_across_the_sweep_falls_back_to_the_grid() {
+        // 4096 vertices 1 mm apart on a plane across the sweep direction all project to
+        // (nearly) one value: too many candidates, so the grid decides, with the same
+        // answer as when it is asked directly.
+        let tol_mm = 1e-3;
+        let d = DVec3::from_array(SWEEP_DIRECTION).normalize();
+        let (u, v) = d.any_orthonormal_pair();
+        let mut input: Vec<DVec3> = (0..64)
+            .flat_map(|a| (0..64).map(move |b| u * a as f64 + v * b as f64))
+            .collect();
+        input.push(input[100] + DVec3::splat(1e-4));
+        let used = vec![true; input.len()];
+        assert_eq!(merge_by_sweep(&input, &used, tol_mm), None);
+        let n = input.len() as u32;
+        let tris: Vec<[u32; 3]> = (0..n).map(|i| [i, (i + 1) % n, (i + 2) % n]).collect();
+        let (pos, rep) = merge(&input, &tris, tol_mm);
+        assert_eq!(pos.len(), 4096);
+        assert_eq!(rep[4096], rep[100]);
+        assert_eq!((pos, rep), merge_by_grid(&input, &used, tol_mm));
     }
 
     /// Release timing: `cargo test --release -p screwsplit-core --lib clean_time --
