@@ -20,9 +20,10 @@ use std::alloc::{GlobalAlloc, Layout, System};
 /// The system allocator, asking for huge pages for blocks of [`HUGE_FROM`] bytes or more.
 pub struct HugePages;
 
-/// Blocks from this size (bytes) are advised: only big arrays, which are filled whole, so
-/// a 2 MiB page costs no memory that 4 KiB pages would not (at most one partly used huge
-/// page at each end of a block).
+/// Blocks from this size (bytes) are advised: only big arrays, which are mostly filled
+/// whole, so huge pages cost little memory that 4 KiB pages would not. glibc serves blocks
+/// below its mmap threshold (which grows up to 32 MiB) from its heap, where the advice
+/// outlives the block: later blocks in that range get huge pages too.
 pub const HUGE_FROM: usize = 4 << 20;
 
 // SAFETY: every call is passed to `System` unchanged; `advise` only reads the address
@@ -76,8 +77,11 @@ fn advise(p: *mut u8, len: usize) {
         // SAFETY: `[start, end)` lies inside the block just allocated, which this process
         // owns; `MADV_HUGEPAGE` changes how pages are backed, not what they hold, and its
         // failure (EINVAL where THP is off) leaves the block as it was.
+        // `errno` is kept: an allocation must not change it.
         unsafe {
+            let errno = *libc::__errno_location();
             libc::madvise(start as *mut libc::c_void, end - start, libc::MADV_HUGEPAGE);
+            *libc::__errno_location() = errno;
         }
     }
 }

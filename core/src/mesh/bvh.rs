@@ -1006,7 +1006,8 @@ fn morton_nodes(sorted: &Sorted) -> Vec<Node> {
     let built: Vec<Vec<Node>> = ranges
         .par_iter()
         .map(|&(s, e)| {
-            let mut nodes = Vec::with_capacity(2 * (e - s) / SCAN_LEAF + 1);
+            // Leaves hold half of SCAN_LEAF or more on average: no reallocation.
+            let mut nodes = Vec::with_capacity(4 * (e - s) / SCAN_LEAF + 1);
             morton_rec(&mut nodes, sorted, s, e);
             nodes
         })

@@ -336,9 +336,13 @@ fn merge_by_sweep(input: &[DVec3], used: &[bool], tol_mm: f64) -> Option<(Vec<DV
         .filter(|&i| used[i])
         .map(|i| (input[i].dot(d), i as u32))
         .collect();
+    // Not finite (NaN or infinite) when any coordinate is not.
     let reach = by_s
         .par_iter()
-        .map(|&(_, i)| input[i as usize].abs().element_sum())
+        .map(|&(_, i)| match input[i as usize] {
+            p if p.is_finite() => p.abs().element_sum(),
+            _ => f64::INFINITY,
+        })
         .reduce(|| 0.0, f64::max);
     if !reach.is_finite() {
         return None;
@@ -347,7 +351,7 @@ fn merge_by_sweep(input: &[DVec3], used: &[bool], tol_mm: f64) -> Option<(Vec<DV
     // |Δs| ≤ |Δp| ≤ tol; each projection is off by at most a few ulps of `reach`.
     let window = tol_mm * (1.0 + 1e-9) + 1e-13 * reach;
     const CHUNK: usize = 1 << 14;
-    // Per chunk of the sorted order: its close pairs (lower vertex, higher), or `None`
+    // Per chunk of the sorted order: its close pairs (higher vertex, lower), or `None`
     // past its share of the budget of candidates.
     let found: Vec<Option<Vec<(u32, u32)>>> = by_s
         .par_chunks(CHUNK)
@@ -419,8 +423,12 @@ fn merge_by_grid(input: &[DVec3], used: &[bool], tol_mm: f64) -> (Vec<DVec3>, Ve
         if !used[i] {
             continue;
         }
-        let lo = [key(p.x - tol_mm), key(p.y - tol_mm), key(p.z - tol_mm)];
-        let hi = [key(p.x + tol_mm), key(p.y + tol_mm), key(p.z + tol_mm)];
+        // The cells of every point whose rounded distance is within tol: a little past
+        // tol, as `p.x − tol` rounds (near 0 by up to an ulp of tol) and so does the
+        // distance (by a few ulps of itself); `key` is monotone, so this covers them.
+        let r = tol_mm * (1.0 + 1e-9) + 1e-15 * p.abs().max_element();
+        let lo = [key(p.x - r), key(p.y - r), key(p.z - r)];
+        let hi = [key(p.x + r), key(p.y + r), key(p.z + r)];
         let mut best = NONE;
         for x in lo[0]..=hi[0].min(lo[0].saturating_add(1)) {
             for y in lo[1]..=hi[1].min(lo[1].saturating_add(1)) {
@@ -1731,9 +1739,11 @@ pub(crate) mod tests {
             let by_grid = merge_by_grid(&input, &used, tol_mm);
             // `None` (a crowded window: 8 candidates per vertex and 64 more) only where
             // many vertices coincide.
+            // A chunk of k used vertices declines past 8·k + 64 candidates, which needs
+            // k(k − 1)/2 of them: k ≥ 23.
             match merge_by_sweep(&input, &used, tol_mm) {
                 Some(by_sweep) => prop_assert_eq!(&by_sweep, &by_grid),
-                None => prop_assert!(offsets.len() > 16),
+                None => prop_assert!(used.iter().filter(|&&u| u).count() >= 23),
             }
             let tris: Vec<[u32; 3]> = (0..input.len() as u32)
                 .filter(|&i| used[i as usize])
@@ -1762,6 +1772,63 @@ pub(crate) mod tests {
         assert_eq!(rep, vec![0, 0, 1, 2, 2, 3, NONE]);
         assert_eq!(pos, vec![input[0], input[2], input[3], input[5]]);
         assert_eq!(merge_by_grid(&input, &used, tol_mm), (pos, rep));
+    }
+
+    #[test]
+    fn pairs_at_exactly_the_tolerance_merge_in_both() {
+        // Rounded distances of exactly tol: across 0 (where `x − tol` rounds into the
+        // wrong cell unless the grid looks a little further), and far from the origin
+        // (2²⁰ and 2²⁰ + 2⁻¹⁰ mm: the difference is exact).
+        let far = 1_048_576.0;
+        let step = 1.0 / 1024.0;
+        for (a, b, tol_mm) in [
+            (
+                DVec3::new(-1e-20, 0.0, 0.0),
+                DVec3::new(1e-3, 0.0, 0.0),
+                1e-3,
+            ),
+            (
+                DVec3::new(0.0, -1e-20, 0.0),
+                DVec3::new(0.0, 1e-3, 0.0),
+                1e-3,
+            ),
+            (
+                DVec3::new(far, 2.0, 3.0),
+                DVec3::new(far + step, 2.0, 3.0),
+                step,
+            ),
+        ] {
+            assert!((a - b).length() <= tol_mm);
+            let input = [a, b];
+            let used = [true, true];
+            let by_grid = merge_by_grid(&input, &used, tol_mm);
+            assert_eq!(by_grid, (vec![a], vec![0, 0]), "{a} {b}");
+            assert_eq!(merge_by_sweep(&input, &used, tol_mm), Some(by_grid));
+        }
+    }
+
+    #[test]
+    fn the_sweep_reads_across_its_chunks() {
+        // 40 000 vertices on a skew line 0.3·tol apart at every 7th, far apart otherwise:
+        // more than two chunks of the sorted order, with close pairs at their seams.
+        let tol_mm = 1e-3;
+        // (Not across the sweep direction, where the windows would crowd.)
+        let dir = DVec3::new(0.6, 0.5, 0.62).normalize();
+        let mut x = 0.0;
+        let input: Vec<DVec3> = (0..40_000)
+            .map(|i| {
+                x += if i % 7 == 0 {
+                    0.3 * tol_mm
+                } else {
+                    3.0 * tol_mm
+                };
+                DVec3::new(1.0, 2.0, -3.0) + dir * x
+            })
+            .collect();
+        let used: Vec<bool> = (0..input.len()).map(|i| i % 13 != 5).collect();
+        let by_grid = merge_by_grid(&input, &used, tol_mm);
+        assert!(by_grid.0.len() < used.iter().filter(|&&u| u).count() - 4000);
+        assert_eq!(merge_by_sweep(&input, &used, tol_mm), Some(by_grid));
     }
 
     #[test]
