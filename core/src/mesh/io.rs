@@ -301,34 +301,28 @@ fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
 /// Precondition: `bytes.len() == 84 + 50 · count` (checked by the caller), so the count is
 /// backed by the bytes before anything is allocated.
 fn read_stl_binary(bytes: &[u8], path: &Path) -> Result<Mesh> {
-    use rayon::prelude::*;
-    const RECORD: usize = 50;
-    let records = bytes.get(84..).unwrap_or_default();
-    let n = records.len() / RECORD;
+    let records = bytes.get(84..).unwrap_or_default().chunks_exact(50);
+    let n = records.len();
     if n > MAX_TRIANGLES {
         return Err(Error::format(
             path,
             format!("the file holds {n} triangles; at most {MAX_TRIANGLES} are read (decimate it first)"),
         ));
     }
-    // Fixed-size records: every corner is read on its own, on every core. Corner `c` is
-    // the `c % 3`-th vertex (after the 12-byte normal) of record `c / 3`, all in range.
+    let mut mesh = Mesh {
+        positions: Vec::with_capacity(3 * n),
+        triangles: Vec::with_capacity(n),
+    };
     let f = |b: &[u8], o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as f64;
-    let mut mesh = Mesh::default();
-    (0..3 * n)
-        .into_par_iter()
-        .with_min_len(1 << 14)
-        .map(|c| {
-            let o = RECORD * (c / 3) + 12 + 12 * (c % 3);
-            DVec3::new(f(records, o), f(records, o + 4), f(records, o + 8))
-        })
-        .collect_into_vec(&mut mesh.positions);
-    // 3·n < 2³² (n ≤ MAX_TRIANGLES).
-    (0..n as u32)
-        .into_par_iter()
-        .with_min_len(1 << 14)
-        .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
-        .collect_into_vec(&mut mesh.triangles);
+    for rec in records {
+        let base = mesh.positions.len() as u32;
+        for k in 0..3 {
+            let o = 12 + 12 * k;
+            mesh.positions
+                .push(DVec3::new(f(rec, o), f(rec, o + 4), f(rec, o + 8)));
+        }
+        mesh.triangles.push([base, base + 1, base + 2]);
+    }
     Ok(mesh)
 }
 

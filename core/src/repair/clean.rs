@@ -1768,10 +1768,12 @@ pub(crate) mod tests {
             DVec3::new(0.1e-3, 0.0, 0.0),
         ];
         let used = [true, true, true, true, true, true, false];
-        let (pos, rep) = merge_by_sweep(&input, &used, tol_mm).expect("few candidates");
-        assert_eq!(rep, vec![0, 0, 1, 2, 2, 3, NONE]);
-        assert_eq!(pos, vec![input[0], input[2], input[3], input[5]]);
-        assert_eq!(merge_by_grid(&input, &used, tol_mm), (pos, rep));
+        let want = (
+            vec![input[0], input[2], input[3], input[5]],
+            vec![0, 0, 1, 2, 2, 3, NONE],
+        );
+        assert_eq!(merge_by_sweep(&input, &used, tol_mm).as_ref(), Some(&want));
+        assert_eq!(merge_by_grid(&input, &used, tol_mm), want);
     }
 
     #[test]
