@@ -376,3 +376,77 @@ proptest! {
         prop_assert_eq!(&local, &whole, "dent r {:.1} push {:.1} at {}", r, push, p);
     }
 }
+
+/// Puts a zero-area cap into `m` on the edge from corner `k` of triangle `f`: a new vertex
+/// at the edge's middle splits `f`, and the cap closes the T-junction against the
+/// triangle across the edge. Nothing where that triangle is not there.
+fn insert_cap(m: &mut Mesh, f: usize, k: usize) {
+    let t = m.triangles[f];
+    let (a, b, x) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+    let across = |s: &[u32; 3]| (0..3).any(|j| s[j] == b && s[(j + 1) % 3] == a);
+    if !m.triangles.iter().any(across) {
+        return;
+    }
+    let c = m.positions.len() as u32;
+    let middle = 0.5 * (m.positions[a as usize] + m.positions[b as usize]);
+    m.positions.push(middle);
+    m.triangles[f] = [a, c, x];
+    m.triangles.push([c, b, x]);
+    m.triangles.push([a, b, c]);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 16, ..ProptestConfig::default() })]
+
+    /// The bear with a ball sunk into it, spoiled at and near the intersecting triangles as
+    /// exports spoil meshes (triangles doubled, corners twinned a nanometre off, zero-area
+    /// caps in T-junctions): the scan of what `clean_traced` changed, from its origins,
+    /// finds exactly the whole scan's pairs of the cleaned mesh, as matching the triangles
+    /// by their corners does.
+    #[test]
+    fn the_scan_after_a_traced_clean_finds_the_whole_scans_pairs(
+        at in 0usize..27_000,
+        spoils in prop::collection::vec((0u8..3, 0usize..10_000), 1..24),
+    ) {
+        let tol = Tolerances::default();
+        let mut m = demo_300();
+        let n = m.positions.len();
+        let p = m.positions[(at * 7919) % n];
+        let centre = m.bbox().center();
+        m.append(&ball(2, p - (p - centre).normalize_or_zero() * 4.0, 8.0));
+        let pairs = Bvh::self_intersections(&m, usize::MAX);
+        prop_assume!(!pairs.is_empty());
+        for &(kind, i) in &spoils {
+            let (x, y) = pairs[i % pairs.len()];
+            let f = if i % 2 == 0 { x } else { y };
+            match kind {
+                0 => {
+                    let t = m.triangles[f];
+                    m.triangles.push(t);
+                }
+                1 => {
+                    let v = m.triangles[f][i % 3];
+                    m.positions.push(m.positions[v as usize] + DVec3::new(1e-9, 0.0, -1e-9));
+                    m.triangles[f][i % 3] = (m.positions.len() - 1) as u32;
+                }
+                _ => insert_cap(&mut m, f, i % 3),
+            }
+        }
+        let before_pairs = Bvh::self_intersections(&m, usize::MAX);
+        let c = clean::clean_traced(&m, &tol);
+        prop_assert!(!c.report.is_empty());
+        prop_assert_eq!(c.origin.len(), c.mesh.triangles.len());
+        let whole = Bvh::self_intersections(&c.mesh, usize::MAX);
+        let traced = Bvh::self_intersections_after_traced_change(
+            &m,
+            &before_pairs,
+            &c.mesh,
+            &c.origin,
+            usize::MAX,
+        );
+        prop_assert_eq!(&traced, &whole, "spoils {:?}", spoils);
+        let by_corners =
+            Bvh::self_intersections_after_change(&m, &before_pairs, &c.mesh, usize::MAX);
+        prop_assert_eq!(&by_corners, &whole);
+    }
+}

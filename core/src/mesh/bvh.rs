@@ -511,49 +511,60 @@ impl Bvh {
         after: &Mesh,
         limit: usize,
     ) -> Vec<(usize, usize)> {
+        Bvh::after_change(before, before_pairs, after, None, limit)
+    }
+
+    /// [`Bvh::self_intersections_after_change`] where the change says what it kept:
+    /// `origin[a]` is the triangle of `before` that triangle `a` of `after` was made from
+    /// (`u32::MAX` for one made anew), naming each triangle of `before` at most once (as
+    /// [`crate::repair::clean::clean_traced`] does). A triangle is then old when its
+    /// corner positions are its origin's, checked triangle by triangle: no hashing and
+    /// sorting of both meshes. The answer is the one without `origin` (where a triangle
+    /// whose corners another one shares counts as new: here it may be old, and its pairs,
+    /// a function of the corner positions alone, are its origin's all the same).
+    ///
+    /// Precondition: `origin.len() == after.triangles.len()`, or the whole of `after` is
+    /// scanned.
+    pub fn self_intersections_after_traced_change(
+        before: &Mesh,
+        before_pairs: &[(usize, usize)],
+        after: &Mesh,
+        origin: &[u32],
+        limit: usize,
+    ) -> Vec<(usize, usize)> {
+        Bvh::after_change(before, before_pairs, after, Some(origin), limit)
+    }
+
+    fn after_change(
+        before: &Mesh,
+        before_pairs: &[(usize, usize)],
+        after: &Mesh,
+        origin: Option<&[u32]>,
+        limit: usize,
+    ) -> Vec<(usize, usize)> {
         use rayon::prelude::*;
         let nb = before.triangles.len();
         let na = after.triangles.len();
         if limit == 0 || na == 0 {
             return Vec::new();
         }
-        if before_pairs.len() >= limit || before_pairs.iter().any(|&(i, j)| i >= nb || j >= nb) {
+        if before_pairs.len() >= limit
+            || before_pairs.iter().any(|&(i, j)| i >= nb || j >= nb)
+            || origin.is_some_and(|o| o.len() != na)
+        {
             return Bvh::self_intersections(after, limit);
         }
-        // (hash of the sorted corner positions, from `after`?, triangle) for both meshes,
-        // sorted: a group of one `before` and one `after` triangle is a match (checked on
-        // the positions themselves, so a hash collision only makes triangles new).
-        let keyed = |m: &Mesh, side: bool| {
-            (0..m.triangles.len())
+        let before_of = match origin {
+            Some(origin) => (0..na)
                 .into_par_iter()
                 .with_min_len(1 << 14)
-                .map(move |t| (corner_hash(m, t), side, t as u32))
-                .collect::<Vec<_>>()
+                .map(|a| match origin[a] {
+                    b if (b as usize) < nb && same_corners(before, b as usize, after, a) => b,
+                    _ => NONE,
+                })
+                .collect(),
+            None => matched_by_corners(before, after),
         };
-        let mut all = keyed(before, false);
-        all.extend(keyed(after, true));
-        all.par_sort_unstable();
-        let key_at = |i: usize| all.get(i).map(|e| e.0);
-        let matches: Vec<(u32, u32)> = (0..all.len())
-            .into_par_iter()
-            .with_min_len(1 << 14)
-            .filter_map(|i| {
-                let k = all[i].0;
-                let alone = (i == 0 || key_at(i - 1) != Some(k))
-                    && key_at(i + 1) == Some(k)
-                    && key_at(i + 2) != Some(k);
-                if !(alone && !all[i].1 && all[i + 1].1) {
-                    return None;
-                }
-                let (b, a) = (all[i].2, all[i + 1].2);
-                same_corners(before, b as usize, after, a as usize).then_some((b, a))
-            })
-            .collect();
-        let mut before_of = vec![NONE; na];
-        for &(b, a) in &matches {
-            before_of[a as usize] = b;
-        }
-        drop(all);
         let fresh: Vec<u32> = (0..na as u32)
             .filter(|&t| before_of[t as usize] == NONE)
             .collect();
@@ -563,6 +574,10 @@ impl Bvh {
         let mut after_of = vec![NONE; nb];
         for (a, &b) in before_of.iter().enumerate() {
             if b != NONE {
+                if after_of[b as usize] != NONE {
+                    // An origin named twice: match by the corners instead.
+                    return Bvh::after_change(before, before_pairs, after, None, limit);
+                }
                 after_of[b as usize] = a as u32;
             }
         }
@@ -785,6 +800,47 @@ impl Bvh {
         }
         ControlFlow::Continue(())
     }
+}
+
+/// For each triangle of `after`, the triangle of `before` with its corner positions where
+/// exactly one triangle of each mesh has them, else `NONE`.
+fn matched_by_corners(before: &Mesh, after: &Mesh) -> Vec<u32> {
+    use rayon::prelude::*;
+    let na = after.triangles.len();
+    // (hash of the sorted corner positions, from `after`?, triangle) for both meshes,
+    // sorted: a group of one `before` and one `after` triangle is a match (checked on
+    // the positions themselves, so a hash collision only makes triangles new).
+    let keyed = |m: &Mesh, side: bool| {
+        (0..m.triangles.len())
+            .into_par_iter()
+            .with_min_len(1 << 14)
+            .map(move |t| (corner_hash(m, t), side, t as u32))
+            .collect::<Vec<_>>()
+    };
+    let mut all = keyed(before, false);
+    all.extend(keyed(after, true));
+    all.par_sort_unstable();
+    let key_at = |i: usize| all.get(i).map(|e| e.0);
+    let matches: Vec<(u32, u32)> = (0..all.len())
+        .into_par_iter()
+        .with_min_len(1 << 14)
+        .filter_map(|i| {
+            let k = all[i].0;
+            let alone = (i == 0 || key_at(i - 1) != Some(k))
+                && key_at(i + 1) == Some(k)
+                && key_at(i + 2) != Some(k);
+            if !(alone && !all[i].1 && all[i + 1].1) {
+                return None;
+            }
+            let (b, a) = (all[i].2, all[i + 1].2);
+            same_corners(before, b as usize, after, a as usize).then_some((b, a))
+        })
+        .collect();
+    let mut before_of = vec![NONE; na];
+    for &(b, a) in &matches {
+        before_of[a as usize] = b;
+    }
+    before_of
 }
 
 /// `mesh` with each vertex index replaced by the least index of a vertex at the same
@@ -1407,7 +1463,25 @@ struct WedgeSweep {
     wild: Vec<u32>,
     /// Candidate pairs of positions in the star, `x < y`, sorted, unique.
     pairs: Vec<(u32, u32)>,
+    /// Per wedge of a small star, its edges' far corners and the first edge's angle.
+    ring: Vec<(u32, u32, f64)>,
 }
+
+/// The star's plane at `v`: two unit vectors across the sum of its wedges' normals.
+fn star_frame(mesh: &Mesh, v: u32, star: &[u32]) -> Option<(DVec3, DVec3)> {
+    let pv = mesh.positions[v as usize];
+    let n: DVec3 = star
+        .iter()
+        .map(|&t| {
+            let (a, b) = others(mesh.triangles[t as usize], v);
+            (mesh.positions[a as usize] - pv).cross(mesh.positions[b as usize] - pv)
+        })
+        .sum();
+    n.try_normalize().map(|n| n.any_orthonormal_pair())
+}
+
+/// Stars of up to this many wedges are first tried as one ring ([`WedgeSweep::one_ring`]).
+const RING_MAX: usize = 24;
 
 impl WedgeSweep {
     /// Candidate pairs among the wedges at `v` of the triangles `star`: a superset of the
@@ -1419,6 +1493,19 @@ impl WedgeSweep {
     /// to zero, and a wedge holding a direction that maps to zero has an edge mapping to
     /// zero or two opposite edge images: those wedges are "wild".
     fn candidates(&mut self, mesh: &Mesh, v: u32, star: &[u32]) {
+        self.pairs.clear();
+        let frame = star_frame(mesh, v, star);
+        if let Some((u1, u2)) = frame {
+            if self.one_ring(mesh, v, star, u1, u2) {
+                return;
+            }
+        }
+        self.sweep(mesh, v, star, frame);
+    }
+
+    /// The candidates by sorting the wedges' angular intervals in `frame`, the plane of
+    /// [`star_frame`] (all wild without one).
+    fn sweep(&mut self, mesh: &Mesh, v: u32, star: &[u32], frame: Option<(DVec3, DVec3)>) {
         use std::f64::consts::PI;
         self.intervals.clear();
         self.wild.clear();
@@ -1431,14 +1518,6 @@ impl WedgeSweep {
                 mesh.positions[b as usize] - pv,
             )
         };
-        let n: DVec3 = star
-            .iter()
-            .map(|&t| {
-                let (ea, eb) = edges(t);
-                ea.cross(eb)
-            })
-            .sum();
-        let frame = n.try_normalize().map(|n| n.any_orthonormal_pair());
         for (w, &t) in star.iter().enumerate() {
             let w = w as u32;
             let Some((u1, u2)) = frame else {
@@ -1503,6 +1582,61 @@ impl WedgeSweep {
         }
         self.pairs.sort_unstable();
         self.pairs.dedup();
+    }
+
+    /// True when the sweep below would propose only pairs of wedges that share an edge
+    /// (which the caller's test, of pairs sharing only `v`, turns down), so there is none
+    /// to test: the wedges of `star` form one ring (each edge's far corner ends one wedge
+    /// and starts one other) and wind once around the plane (`u1`, `u2`), every wedge
+    /// turning the same way by more than four paddings and less than a half turn. Their
+    /// padded intervals then tile the circle, and two wedges with another between them
+    /// are more than two paddings apart. The angles are the sweep's own (the same
+    /// function of the same edge), one per edge instead of two. False for stars of more
+    /// than [`RING_MAX`] wedges and wherever the sweep would call a wedge wild.
+    fn one_ring(&mut self, mesh: &Mesh, v: u32, star: &[u32], u1: DVec3, u2: DVec3) -> bool {
+        use std::f64::consts::{PI, TAU};
+        if star.len() > RING_MAX {
+            return false;
+        }
+        let pv = mesh.positions[v as usize];
+        self.ring.clear();
+        for &t in star {
+            let (a, b) = others(mesh.triangles[t as usize], v);
+            let e = mesh.positions[a as usize] - pv;
+            let (x, y) = (e.dot(u1), e.dot(u2));
+            // NaN fails too.
+            let projects = x * x + y * y > WEDGE_MIN_PROJ * WEDGE_MIN_PROJ * e.length_squared();
+            if !projects {
+                return false;
+            }
+            self.ring.push((a, b, crate::geom::fast_atan2(y, x)));
+        }
+        let pad = WEDGE_PAD + ANGLE_ERR;
+        let mut total = 0.0;
+        for &(_, b, ta) in &self.ring {
+            // The one wedge that starts where this one ends, and no other ending there.
+            let mut starts = self.ring.iter().filter(|w| w.0 == b);
+            let (Some(next), None) = (starts.next(), starts.next()) else {
+                return false;
+            };
+            if self.ring.iter().filter(|w| w.1 == b).count() != 1 {
+                return false;
+            }
+            let mut width = next.2 - ta;
+            if width > PI {
+                width -= TAU;
+            } else if width <= -PI {
+                width += TAU;
+            }
+            // NaN fails too.
+            let tame = width > 4.0 * pad && width < PI - WEDGE_NEAR_HALF_TURN - 2.0 * ANGLE_ERR;
+            if !tame {
+                return false;
+            }
+            total += width;
+        }
+        // The widths of closed rings add up to whole turns, each ring's at least one.
+        (total - TAU).abs() < 1.0
     }
 }
 
@@ -2471,6 +2605,106 @@ mod tests {
     }
     fn tri(r: i64) -> impl Strategy<Value = [P; 3]> {
         prop::array::uniform3(pt(r)).prop_filter("non-degenerate", |t| !collinear(*t))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(3000))]
+
+        /// Stars of 3 to 14 wedges around vertex 0: a ring of neighbours at increasing
+        /// angles (gaps down to nothing), lifted off the plane (up to steep cones), some
+        /// neighbours swapped (pleats), the star listed in any order, and sometimes a
+        /// stray wedge through vertex 0. Wherever `one_ring` says there is nothing to
+        /// test, the sweep proposes only wedges that share an edge; and a flat, even ring
+        /// is one.
+        #[test]
+        fn one_ring_is_right_to_skip_the_sweep(
+            gaps in prop::collection::vec(0.0f64..1.0, 3..15),
+            lifts in prop::collection::vec(-3.0f64..3.0, 15),
+            swap in (any::<bool>(), 0usize..15),
+            order in any::<prop::sample::Index>(),
+            stray in prop::option::of((0usize..15, 0usize..15)),
+        ) {
+            let k = gaps.len();
+            let total: f64 = gaps.iter().sum::<f64>().max(1e-12);
+            let mut angle = 0.0f64;
+            let mut positions = vec![DVec3::ZERO];
+            for (i, g) in gaps.iter().enumerate() {
+                positions.push(DVec3::new(angle.cos(), angle.sin(), lifts[i]));
+                angle += std::f64::consts::TAU * g / total;
+            }
+            if swap.0 {
+                let i = 1 + swap.1 % k;
+                positions.swap(i, 1 + i % k);
+            }
+            let mut triangles: Vec<[u32; 3]> =
+                (0..k as u32).map(|i| [0, 1 + i, 1 + (i + 1) % k as u32]).collect();
+            if let Some((a, b)) = stray {
+                let (a, b) = (1 + (a % k) as u32, 1 + (b % k) as u32);
+                if a != b {
+                    triangles.push([0, b, a]);
+                }
+            }
+            let shift = order.index(triangles.len());
+            triangles.rotate_left(shift);
+            let mesh = Mesh::new(positions, triangles);
+            let star: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+            let mut w = WedgeSweep::default();
+            let frame = star_frame(&mesh, 0, &star);
+            let Some((u1, u2)) = frame else {
+                return Ok(());
+            };
+            if w.one_ring(&mesh, 0, &star, u1, u2) {
+                w.sweep(&mesh, 0, &star, frame);
+                for &(x, y) in &w.pairs {
+                    let (t, u) = (star[x as usize], star[y as usize]);
+                    prop_assert!(
+                        shared_corners(mesh.triangles[t as usize], mesh.triangles[u as usize]) >= 2,
+                        "the sweep proposes wedges {} and {} of {:?}", t, u, mesh.triangles
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn an_even_flat_ring_needs_no_sweep() {
+        for k in [3usize, 6, 24] {
+            let mut positions = vec![DVec3::ZERO];
+            for i in 0..k {
+                let a = std::f64::consts::TAU * i as f64 / k as f64;
+                positions.push(DVec3::new(a.cos(), a.sin(), 0.1));
+            }
+            let triangles = (0..k as u32)
+                .map(|i| [0, 1 + i, 1 + (i + 1) % k as u32])
+                .collect();
+            let mesh = Mesh::new(positions, triangles);
+            let star: Vec<u32> = (0..k as u32).collect();
+            let Some((u1, u2)) = star_frame(&mesh, 0, &star) else {
+                panic!("a ring has a plane");
+            };
+            assert!(
+                WedgeSweep::default().one_ring(&mesh, 0, &star, u1, u2),
+                "k {k}"
+            );
+            // Two rings winding once each (a vertex pinched between two cones) are not one.
+            let mut twice = mesh.clone();
+            let n = twice.positions.len() as u32;
+            for i in 1..=k {
+                let p = twice.positions[i];
+                twice.positions.push(DVec3::new(p.x, p.y, -p.z));
+            }
+            for i in 0..k as u32 {
+                twice.triangles.push([0, n + i, n + (i + 1) % k as u32]);
+            }
+            let star: Vec<u32> = (0..2 * k as u32).collect();
+            let Some((u1, u2)) = star_frame(&twice, 0, &star) else {
+                panic!("the rings have a plane");
+            };
+            assert!(
+                !WedgeSweep::default().one_ring(&twice, 0, &star, u1, u2),
+                "k {k}"
+            );
+        }
     }
 
     proptest! {

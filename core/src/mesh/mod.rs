@@ -377,7 +377,7 @@ pub fn position_key(p: DVec3) -> [u64; 3] {
 /// millions is O(n log n) and out of cache. `nv` bounds the vertices of most items; the
 /// rest (an index out of range) sort after them as usual.
 pub fn sort_by_vertex<T: Ord + Copy + Default>(
-    items: &mut [T],
+    items: &mut Vec<T>,
     nv: usize,
     vertex: impl Fn(&T) -> u32,
 ) {
@@ -402,7 +402,7 @@ pub fn sort_by_vertex<T: Ord + Copy + Default>(
             run.sort_unstable();
         }
     }
-    items.copy_from_slice(&out);
+    *items = out;
 }
 
 /// Triangles from which [`Mesh::weld_exact`] runs on every core (below it the one pass

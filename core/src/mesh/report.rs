@@ -57,12 +57,15 @@ impl MeshReport {
     /// `before`'s report and pairs ([`MeshReport::with_pairs`]): `before`'s own where
     /// nothing changed; otherwise the self-intersection scan of only what changed
     /// ([`Bvh::self_intersections_after_change`]: the same pairs as a whole scan below
-    /// [`SELF_X_LIMIT`], the same count at it).
+    /// [`SELF_X_LIMIT`], the same count at it). With `origin`, the triangle of `before`
+    /// each triangle of `after` was made from, the old triangles are found from it (see
+    /// [`Bvh::self_intersections_after_traced_change`]).
     pub fn after_change(
         before: &Mesh,
         before_report: &MeshReport,
         before_pairs: &[(usize, usize)],
         after: &Mesh,
+        origin: Option<&[u32]>,
         tol: &Tolerances,
     ) -> (MeshReport, Vec<(usize, usize)>) {
         if after == before {
@@ -70,7 +73,18 @@ impl MeshReport {
         }
         let (mut report, pairs) = rayon::join(
             || MeshReport::of(after, false, tol),
-            || Bvh::self_intersections_after_change(before, before_pairs, after, SELF_X_LIMIT),
+            || match origin {
+                Some(o) => Bvh::self_intersections_after_traced_change(
+                    before,
+                    before_pairs,
+                    after,
+                    o,
+                    SELF_X_LIMIT,
+                ),
+                None => {
+                    Bvh::self_intersections_after_change(before, before_pairs, after, SELF_X_LIMIT)
+                }
+            },
         );
         report.self_intersecting_pairs = pairs.len();
         (report, pairs)

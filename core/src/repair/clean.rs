@@ -5,12 +5,13 @@
 //! The steps, in order (n faces; every step is O(n log n) or better):
 //!
 //! - **a. merge**: vertices within `repair_merge_rel`·diagonal of an earlier kept vertex
-//!   (grid-hashed, index order) become that vertex.
+//!   (index order; the close pairs from one sort along a generic direction, a grid hash
+//!   where that crowds) become that vertex.
 //! - **b. degenerate**: faces with a repeated vertex are dropped. A zero-area face (area
 //!   ≤ `degenerate_area_rel`·diag², or height over its longest edge `ab` ≤ the merge
 //!   tolerance) is a cap whose third vertex `c` lies on `ab`: it is dropped and the face
 //!   across `ab` is split at `c` into two, so no hole or T-junction is left (a worklist,
-//!   with a budget of 2n + 64 splits).
+//!   with a budget of 2n + 64 splits; the faces on an edge from per-vertex face rows).
 //! - **c. duplicates**: faces on the same three vertices: same orientation, one is kept;
 //!   opposite orientations cancel in pairs (a zero-thickness fin).
 //! - **d. non-manifold edges**: the faces around an edge with more than two are sorted by
@@ -40,6 +41,11 @@
 //! coincident but separate vertices where two solids touch, and cleaning it again
 //! reports nothing). A mesh that needs nothing comes back identical (positions and
 //! triangles in the same order) less the vertices no triangle uses.
+//!
+//! A pass runs again on its own output until that reports nothing, unless the pass was
+//! settled ([`Pass::settled`]: only merges, caps and duplicates, the box kept), which a
+//! property test shows a second pass would leave as it is. So a model with a few zero-area
+//! faces costs one pass, not two.
 
 use std::collections::VecDeque;
 
@@ -63,20 +69,56 @@ const NONE: u32 = u32::MAX;
 /// The steps run again on their own output until it needs nothing (at most
 /// [`MAX_PASSES`] times; one pass suffices but for knotted garbage, where say an edge with
 /// three faces pairs differently once the faces are oriented), so cleaning the result
-/// reports nothing. The counts are the passes' sums.
+/// reports nothing. The counts are the passes' sums. A pass that is
+/// [`Pass::settled`] is not checked by another (that one would find nothing).
 pub fn clean(mesh: &Mesh, tol: &Tolerances) -> (Mesh, RepairReport) {
-    let (mut out, mut total) = clean_once(mesh, tol);
+    let c = clean_traced(mesh, tol);
+    (c.mesh, c.report)
+}
+
+/// What [`clean_traced`] made.
+pub struct Cleaned {
+    /// The cleaned mesh, as [`clean`] gives it.
+    pub mesh: Mesh,
+    /// What was done.
+    pub report: RepairReport,
+    /// Per triangle of `mesh`, the triangle of the input it was made from, with its
+    /// corners merged, renumbered, reordered or turned (`u32::MAX` for the halves that
+    /// splitting a face across a cap appended): each input triangle at most once.
+    pub origin: Vec<u32>,
+}
+
+/// [`clean`], also saying where each triangle came from ([`Cleaned::origin`]), so
+/// [`crate::mesh::report::MeshReport::after_change`] can tell the unchanged ones without
+/// hashing both meshes.
+pub fn clean_traced(mesh: &Mesh, tol: &Tolerances) -> Cleaned {
+    let first = clean_once(mesh, tol);
+    let (mut out, mut origin) = (first.mesh, first.origin);
+    let (mut total, mut settled) = (first.counts, first.settled);
     let mut passes = 1;
-    while !total.is_zero() && passes < MAX_PASSES {
-        let (next, c) = clean_once(&out, tol);
+    while !total.is_zero() && !settled && passes < MAX_PASSES {
+        let next = clean_once(&out, tol);
         passes += 1;
-        if c.is_zero() {
+        if next.counts.is_zero() {
             break;
         }
-        total.add(&c);
-        out = next;
+        total.add(&next.counts);
+        origin = chain_origins(&origin, &next.origin);
+        (out, settled) = (next.mesh, next.settled);
     }
-    (out, total.report())
+    Cleaned {
+        mesh: out,
+        report: total.report(),
+        origin,
+    }
+}
+
+/// The origins ([`Cleaned::origin`]) of two changes one after the other: `first` from
+/// mesh A to B, `then` from B to C. Per triangle of C, the triangle of A (or `u32::MAX`).
+pub(crate) fn chain_origins(first: &[u32], then: &[u32]) -> Vec<u32> {
+    then.iter()
+        .map(|&f| first.get(f as usize).copied().unwrap_or(NONE))
+        .collect()
 }
 
 /// At most this many passes of the steps (see [`clean`]).
@@ -148,18 +190,38 @@ impl Counts {
     }
 }
 
+/// What one pass of the steps made.
+struct Pass {
+    mesh: Mesh,
+    /// Per face of `mesh`, the face of the pass's input it was made from (`NONE` for the
+    /// halves step b appended), each input face at most once.
+    origin: Vec<u32>,
+    counts: Counts,
+    /// Another pass over `mesh` would do nothing: this one changed the mesh only by
+    /// merging (step a), by dropping and splitting caps until none was left (b, within
+    /// its budget) and by dropping duplicates (c), and kept the diagonal of the used
+    /// vertices' box (so every tolerance) the same. Then the kept vertices are more than
+    /// the tolerance apart (a vertex is kept only when no earlier kept one is that near),
+    /// no face is flat or repeated, and steps d–h, which found nothing to do in these very
+    /// faces and vertices, would find nothing again: the pass would return `mesh` as it
+    /// is. A property test checks this over garbage.
+    settled: bool,
+}
+
 /// One pass of the steps a–h.
-fn clean_once(mesh: &Mesh, tol: &Tolerances) -> (Mesh, Counts) {
+fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
     let input = &mesh.positions;
     let n_in = input.len();
-    let tris: Vec<[u32; 3]> = mesh
+    // The faces in range, and the input face of each.
+    let (tris, tri_origin): (Vec<[u32; 3]>, Vec<u32>) = mesh
         .triangles
         .iter()
-        .copied()
-        .filter(|t| t.iter().all(|&i| (i as usize) < n_in))
-        .collect();
-    let diag = used_bbox(input, &tris).diagonal();
-    let diag = if diag.is_finite() { diag } else { 0.0 };
+        .enumerate()
+        .filter(|(_, t)| t.iter().all(|&i| (i as usize) < n_in))
+        .map(|(f, t)| (*t, f as u32))
+        .unzip();
+    let raw_diag = used_bbox(input, &tris).diagonal();
+    let diag = if raw_diag.is_finite() { raw_diag } else { 0.0 };
     let len_tol = tol.repair_merge_rel * diag;
     let area_tol = tol.degenerate_area_rel * diag * diag;
     let tiny_vol = tol.repair_tiny_shell_rel * diag * diag * diag;
@@ -177,13 +239,15 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> (Mesh, Counts) {
     };
 
     // b. Degenerate faces.
-    let degenerate = drop_degenerate(&mut w, area_tol, len_tol);
+    let (degenerate, caps_left) = drop_degenerate(&mut w, area_tol, len_tol);
     // c. Duplicate faces.
     let duplicate = drop_duplicates(&mut w);
     // d. Non-manifold edges: pair the half-edges.
-    let (partner, non_manifold) = pair_half_edges(&w);
+    let (partner, non_manifold, crowded_edges) = pair_half_edges(&w);
     // e. Non-manifold vertices: one vertex per fan.
+    let vertices_before_fans = w.pos.len();
     split_fans(&mut w, &partner);
+    let fans_split = w.pos.len() > vertices_before_fans;
     // An edge counts as split when the faces of a crowded input edge now lie on more than
     // one edge (an odd face out whose corners stay in the others' fans stays on it).
     let spread = |g: &Vec<u32>| {
@@ -208,7 +272,12 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> (Mesh, Counts) {
     let verdict = judge_shells(&mut w, &shells, tiny_vol);
 
     // The output, and the net vertex counts.
-    let (out, merged, split_vertices) = assemble(input, &w, &shell_of, &verdict.drop);
+    let (out, kept, merged, split_vertices) = assemble(input, &w, &shell_of, &verdict.drop);
+    // Faces past the input's are halves appended by step b.
+    let origin = kept
+        .iter()
+        .map(|&f| tri_origin.get(f).copied().unwrap_or(NONE))
+        .collect();
 
     let counts = Counts {
         merged,
@@ -221,7 +290,23 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> (Mesh, Counts) {
         inner: verdict.inner,
         tiny: verdict.tiny,
     };
-    (out, counts)
+    let settled = !caps_left
+        && !crowded_edges
+        && !fans_split
+        && flipped == 0
+        && verdict.inverted == 0
+        && verdict.inner == (0, 0)
+        && verdict.tiny == (0, 0)
+        && used_bbox(&out.positions, &out.triangles)
+            .diagonal()
+            .to_bits()
+            == raw_diag.to_bits();
+    Pass {
+        mesh: out,
+        origin,
+        counts,
+        settled,
+    }
 }
 
 /// The mesh being cleaned: working vertices and faces, and for every face corner the
@@ -479,69 +564,136 @@ fn edge_key(a: u32, b: u32) -> u64 {
     ((a.min(b) as u64) << 32) | a.max(b) as u64
 }
 
-/// Faces per undirected edge: a sorted table built once, and the edges changed since in
-/// a map (looked up only, never iterated).
+/// Faces per undirected edge, for the few edges the cap worklist of step b asks about:
+/// the faces around each vertex (rows by counting, no sort), searched from the end of
+/// the edge with fewer, and the edges changed since in a map (looked up only, never
+/// iterated).
+///
+/// Invariant: an edge not in `changed` has the faces it had when the rows were built
+/// (every face that gains or loses an edge touches the edge's entry first), so a search
+/// of the current faces in a row built then finds them. Where both ends have more than
+/// [`LONG_ROW`] faces (a hub such as a fan's apex), a sorted table of every edge is
+/// built once instead, so a lookup never costs more than O(`LONG_ROW` + log n).
 struct EdgeFaces {
-    table: Vec<(u64, u32)>,
+    /// Row `v` of `row` is `first[v]..first[v + 1]`: the faces at vertex `v`, ascending.
+    first: Vec<usize>,
+    row: Vec<u32>,
+    /// Every edge of the faces alive when first needed, sorted (only past `LONG_ROW`).
+    table: Option<Vec<(u64, u32)>>,
     changed: FxHashMap<u64, Vec<u32>>,
 }
 
+/// Past this many faces at both ends of an edge, [`EdgeFaces`] looks it up in a table.
+const LONG_ROW: usize = 64;
+
 impl EdgeFaces {
     fn new(w: &Work) -> EdgeFaces {
-        let mut table = Vec::with_capacity(w.faces.len() * 3);
+        let nv = w.pos.len();
+        let mut first = vec![0usize; nv + 1];
         for (f, t) in w.faces.iter().enumerate() {
             if w.alive[f] {
-                for k in 0..3 {
-                    table.push((edge_key(t[k], t[(k + 1) % 3]), f as u32));
+                for &v in t {
+                    first[v as usize + 1] += 1;
                 }
             }
         }
-        table.sort_unstable();
+        for v in 0..nv {
+            first[v + 1] += first[v];
+        }
+        let mut fill = first.clone();
+        let mut row = vec![0u32; first[nv]];
+        for (f, t) in w.faces.iter().enumerate() {
+            if w.alive[f] {
+                for &v in t {
+                    row[fill[v as usize]] = f as u32;
+                    fill[v as usize] += 1;
+                }
+            }
+        }
         EdgeFaces {
-            table,
+            first,
+            row,
+            table: None,
             changed: FxHashMap::default(),
         }
     }
-    fn in_table(&self, key: u64) -> Vec<u32> {
-        let lo = self.table.partition_point(|e| e.0 < key);
-        self.table[lo..]
+    /// The faces of `w` now on edge `key`, which is not in `changed`.
+    fn unchanged(&mut self, w: &Work, key: u64) -> Vec<u32> {
+        let (a, b) = ((key >> 32) as u32, key as u32);
+        let row = |v: u32| match v as usize {
+            v if v + 1 < self.first.len() => &self.row[self.first[v]..self.first[v + 1]],
+            _ => &[],
+        };
+        let (ra, rb) = (row(a), row(b));
+        let short = if ra.len() <= rb.len() { ra } else { rb };
+        if short.len() <= LONG_ROW {
+            return short
+                .iter()
+                .copied()
+                .filter(|&f| {
+                    let t = w.faces[f as usize];
+                    w.alive[f as usize] && (0..3).any(|k| edge_key(t[k], t[(k + 1) % 3]) == key)
+                })
+                .collect();
+        }
+        let table = self.table.get_or_insert_with(|| {
+            let mut table = Vec::with_capacity(w.faces.len() * 3);
+            for (f, t) in w.faces.iter().enumerate() {
+                if w.alive[f] {
+                    for k in 0..3 {
+                        table.push((edge_key(t[k], t[(k + 1) % 3]), f as u32));
+                    }
+                }
+            }
+            table.sort_unstable();
+            table
+        });
+        let lo = table.partition_point(|e| e.0 < key);
+        table[lo..]
             .iter()
             .take_while(|e| e.0 == key)
             .map(|e| e.1)
             .collect()
     }
     /// The faces on edge `key`, sorted.
-    fn get(&self, key: u64) -> Vec<u32> {
+    fn get(&mut self, w: &Work, key: u64) -> Vec<u32> {
         let mut v = match self.changed.get(&key) {
             Some(v) => v.clone(),
-            None => self.in_table(key),
+            None => self.unchanged(w, key),
         };
         v.sort_unstable();
         v
     }
-    fn entry(&mut self, key: u64) -> &mut Vec<u32> {
+    fn entry(&mut self, w: &Work, key: u64) -> &mut Vec<u32> {
         if !self.changed.contains_key(&key) {
-            let v = self.in_table(key);
+            let v = self.unchanged(w, key);
             self.changed.insert(key, v);
         }
         self.changed.entry(key).or_default()
     }
-    fn add_face(&mut self, t: [u32; 3], f: u32) {
+    /// Face `f` (of three distinct vertices, so on each of its edges once) is now `t`.
+    fn add_face(&mut self, w: &Work, t: [u32; 3], f: u32) {
         for k in 0..3 {
-            self.entry(edge_key(t[k], t[(k + 1) % 3])).push(f);
+            // A search of the current faces may have found `f` already.
+            let faces = self.entry(w, edge_key(t[k], t[(k + 1) % 3]));
+            if !faces.contains(&f) {
+                faces.push(f);
+            }
         }
     }
-    fn remove_face(&mut self, t: [u32; 3], f: u32) {
+    /// Face `f`, still `t` in `w`, is about to change or go.
+    fn remove_face(&mut self, w: &Work, t: [u32; 3], f: u32) {
         for k in 0..3 {
-            self.entry(edge_key(t[k], t[(k + 1) % 3]))
+            self.entry(w, edge_key(t[k], t[(k + 1) % 3]))
                 .retain(|&g| g != f);
         }
     }
 }
 
 /// Step b: drops faces with a repeated vertex, and zero-area caps (splitting the face
-/// across the cap's long edge at its third vertex). Returns the faces dropped.
-fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
+/// across the cap's long edge at its third vertex). Returns the faces dropped, and
+/// whether flat faces may be left (the budget ran out).
+fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
     let mut dropped = 0;
     for f in 0..w.faces.len() {
         let t = w.faces[f];
@@ -556,7 +708,7 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
         })
         .collect();
     if work.is_empty() {
-        return dropped;
+        return (dropped, false);
     }
     let mut edges = EdgeFaces::new(w);
     let mut budget = 2 * w.faces.len() + 64;
@@ -569,18 +721,18 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
             continue;
         };
         if budget == 0 {
-            break;
+            return (dropped, true);
         }
         budget -= 1;
         let t = w.faces[d];
         let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
         let oc = w.orig[d][(k + 2) % 3];
         let nbrs: Vec<u32> = edges
-            .get(edge_key(a, b))
+            .get(w, edge_key(a, b))
             .into_iter()
             .filter(|&g| g as usize != d && w.alive[g as usize])
             .collect();
-        edges.remove_face(t, d as u32);
+        edges.remove_face(w, t, d as u32);
         w.alive[d] = false;
         dropped += 1;
         // Prefer the neighbour that runs b→a (the consistent one).
@@ -594,7 +746,7 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
             .find(|&&g| runs(g, b, a).is_some() && w.faces[g as usize].contains(&c))
         {
             let g = twin as usize;
-            edges.remove_face(w.faces[g], twin);
+            edges.remove_face(w, w.faces[g], twin);
             w.alive[g] = false;
             dropped += 1;
             continue;
@@ -611,7 +763,7 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
         let so = w.orig[gi];
         let (p, q, x) = (s[j], s[(j + 1) % 3], s[(j + 2) % 3]);
         let (op, oq, ox) = (so[j], so[(j + 1) % 3], so[(j + 2) % 3]);
-        edges.remove_face(s, g);
+        edges.remove_face(w, s, g);
         // p→q becomes p→c→q.
         w.faces[gi] = [p, c, x];
         w.orig[gi] = [op, oc, ox];
@@ -619,15 +771,15 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> usize {
         w.faces.push([c, q, x]);
         w.orig.push([oc, oq, ox]);
         w.alive.push(true);
-        edges.add_face(w.faces[gi], g);
-        edges.add_face([c, q, x], h);
+        edges.add_face(w, w.faces[gi], g);
+        edges.add_face(w, [c, q, x], h);
         for f in [g, h] {
             if flat_edge(&w.corners(f as usize), area_tol, len_tol).is_some() {
                 work.push_back(f);
             }
         }
     }
-    dropped
+    (dropped, false)
 }
 
 /// Step c: drops faces on the same vertices as another (opposite ones cancel in pairs, of
@@ -674,9 +826,9 @@ fn drop_duplicates(w: &mut Work) -> usize {
 
 /// Step d: the partner of every half-edge `3·f + k` (corner `k` to `k + 1` of face `f`),
 /// `NONE` on the boundary; edges with more than two faces are paired by angle. Returns
-/// the partners and, per such edge that was non-manifold in the input too, the
-/// half-edges of each input edge with more than two.
-fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
+/// the partners, per such edge that was non-manifold in the input too, the half-edges of
+/// each input edge with more than two, and whether any edge had more than two.
+fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>, bool) {
     let mut he: Vec<(u64, u32)> = Vec::with_capacity(w.faces.len() * 3);
     for (f, t) in w.faces.iter().enumerate() {
         if w.alive[f] {
@@ -688,6 +840,7 @@ fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
     crate::mesh::sort_by_vertex(&mut he, w.pos.len(), |e| (e.0 >> 32) as u32);
     let mut partner = vec![NONE; w.faces.len() * 3];
     let mut split = Vec::new();
+    let mut crowded_edges = false;
     let mut i = 0;
     while i < he.len() {
         let mut j = i;
@@ -701,6 +854,7 @@ fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
                 partner[he[i + 1].1 as usize] = he[i].1;
             }
             _ => {
+                crowded_edges = true;
                 let group: Vec<u32> = he[i..j].iter().map(|e| e.1).collect();
                 let (rest, crowded) = pair_by_input_edge(w, &group, &mut partner);
                 if !crowded.is_empty() {
@@ -713,7 +867,7 @@ fn pair_half_edges(w: &Work) -> (Vec<u32>, Vec<Vec<Vec<u32>>>) {
         }
         i = j;
     }
-    (partner, split)
+    (partner, split, crowded_edges)
 }
 
 /// Pairs the half-edges of `group` that are alone with one other on their input edge
@@ -1183,7 +1337,12 @@ impl BoxTree {
 /// form groups; a group of m input and k output vertices merged m − 1 and split one
 /// vertex when k > 1. Each output vertex takes the position of the lowest input vertex
 /// at its corners, and output vertices are ordered by that input vertex.
-fn assemble(input: &[DVec3], w: &Work, shell_of: &[u32], drop: &[bool]) -> (Mesh, usize, usize) {
+fn assemble(
+    input: &[DVec3],
+    w: &Work,
+    shell_of: &[u32],
+    drop: &[bool],
+) -> (Mesh, Vec<usize>, usize, usize) {
     let keep: Vec<usize> = (0..w.faces.len())
         .filter(|&f| w.alive[f] && shell_of[f] != NONE && !drop[shell_of[f] as usize])
         .collect();
@@ -1236,7 +1395,7 @@ fn assemble(input: &[DVec3], w: &Work, shell_of: &[u32], drop: &[bool]) -> (Mesh
             ]
         })
         .collect();
-    (Mesh::new(positions, triangles), merged, split)
+    (Mesh::new(positions, triangles), keep, merged, split)
 }
 
 #[cfg(test)]
@@ -1711,6 +1870,116 @@ pub(crate) mod tests {
             prop_assert!(r2.is_empty(), "second clean: {}", r2);
             prop_assert_eq!(a, b);
         }
+    }
+
+    /// Puts a zero-area cap into `m` at corner `k` of face `f`: a vertex `c` at `at` (0..1)
+    /// along the edge ab from that corner splits `f` and the cap [a, b, c] closes the
+    /// T-junction against the face across ab. Nothing where that face is not found.
+    fn insert_cap(m: &mut Mesh, f: usize, k: usize, at: f64) {
+        let t = m.triangles[f];
+        let (a, b, x) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
+        let across = |s: &[u32; 3]| (0..3).any(|j| s[j] == b && s[(j + 1) % 3] == a);
+        if a == b || b == x || a == x || !m.triangles.iter().any(across) {
+            return;
+        }
+        let c = m.positions.len() as u32;
+        let (pa, pb) = (m.positions[a as usize], m.positions[b as usize]);
+        m.positions.push(pa + at * (pb - pa));
+        m.triangles[f] = [a, c, x];
+        m.triangles.push([c, b, x]);
+        m.triangles.push([a, b, c]);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(std::env::var("GARBAGE_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(64)))]
+        /// A closed sphere spoiled as a scan or an export spoils meshes: zero-area caps in
+        /// T-junctions, vertices twinned a nanometre off, faces repeated either way round,
+        /// a stray face. Where a pass says it is settled, another pass finds nothing and
+        /// hands back its mesh as it is (and most of these are settled: caps, twins and
+        /// repeats alone).
+        #[test]
+        fn a_settled_pass_is_a_fixed_point(
+            spoils in prop::collection::vec((0u8..6, 0usize..1000, 1u8..10), 0..8),
+        ) {
+            let mut m = sphere(1);
+            for &(kind, i, at) in &spoils {
+                let f = i % m.triangles.len();
+                match kind {
+                    0 | 1 => insert_cap(&mut m, f, i % 3, at as f64 / 10.0),
+                    2 => {
+                        let v = m.triangles[f][i % 3];
+                        m.positions.push(m.positions[v as usize] + DVec3::new(1e-9, -2e-9, 0.0));
+                        m.triangles[f][i % 3] = (m.positions.len() - 1) as u32;
+                    }
+                    3 => m.triangles.push(m.triangles[f]),
+                    4 => {
+                        let [a, b, c] = m.triangles[f];
+                        m.triangles.push([a, c, b]);
+                    }
+                    _ => {
+                        let n = m.positions.len() as u32;
+                        m.triangles.push([i as u32 % n, (i as u32 / 7) % n, at as u32 % n]);
+                    }
+                }
+            }
+            let once = clean_once(&m, &tol());
+            if once.settled {
+                let again = clean_once(&once.mesh, &tol());
+                prop_assert!(again.counts.is_zero(), "second pass: {}", again.counts.report());
+                prop_assert_eq!(again.mesh, once.mesh);
+            }
+            // And `clean` is idempotent all the same.
+            let (a, _) = clean(&m, &tol());
+            let (b, r2) = clean(&a, &tol());
+            prop_assert!(r2.is_empty(), "second clean: {}", r2);
+            prop_assert_eq!(a, b);
+        }
+    }
+
+    /// A closed sphere with a zero-area cap in a T-junction and a vertex twinned a
+    /// nanometre off: one pass merges the twin, drops the cap, splits the face across it,
+    /// and is settled (the second pass `clean` no longer runs would find nothing).
+    #[test]
+    fn merging_and_dropping_a_cap_settles_in_one_pass() {
+        let mut m = sphere(3);
+        let [a, b, _] = m.triangles[0];
+        insert_cap(&mut m, 0, 0, 0.5);
+        assert_eq!(m.triangles.len(), 514);
+        // The face across the cap, and its third corner y.
+        let g = m
+            .triangles
+            .iter()
+            .position(|t| (0..3).any(|k| t[k] == b && t[(k + 1) % 3] == a))
+            .expect("the sphere is closed");
+        let y = m.triangles[g]
+            .into_iter()
+            .find(|&v| v != a && v != b)
+            .expect("three corners");
+        // The twin: one face of vertex y uses a copy 1e-9 mm off.
+        let twin = m.positions.len() as u32;
+        m.positions
+            .push(m.positions[y as usize] + DVec3::new(1e-9, 0.0, 0.0));
+        let h = m
+            .triangles
+            .iter()
+            .position(|t| t.contains(&y))
+            .expect("y is used");
+        for v in &mut m.triangles[h] {
+            if *v == y {
+                *v = twin;
+            }
+        }
+        let once = clean_once(&m, &tol());
+        assert_eq!((once.counts.merged, once.counts.degenerate), (1, 1));
+        assert!(once.settled, "{}", once.counts.report());
+        assert!(is_closed(&once.mesh));
+        // f and g, each now split at c.
+        assert_eq!(once.mesh.triangles.len(), sphere(3).triangles.len() + 2);
+        let again = clean_once(&once.mesh, &tol());
+        assert!(again.counts.is_zero(), "{}", again.counts.report());
+        assert_eq!(again.mesh, once.mesh);
+        // `clean` stops after the settled pass: its answer is that pass's mesh.
+        assert_eq!(clean(&m, &tol()).0, once.mesh);
     }
 
     proptest! {

@@ -321,23 +321,27 @@ pub struct Repaired {
 /// the cleaned mesh, and of the mesh after resolving its self-intersections) is of only
 /// what changed ([`MeshReport::after_change`]), unless solidifying rebuilt it all.
 pub fn repair_reporting(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> Result<Repaired> {
-    let ((as_given, given_pairs), (mut m, mut report)) = rayon::join(
+    let ((as_given, given_pairs), (mut m, mut report, origin)) = rayon::join(
         || MeshReport::with_pairs(mesh, tol),
         || {
-            let (mut m, mut report) = clean::clean(mesh, tol);
+            let c = clean::clean_traced(mesh, tol);
+            let (mut m, mut report, mut origin) = (c.mesh, c.report, c.origin);
             if opts.repair {
                 let (filled, r) = holes::fill_holes(&m, tol);
                 if !r.is_empty() {
                     report.extend(r);
-                    let (c, r) = clean::clean(&filled, tol);
-                    m = c;
-                    report.extend(r);
+                    // The filler keeps its input's triangles, in order, and appends.
+                    let c = clean::clean_traced(&filled, tol);
+                    origin = clean::chain_origins(&origin, &c.origin);
+                    m = c.mesh;
+                    report.extend(c.report);
                 }
             }
-            (m, report)
+            (m, report, origin)
         },
     );
-    let (mut rep, pairs) = MeshReport::after_change(mesh, &as_given, &given_pairs, &m, tol);
+    let (mut rep, pairs) =
+        MeshReport::after_change(mesh, &as_given, &given_pairs, &m, Some(&origin), tol);
     if opts.repair && rep.self_intersecting_pairs > 0 && rep.require_solid().is_ok() {
         // Only a complete list of pairs bounds what the rebuild changes.
         let complete = pairs.len() < SELF_X_LIMIT;
@@ -355,7 +359,7 @@ pub fn repair_reporting(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> R
             of_triangles: m.triangles.len(),
         });
         let (c, r) = clean::clean(&fixed, tol);
-        rep = MeshReport::after_change(&m, &rep, &pairs, &c, tol).0;
+        rep = MeshReport::after_change(&m, &rep, &pairs, &c, None, tol).0;
         m = c;
         report.extend(r);
     }
