@@ -712,7 +712,20 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
     }
     let mut edges = EdgeFaces::new(w);
     let mut budget = 2 * w.faces.len() + 64;
-    while let Some(d) = work.pop_front() {
+    // Caps left where they are (see below), and whether anything changed since they were
+    // last looked at: each is looked at again once the rest is done, until nothing
+    // changes, so the caps left are the ones the final mesh leaves (and a later pass
+    // would too).
+    let (mut skipped, mut changed) = (Vec::new(), false);
+    loop {
+        let Some(d) = work.pop_front() else {
+            if !changed || skipped.is_empty() {
+                break;
+            }
+            changed = false;
+            work.extend(skipped.drain(..));
+            continue;
+        };
         let d = d as usize;
         if !w.alive[d] {
             continue;
@@ -732,9 +745,6 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
             .into_iter()
             .filter(|&g| g as usize != d && w.alive[g as usize])
             .collect();
-        edges.remove_face(w, t, d as u32);
-        w.alive[d] = false;
-        dropped += 1;
         // Prefer the neighbour that runs b→a (the consistent one).
         let runs = |g: u32, from: u32, to: u32| {
             let s = w.faces[g as usize];
@@ -746,9 +756,12 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
             .find(|&&g| runs(g, b, a).is_some() && w.faces[g as usize].contains(&c))
         {
             let g = twin as usize;
+            edges.remove_face(w, t, d as u32);
+            w.alive[d] = false;
             edges.remove_face(w, w.faces[g], twin);
             w.alive[g] = false;
-            dropped += 1;
+            dropped += 2;
+            changed = true;
             continue;
         }
         let pick = nbrs
@@ -756,6 +769,10 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
             .find_map(|&g| runs(g, b, a).map(|j| (g, j)))
             .or_else(|| nbrs.iter().find_map(|&g| runs(g, a, b).map(|j| (g, j))));
         let Some((g, j)) = pick else {
+            edges.remove_face(w, t, d as u32);
+            w.alive[d] = false;
+            dropped += 1;
+            changed = true;
             continue;
         };
         let gi = g as usize;
@@ -763,6 +780,28 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
         let so = w.orig[gi];
         let (p, q, x) = (s[j], s[(j + 1) % 3], s[(j + 2) % 3]);
         let (op, oq, ox) = (so[j], so[(j + 1) % 3], so[(j + 2) % 3]);
+        // Dropping the cap and splitting its neighbour turns the quad (a, c, b, x) from
+        // the diagonal ab to cx. Where c sits so close to a or b (more than the merge
+        // tolerance off, or it would have merged) that a new face is a cap on cx, that
+        // cap's turn puts ab back, and so on: the quad is left as it is, a sliver (every
+        // turn of it would leave one, and a turn can make faces cross).
+        let caps_back = |f: [u32; 3]| {
+            let q3 = [
+                w.pos[f[0] as usize],
+                w.pos[f[1] as usize],
+                w.pos[f[2] as usize],
+            ];
+            flat_edge(&q3, area_tol, len_tol)
+                .is_some_and(|e| edge_key(f[e], f[(e + 1) % 3]) == edge_key(c, x))
+        };
+        if caps_back([p, c, x]) || caps_back([c, q, x]) {
+            skipped.push(d as u32);
+            continue;
+        }
+        edges.remove_face(w, t, d as u32);
+        w.alive[d] = false;
+        dropped += 1;
+        changed = true;
         edges.remove_face(w, s, g);
         // p→q becomes p→c→q.
         w.faces[gi] = [p, c, x];
@@ -1933,6 +1972,49 @@ pub(crate) mod tests {
             let (b, r2) = clean(&a, &tol());
             prop_assert!(r2.is_empty(), "second clean: {}", r2);
             prop_assert_eq!(a, b);
+        }
+    }
+
+    /// A pyramid on a quad whose short edge v1v2 is half again the merge tolerance: each
+    /// diagonal of the quad makes one face a cap (its third corner within the tolerance of
+    /// the long edge), and dropping it puts the other diagonal in. Cleaning used to turn
+    /// the quad back and forth until its budget ran out, every pass (millions of "dropped"
+    /// faces on the repaired 793k bull). Now the quad is left as it is, either way.
+    #[test]
+    fn a_quad_whose_diagonals_both_make_caps_is_left_as_it_is() {
+        let [u, v1, v2, x, apex] = [0u32, 1, 2, 3, 4];
+        let diag = DVec3::new(2.0, 0.5, 1.0).length();
+        let d = 1.5 * tol().repair_merge_rel * diag;
+        let positions = vec![
+            DVec3::new(-1.0, 0.5, 0.0),
+            DVec3::ZERO,
+            DVec3::new(d, 0.0, 0.0),
+            DVec3::new(1.0, 0.5, 0.0),
+            DVec3::new(0.0, 0.25, 1.0),
+        ];
+        let sides = [[u, v1, apex], [v1, v2, apex], [x, u, apex], [v2, x, apex]];
+        let on_uv2 = [[v1, u, v2], [v2, u, x]];
+        let on_v1x = [[v1, u, x], [v1, x, v2]];
+        let pyramid = |bottom: [[u32; 3]; 2]| {
+            Mesh::new(
+                positions.clone(),
+                sides.iter().chain(&bottom).copied().collect(),
+            )
+        };
+        let (a, b) = (pyramid(on_uv2), pyramid(on_v1x));
+        for m in [&a, &b] {
+            assert!(is_closed(m) && m.signed_volume() > 0.0);
+        }
+        let flat = |p: &[DVec3; 3]| flat_edge(p, 0.0, tol().repair_merge_rel * diag);
+        for t in on_uv2.iter().chain(&on_v1x) {
+            let corners = t.map(|v| positions[v as usize]);
+            let want_flat = *t == on_uv2[0] || *t == on_v1x[1];
+            assert_eq!(flat(&corners).is_some(), want_flat, "{t:?}");
+        }
+        for m in [a, b] {
+            let (c, r) = clean_twice(&m);
+            assert!(r.is_empty(), "{r}");
+            assert_eq!(c, m);
         }
     }
 
