@@ -198,13 +198,14 @@ struct Pass {
     origin: Vec<u32>,
     counts: Counts,
     /// Another pass over `mesh` would do nothing: this one changed the mesh only by
-    /// merging (step a), by dropping and splitting caps until none was left (b, within
-    /// its budget) and by dropping duplicates (c), and kept the diagonal of the used
-    /// vertices' box (so every tolerance) the same. Then the kept vertices are more than
-    /// the tolerance apart (a vertex is kept only when no earlier kept one is that near),
-    /// no face is flat or repeated, and steps d–h, which found nothing to do in these very
+    /// merging (step a), by dropping and splitting caps until only those it leaves as
+    /// they are were left (b, within its budget) and by dropping duplicates (c), and kept
+    /// the diagonal of the used vertices' box (so every tolerance) the same. Then the
+    /// kept vertices are more than the tolerance apart (a vertex is kept only when no
+    /// earlier kept one is that near), no face is repeated, the caps left are the ones
+    /// step b leaves in this very mesh, and steps d–h, which found nothing to do in these
     /// faces and vertices, would find nothing again: the pass would return `mesh` as it
-    /// is. A property test checks this over garbage.
+    /// is. A property test checks this on spoiled spheres.
     settled: bool,
 }
 
