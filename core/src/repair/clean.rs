@@ -82,9 +82,10 @@ pub struct Cleaned {
     pub mesh: Mesh,
     /// What was done.
     pub report: RepairReport,
-    /// Per triangle of `mesh`, the triangle of the input it was made from, with its
-    /// corners merged, renumbered, reordered or turned (`u32::MAX` for the halves that
-    /// splitting a face across a cap appended): each input triangle at most once.
+    /// Per triangle of `mesh`, the triangle of the input it was made from: the same one
+    /// with its corners merged, renumbered, reordered or turned, or the half of it that a
+    /// split across a cap left in its place (other corners then); `u32::MAX` for the
+    /// halves such splits appended. Each input triangle at most once.
     pub origin: Vec<u32>,
 }
 
@@ -198,14 +199,15 @@ struct Pass {
     origin: Vec<u32>,
     counts: Counts,
     /// Another pass over `mesh` would do nothing: this one changed the mesh only by
-    /// merging (step a), by dropping and splitting caps until only those it leaves as
-    /// they are were left (b, within its budget) and by dropping duplicates (c), and kept
-    /// the diagonal of the used vertices' box (so every tolerance) the same. Then the
-    /// kept vertices are more than the tolerance apart (a vertex is kept only when no
-    /// earlier kept one is that near), no face is repeated, the caps left are the ones
-    /// step b leaves in this very mesh, and steps d–h, which found nothing to do in these
-    /// faces and vertices, would find nothing again: the pass would return `mesh` as it
-    /// is. A property test checks this on spoiled spheres.
+    /// merging (step a), by dropping and splitting caps until none was left (b, within
+    /// its budget, none left as a sliver) and by dropping duplicates (c); every output
+    /// vertex kept its own position (a vertex merged into another stands in for it where
+    /// all of that one's faces went, and may be near a third); and the diagonal of the used
+    /// vertices' box (so every tolerance) is the same. Then the vertices are more than the
+    /// tolerance apart (a vertex is kept only when no earlier kept one is that near), no
+    /// face is flat or repeated, and steps d–h, which found nothing to do in these faces
+    /// and vertices, would find nothing again: the pass would return `mesh` as it is. A
+    /// property test checks this on spoiled spheres.
     settled: bool,
 }
 
@@ -240,7 +242,7 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
     };
 
     // b. Degenerate faces.
-    let (degenerate, caps_left) = drop_degenerate(&mut w, area_tol, len_tol);
+    let (degenerate, caps_left, caps_kept) = drop_degenerate(&mut w, area_tol, len_tol);
     // c. Duplicate faces.
     let duplicate = drop_duplicates(&mut w);
     // d. Non-manifold edges: pair the half-edges.
@@ -274,6 +276,20 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
 
     // The output, and the net vertex counts.
     let (out, kept, merged, split_vertices) = assemble(input, &w, &shell_of, &verdict.drop);
+    // Each output vertex sits at the lowest input vertex of its corners left: where every
+    // face of a kept vertex went, that is one merged into it, which may be nearer another.
+    let moved = {
+        let bits = |p: DVec3| p.to_array().map(f64::to_bits);
+        let mut at = vec![NONE; out.positions.len()];
+        for (f, t) in kept.iter().zip(&out.triangles) {
+            for (k, &v) in t.iter().enumerate() {
+                at[v as usize] = w.faces[*f][k];
+            }
+        }
+        at.iter()
+            .zip(&out.positions)
+            .any(|(&o, &p)| o == NONE || bits(w.pos[o as usize]) != bits(p))
+    };
     // Faces past the input's are halves appended by step b.
     let origin = kept
         .iter()
@@ -292,6 +308,8 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
         tiny: verdict.tiny,
     };
     let settled = !caps_left
+        && caps_kept == 0
+        && !moved
         && !crowded_edges
         && !fans_split
         && flipped == 0
@@ -692,9 +710,10 @@ impl EdgeFaces {
 }
 
 /// Step b: drops faces with a repeated vertex, and zero-area caps (splitting the face
-/// across the cap's long edge at its third vertex). Returns the faces dropped, and
-/// whether flat faces may be left (the budget ran out).
-fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
+/// across the cap's long edge at its third vertex). Returns the faces dropped, whether
+/// flat faces may be left (the budget ran out), and the caps left as they are (a quad
+/// whose other diagonal would make a cap again).
+fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool, usize) {
     let mut dropped = 0;
     for f in 0..w.faces.len() {
         let t = w.faces[f];
@@ -709,7 +728,7 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
         })
         .collect();
     if work.is_empty() {
-        return (dropped, false);
+        return (dropped, false, 0);
     }
     let mut edges = EdgeFaces::new(w);
     let mut budget = 2 * w.faces.len() + 64;
@@ -735,10 +754,18 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
             continue;
         };
         if budget == 0 {
-            return (dropped, true);
+            return (dropped, true, skipped.len());
         }
         budget -= 1;
         let t = w.faces[d];
+        if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            // A split of a cap's same-way twin (the only neighbour found) made it.
+            edges.remove_face(w, t, d as u32);
+            w.alive[d] = false;
+            dropped += 1;
+            changed = true;
+            continue;
+        }
         let (a, b, c) = (t[k], t[(k + 1) % 3], t[(k + 2) % 3]);
         let oc = w.orig[d][(k + 2) % 3];
         let nbrs: Vec<u32> = edges
@@ -819,7 +846,7 @@ fn drop_degenerate(w: &mut Work, area_tol: f64, len_tol: f64) -> (usize, bool) {
             }
         }
     }
-    (dropped, false)
+    (dropped, false, skipped.len())
 }
 
 /// Step c: drops faces on the same vertices as another (opposite ones cancel in pairs, of
@@ -1939,13 +1966,39 @@ pub(crate) mod tests {
         /// repeats alone).
         #[test]
         fn a_settled_pass_is_a_fixed_point(
-            spoils in prop::collection::vec((0u8..6, 0usize..1000, 1u8..10), 0..8),
+            spoils in prop::collection::vec((0u8..8, 0usize..1000, 1u8..10), 0..8),
         ) {
             let mut m = sphere(1);
+            let merge_mm = tol().repair_merge_rel * m.bbox().diagonal();
             for &(kind, i, at) in &spoils {
                 let f = i % m.triangles.len();
                 match kind {
                     0 | 1 => insert_cap(&mut m, f, i % 3, at as f64 / 10.0),
+                    // A cap a tolerance and a half from a corner: turning its quad may
+                    // make a cap again.
+                    6 => {
+                        let [a, b] = [m.triangles[f][i % 3], m.triangles[f][(i + 1) % 3]];
+                        let len = (m.positions[a as usize] - m.positions[b as usize]).length();
+                        insert_cap(&mut m, f, i % 3, (1.0 + at as f64 / 10.0) * merge_mm / len);
+                    }
+                    // Every face of a vertex moved to its twin 0.8 tolerances off, and one
+                    // of them repeated on the vertex itself: the repeat goes, and the
+                    // vertex stands where its twin was.
+                    7 => {
+                        let v = m.triangles[f][i % 3];
+                        let twin = m.positions.len() as u32;
+                        m.positions.push(m.positions[v as usize] + DVec3::X * 0.8 * merge_mm);
+                        let mut first = None;
+                        for t in m.triangles.iter_mut() {
+                            if let Some(k) = t.iter().position(|&c| c == v) {
+                                first.get_or_insert(*t);
+                                t[k] = twin;
+                            }
+                        }
+                        if let Some(t) = first {
+                            m.triangles.push(t);
+                        }
+                    }
                     2 => {
                         let v = m.triangles[f][i % 3];
                         m.positions.push(m.positions[v as usize] + DVec3::new(1e-9, -2e-9, 0.0));

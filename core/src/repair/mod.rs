@@ -330,7 +330,8 @@ pub fn repair_reporting(mesh: &Mesh, opts: RepairOptions, tol: &Tolerances) -> R
                 let (filled, r) = holes::fill_holes(&m, tol);
                 if !r.is_empty() {
                     report.extend(r);
-                    // The filler keeps its input's triangles, in order, and appends.
+                    // The filler keeps its input's triangles in order (corners welded,
+                    // positions kept) and appends the new ones.
                     let c = clean::clean_traced(&filled, tol);
                     origin = clean::chain_origins(&origin, &c.origin);
                     m = c.mesh;
