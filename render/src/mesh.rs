@@ -10,7 +10,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use glam::{DVec3, Vec3};
 
-use screwsplit_core::mesh::MeshKey;
+use screwsplit_core::mesh::{FaceRows, MeshKey};
 use screwsplit_core::Mesh;
 
 /// Faces meeting at more than this angle get a sharp edge, degrees.
@@ -45,24 +45,7 @@ impl RenderMesh {
                 (b - a).cross(c - a)
             })
             .collect();
-        // Vertex → incident faces (CSR).
-        let mut start = vec![0usize; nv + 1];
-        for t in &mesh.triangles {
-            for &v in t {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for i in 0..nv {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut faces = vec![0u32; start[nv]];
-        for (f, t) in mesh.triangles.iter().enumerate() {
-            for &v in t {
-                faces[fill[v as usize]] = f as u32;
-                fill[v as usize] += 1;
-            }
-        }
+        let faces = FaceRows::new(&mesh.triangles, nv, |_| true);
         let cos_crease = CREASE_DEG.to_radians().cos();
         // Each face's unit normal once, not once per corner of every face around it.
         let unit: Vec<DVec3> = face_n.iter().map(|n| n.normalize_or_zero()).collect();
@@ -71,9 +54,8 @@ impl RenderMesh {
         for (f, t) in mesh.triangles.iter().enumerate() {
             let nf = unit[f];
             for &v in t {
-                let v = v as usize;
                 let mut n = DVec3::ZERO;
-                for &g in &faces[start[v]..start[v + 1]] {
+                for &g in faces.at(v) {
                     if unit[g as usize].dot(nf) >= cos_crease {
                         n += face_n[g as usize];
                     }
@@ -83,7 +65,7 @@ impl RenderMesh {
                 } else {
                     nf
                 };
-                positions.push(mesh.positions[v].as_vec3());
+                positions.push(mesh.positions[v as usize].as_vec3());
                 normals.push(n.as_vec3());
             }
         }

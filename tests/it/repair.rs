@@ -372,7 +372,7 @@ proptest! {
         let after = dented(&moved, p, r, (p - centre).normalize_or_zero() * push, dup);
         let whole = Bvh::self_intersections(&after, usize::MAX);
         prop_assume!(!before_pairs.is_empty() && !whole.is_empty());
-        let local = Bvh::self_intersections_after_change(&before, &before_pairs, &after, usize::MAX);
+        let local = Bvh::self_intersections_after_change(&before, &before_pairs, &after, None, usize::MAX);
         prop_assert_eq!(&local, &whole, "dent r {:.1} push {:.1} at {}", r, push, p);
     }
 }
@@ -437,16 +437,16 @@ proptest! {
         prop_assert!(!c.report.is_empty());
         prop_assert_eq!(c.origin.len(), c.mesh.triangles.len());
         let whole = Bvh::self_intersections(&c.mesh, usize::MAX);
-        let traced = Bvh::self_intersections_after_traced_change(
+        let traced = Bvh::self_intersections_after_change(
             &m,
             &before_pairs,
             &c.mesh,
-            &c.origin,
+            Some(&c.origin),
             usize::MAX,
         );
         prop_assert_eq!(&traced, &whole, "spoils {:?}", spoils);
         let by_corners =
-            Bvh::self_intersections_after_change(&m, &before_pairs, &c.mesh, usize::MAX);
+            Bvh::self_intersections_after_change(&m, &before_pairs, &c.mesh, None, usize::MAX);
         prop_assert_eq!(&by_corners, &whole);
     }
 }

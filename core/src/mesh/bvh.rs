@@ -505,37 +505,18 @@ impl Bvh {
     /// mesh, the whole of `after` is scanned instead. Below `limit` pairs the answer is the
     /// whole scan's list (a property test compares them); at `limit` it is `limit` of them
     /// (the smallest here, the first found there): the same count.
-    pub fn self_intersections_after_change(
-        before: &Mesh,
-        before_pairs: &[(usize, usize)],
-        after: &Mesh,
-        limit: usize,
-    ) -> Vec<(usize, usize)> {
-        Bvh::after_change(before, before_pairs, after, None, limit)
-    }
-
-    /// [`Bvh::self_intersections_after_change`] where the change says what it kept:
-    /// `origin[a]` is the triangle of `before` that triangle `a` of `after` was made from
-    /// (`u32::MAX` for one made anew), naming each triangle of `before` at most once (as
+    ///
+    /// With `origin`, the change says what it kept: `origin[a]` is the triangle of
+    /// `before` that triangle `a` of `after` was made from (`u32::MAX` for one made anew),
+    /// naming each triangle of `before` at most once (as
     /// [`crate::repair::clean::clean_traced`] does). A triangle is then old when its
     /// corner positions are its origin's, checked triangle by triangle: no hashing and
-    /// sorting of both meshes. The answer is the one without `origin` (where a triangle
-    /// whose corners another one shares counts as new: here it may be old, and its pairs,
-    /// a function of the corner positions alone, are its origin's all the same).
-    ///
-    /// Precondition: `origin.len() == after.triangles.len()`, or the whole of `after` is
-    /// scanned.
-    pub fn self_intersections_after_traced_change(
-        before: &Mesh,
-        before_pairs: &[(usize, usize)],
-        after: &Mesh,
-        origin: &[u32],
-        limit: usize,
-    ) -> Vec<(usize, usize)> {
-        Bvh::after_change(before, before_pairs, after, Some(origin), limit)
-    }
-
-    fn after_change(
+    /// sorting of both meshes. The answer is the same (a triangle whose corners another one
+    /// shares may be old here, and its pairs, a function of the corner positions alone, are
+    /// its origin's all the same). An `origin` of another length than `after`'s triangles
+    /// means the whole of `after` is scanned; one naming a triangle twice, matching by the
+    /// corners.
+    pub fn self_intersections_after_change(
         before: &Mesh,
         before_pairs: &[(usize, usize)],
         after: &Mesh,
@@ -576,7 +557,13 @@ impl Bvh {
             if b != NONE {
                 if after_of[b as usize] != NONE {
                     // An origin named twice: match by the corners instead.
-                    return Bvh::after_change(before, before_pairs, after, None, limit);
+                    return Bvh::self_intersections_after_change(
+                        before,
+                        before_pairs,
+                        after,
+                        None,
+                        limit,
+                    );
                 }
                 after_of[b as usize] = a as u32;
             }
@@ -1320,28 +1307,7 @@ fn others(t: [u32; 3], v: u32) -> (u32, u32) {
 /// valid, distinct, non-collinear corners).
 fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow<()> {
     let nv = mesh.positions.len();
-    // Vertex → triangles (ascending), by counting.
-    let mut first = vec![0usize; nv + 1];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        if good[t] {
-            for &v in tri {
-                first[v as usize + 1] += 1;
-            }
-        }
-    }
-    for v in 0..nv {
-        first[v + 1] += first[v];
-    }
-    let mut fill = first.clone();
-    let mut star = vec![0u32; first[nv]];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
-        if good[t] {
-            for &v in tri {
-                star[fill[v as usize]] = t as u32;
-                fill[v as usize] += 1;
-            }
-        }
-    }
+    let stars = super::FaceRows::new(&mesh.triangles, nv, |t| good[t]);
     // Fixed chunks of vertices in parallel, each with its own `limit`; the union is
     // sorted and cut to `limit` (independent of the threads' timing).
     use rayon::prelude::*;
@@ -1355,7 +1321,7 @@ fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow
                 limit,
             };
             let range = c * CHUNK..((c + 1) * CHUNK).min(nv);
-            let _ = star_contacts(mesh, &first, &star, range, &mut f);
+            let _ = star_contacts(mesh, &stars, range, &mut f);
             f.pairs
         })
         .collect();
@@ -1372,12 +1338,11 @@ fn adjacent_contacts(mesh: &Mesh, good: &[bool], out: &mut Found) -> ControlFlow
     }
 }
 
-/// [`adjacent_contacts`] for the vertices in `range` (`first`/`star`: the vertex →
-/// triangles rows).
+/// [`adjacent_contacts`] for the vertices in `range` (`stars`: the vertex → triangles
+/// rows).
 fn star_contacts(
     mesh: &Mesh,
-    first: &[usize],
-    star: &[u32],
+    stars: &super::FaceRows,
     range: std::ops::Range<usize>,
     out: &mut Found,
 ) -> ControlFlow<()> {
@@ -1385,7 +1350,7 @@ fn star_contacts(
     let mut edges: Vec<(u32, u32)> = Vec::new();
     let mut wedges = WedgeSweep::default();
     for v in range {
-        let s = &star[first[v]..first[v + 1]];
+        let s = stars.at(v as u32);
         if s.len() < 2 {
             continue;
         }

@@ -370,6 +370,51 @@ pub fn position_key(p: DVec3) -> [u64; 3] {
     ]
 }
 
+/// The faces at each vertex, ascending: rows built by counting (two passes over the
+/// faces, no sort), row `v` being `faces[first[v]..first[v + 1]]`.
+#[derive(Clone, Debug, Default)]
+pub struct FaceRows {
+    first: Vec<usize>,
+    faces: Vec<u32>,
+}
+
+impl FaceRows {
+    /// The rows of the faces `f` of `triangles` with `keep(f)`, over vertices `0..nv`.
+    /// Precondition: every corner of a kept face is below `nv`.
+    pub fn new(triangles: &[[u32; 3]], nv: usize, keep: impl Fn(usize) -> bool) -> FaceRows {
+        let mut first = vec![0usize; nv + 1];
+        for (f, t) in triangles.iter().enumerate() {
+            if keep(f) {
+                for &v in t {
+                    first[v as usize + 1] += 1;
+                }
+            }
+        }
+        for v in 0..nv {
+            first[v + 1] += first[v];
+        }
+        let mut fill = first.clone();
+        let mut faces = vec![0u32; first[nv]];
+        for (f, t) in triangles.iter().enumerate() {
+            if keep(f) {
+                for &v in t {
+                    faces[fill[v as usize]] = f as u32;
+                    fill[v as usize] += 1;
+                }
+            }
+        }
+        FaceRows { first, faces }
+    }
+
+    /// The kept faces at vertex `v`, ascending (none for a vertex past `nv`).
+    pub fn at(&self, v: u32) -> &[u32] {
+        match (self.first.get(v as usize), self.first.get(v as usize + 1)) {
+            (Some(&a), Some(&b)) => &self.faces[a..b],
+            _ => &[],
+        }
+    }
+}
+
 /// Sorts `items` exactly as `items.sort_unstable()` would, where the order of `T` is first
 /// by a vertex index, `vertex(item)` (a half-edge by its smaller corner, a face by its
 /// smallest): a counting sort by that vertex, then each vertex's few items sorted. Linear
@@ -435,6 +480,24 @@ mod sort_tests {
             };
             prop_assert_eq!(bits(&a), bits(&b));
             prop_assert!(a.positions.len() <= 40);
+        }
+
+        /// Each vertex's row holds exactly the kept faces at it, ascending; a vertex past
+        /// the rows has none.
+        #[test]
+        fn face_rows_are_the_faces_at_each_vertex(
+            tris in proptest::collection::vec([0u32..30, 0u32..30, 0u32..30], 0..200),
+            drop_every in 2usize..5,
+        ) {
+            let keep = |f: usize| f % drop_every != 0;
+            let rows = super::FaceRows::new(&tris, 30, keep);
+            for v in 0..32u32 {
+                let want: Vec<u32> = (0..tris.len() as u32)
+                    .filter(|&f| keep(f as usize))
+                    .flat_map(|f| tris[f as usize].iter().filter(move |&&c| c == v).map(move |_| f))
+                    .collect();
+                prop_assert_eq!(rows.at(v), &want[..], "vertex {}", v);
+            }
         }
 
         /// The counting sort by vertex gives `sort_unstable`'s order, indices out of range

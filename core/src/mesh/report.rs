@@ -58,8 +58,7 @@ impl MeshReport {
     /// nothing changed; otherwise the self-intersection scan of only what changed
     /// ([`Bvh::self_intersections_after_change`]: the same pairs as a whole scan below
     /// [`SELF_X_LIMIT`], the same count at it). With `origin`, the triangle of `before`
-    /// each triangle of `after` was made from, the old triangles are found from it (see
-    /// [`Bvh::self_intersections_after_traced_change`]).
+    /// each triangle of `after` was made from, the old triangles are found from it.
     pub fn after_change(
         before: &Mesh,
         before_report: &MeshReport,
@@ -73,17 +72,14 @@ impl MeshReport {
         }
         let (mut report, pairs) = rayon::join(
             || MeshReport::of(after, false, tol),
-            || match origin {
-                Some(o) => Bvh::self_intersections_after_traced_change(
+            || {
+                Bvh::self_intersections_after_change(
                     before,
                     before_pairs,
                     after,
-                    o,
+                    origin,
                     SELF_X_LIMIT,
-                ),
-                None => {
-                    Bvh::self_intersections_after_change(before, before_pairs, after, SELF_X_LIMIT)
-                }
+                )
             },
         );
         report.self_intersecting_pairs = pairs.len();

@@ -55,7 +55,7 @@ use rustc_hash::FxHashMap;
 use super::{Fix, RepairReport};
 use crate::geom::Aabb;
 use crate::mesh::bvh::Bvh;
-use crate::mesh::Mesh;
+use crate::mesh::{FaceRows, Mesh};
 use crate::tolerance::Tolerances;
 
 /// No index (no partner half-edge, no vertex yet).
@@ -594,9 +594,8 @@ fn edge_key(a: u32, b: u32) -> u64 {
 /// [`LONG_ROW`] faces (a hub such as a fan's apex), a sorted table of every edge is
 /// built once instead, so a lookup never costs more than O(`LONG_ROW` + log n).
 struct EdgeFaces {
-    /// Row `v` of `row` is `first[v]..first[v + 1]`: the faces at vertex `v`, ascending.
-    first: Vec<usize>,
-    row: Vec<u32>,
+    /// The faces alive at each vertex when the rows were built.
+    rows: FaceRows,
     /// Every edge of the faces alive when first needed, sorted (only past `LONG_ROW`).
     table: Option<Vec<(u64, u32)>>,
     changed: FxHashMap<u64, Vec<u32>>,
@@ -607,31 +606,9 @@ const LONG_ROW: usize = 64;
 
 impl EdgeFaces {
     fn new(w: &Work) -> EdgeFaces {
-        let nv = w.pos.len();
-        let mut first = vec![0usize; nv + 1];
-        for (f, t) in w.faces.iter().enumerate() {
-            if w.alive[f] {
-                for &v in t {
-                    first[v as usize + 1] += 1;
-                }
-            }
-        }
-        for v in 0..nv {
-            first[v + 1] += first[v];
-        }
-        let mut fill = first.clone();
-        let mut row = vec![0u32; first[nv]];
-        for (f, t) in w.faces.iter().enumerate() {
-            if w.alive[f] {
-                for &v in t {
-                    row[fill[v as usize]] = f as u32;
-                    fill[v as usize] += 1;
-                }
-            }
-        }
+        let rows = FaceRows::new(&w.faces, w.pos.len(), |f| w.alive[f]);
         EdgeFaces {
-            first,
-            row,
+            rows,
             table: None,
             changed: FxHashMap::default(),
         }
@@ -639,11 +616,7 @@ impl EdgeFaces {
     /// The faces of `w` now on edge `key`, which is not in `changed`.
     fn unchanged(&mut self, w: &Work, key: u64) -> Vec<u32> {
         let (a, b) = ((key >> 32) as u32, key as u32);
-        let row = |v: u32| match v as usize {
-            v if v + 1 < self.first.len() => &self.row[self.first[v]..self.first[v + 1]],
-            _ => &[],
-        };
-        let (ra, rb) = (row(a), row(b));
+        let (ra, rb) = (self.rows.at(a), self.rows.at(b));
         let short = if ra.len() <= rb.len() { ra } else { rb };
         if short.len() <= LONG_ROW {
             return short
@@ -2082,25 +2055,23 @@ pub(crate) mod tests {
         insert_cap(&mut m, 0, 0, 0.5);
         assert_eq!(m.triangles.len(), 514);
         // The face across the cap, and its third corner y.
-        let g = m
+        let across = |t: &&[u32; 3]| (0..3).any(|k| t[k] == b && t[(k + 1) % 3] == a);
+        let Some(y) = m
             .triangles
             .iter()
-            .position(|t| (0..3).any(|k| t[k] == b && t[(k + 1) % 3] == a))
-            .expect("the sphere is closed");
-        let y = m.triangles[g]
-            .into_iter()
-            .find(|&v| v != a && v != b)
-            .expect("three corners");
+            .find(across)
+            .and_then(|t| t.iter().copied().find(|&v| v != a && v != b))
+        else {
+            panic!("the sphere is closed");
+        };
         // The twin: one face of vertex y uses a copy 1e-9 mm off.
         let twin = m.positions.len() as u32;
         m.positions
             .push(m.positions[y as usize] + DVec3::new(1e-9, 0.0, 0.0));
-        let h = m
-            .triangles
-            .iter()
-            .position(|t| t.contains(&y))
-            .expect("y is used");
-        for v in &mut m.triangles[h] {
+        let Some(h) = m.triangles.iter_mut().find(|t| t.contains(&y)) else {
+            panic!("y is used");
+        };
+        for v in h.iter_mut() {
             if *v == y {
                 *v = twin;
             }
