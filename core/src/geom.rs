@@ -59,13 +59,17 @@ impl Aabb {
         self.size().length()
     }
     /// True when the boxes overlap (touching counts).
+    ///
+    /// All six comparisons are made, joined without branches: in the self-intersection
+    /// scan's inner loop (two boxes of nearby triangles) the outcome is a coin toss, and a
+    /// mispredicted branch costs more than the comparisons.
     pub fn overlaps(&self, o: &Aabb) -> bool {
-        self.min.x <= o.max.x
-            && o.min.x <= self.max.x
-            && self.min.y <= o.max.y
-            && o.min.y <= self.max.y
-            && self.min.z <= o.max.z
-            && o.min.z <= self.max.z
+        (self.min.x <= o.max.x)
+            & (o.min.x <= self.max.x)
+            & (self.min.y <= o.max.y)
+            & (o.min.y <= self.max.y)
+            & (self.min.z <= o.max.z)
+            & (o.min.z <= self.max.z)
     }
 }
 

@@ -175,6 +175,59 @@ fn bad_files_get_one_line_errors() {
     assert!(err_of(&buf, "n.stl").contains("NaN"));
 }
 
+/// The binary STL reader welds as it parses: the same mesh as welding its triangle soup
+/// (positions in first-seen order), in the file's order and in a shuffled one (where the
+/// weld's memo of recent positions turns itself off); `-0.0` and `0.0` are one vertex.
+#[test]
+fn a_binary_stl_welds_as_it_parses_as_its_soup_welds() {
+    let bear = io::load(&demo_path()).unwrap();
+    let n = bear.triangles.len();
+    let mut shuffled = bear.triangles.clone();
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    for i in (1..n).rev() {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        shuffled.swap(i, (x % (i as u64 + 1)) as usize);
+    }
+    for triangles in [bear.triangles.clone(), shuffled] {
+        let indexed = Mesh::new(bear.positions.clone(), triangles);
+        let mut buf = Vec::new();
+        io::write_stl(&indexed, &mut buf).unwrap();
+        let loaded = io::load_bytes(&buf, Some(Format::Stl), Path::new("b.stl")).unwrap();
+        // The soup as the file holds it (f32 corners), welded by one plain map.
+        let mut ids: std::collections::HashMap<[u64; 3], u32> = Default::default();
+        let mut want = Mesh::default();
+        for t in 0..n {
+            let tri = indexed.corners(t).map(|p| {
+                let p = p.as_vec3().as_dvec3();
+                *ids.entry(p.to_array().map(|c| (c + 0.0).to_bits()))
+                    .or_insert_with(|| {
+                        want.positions.push(p);
+                        want.positions.len() as u32 - 1
+                    })
+            });
+            want.triangles.push(tri);
+        }
+        assert_eq!(loaded.positions.len(), 13826);
+        assert_eq!(loaded, want);
+    }
+    // A tetrahedron whose first corner is written as (0, 0, 0) and as (-0, 0, 0).
+    let p = [
+        glam::DVec3::ZERO,
+        glam::DVec3::X,
+        glam::DVec3::Y,
+        glam::DVec3::Z,
+        glam::DVec3::new(-0.0, 0.0, -0.0),
+    ];
+    let tet = Mesh::new(p.to_vec(), vec![[0, 2, 1], [4, 1, 3], [4, 3, 2], [1, 2, 3]]);
+    let mut buf = Vec::new();
+    io::write_stl(&tet, &mut buf).unwrap();
+    let loaded = io::load_bytes(&buf, Some(Format::Stl), Path::new("t.stl")).unwrap();
+    assert_eq!(loaded.positions.len(), 4);
+    assert!(MeshReport::of(&loaded, true, &Tolerances::default()).is_closed_manifold());
+}
+
 #[test]
 fn report_names_the_defects_of_the_broken_models() {
     let tol = Tolerances::default();

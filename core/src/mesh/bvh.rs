@@ -761,8 +761,9 @@ impl Bvh {
             let others = if a == b {
                 &ta[k + 1..]
             } else {
+                // (`common` is `NONE`-padded, and a valid triangle names no `NONE`.)
                 if !bi.overlaps(&nb.bbox)
-                    || ti.iter().any(|v| ib.common.contains(v))
+                    || shares_any(ti, ib.common)
                     || ib.obb.as_ref().is_some_and(|o| {
                         triangle_outside(mesh.corners(iu).map(|q| q - info.origin), o)
                     })
@@ -776,8 +777,10 @@ impl Bvh {
                 if !valid[ju] {
                     continue;
                 }
+                // One branch on both tests, each made without branches (the outcomes
+                // of nearby pairs are hard to predict).
                 let tj = mesh.triangles[ju];
-                if ti.iter().any(|v| tj.contains(v)) || !bi.overlaps(&self.tri_boxes[ju]) {
+                if shares_any(ti, tj) | !bi.overlaps(&self.tri_boxes[ju]) {
                     continue;
                 }
                 if tritri::triangles_meet(mesh.corners(iu), mesh.corners(ju)) {
@@ -1644,6 +1647,13 @@ impl NodeStats {
         mean: DVec3::ZERO,
         cov: [0.0; 6],
     };
+}
+
+/// Triangles `a` and `b` have a corner index in common: the nine comparisons, joined
+/// without branches.
+fn shares_any(a: [u32; 3], b: [u32; 3]) -> bool {
+    let row = |v: u32| (v == b[0]) | (v == b[1]) | (v == b[2]);
+    row(a[0]) | row(a[1]) | row(a[2])
 }
 
 fn shares_corner(a: &[u32; 3], b: &[u32; 3]) -> bool {

@@ -61,11 +61,12 @@ pub fn load_bytes(bytes: &[u8], format: Option<Format>, path: &Path) -> Result<M
             Error::format(path, "unknown mesh format; use a .obj, .stl or .ply file")
         })?,
     };
-    let mut mesh = match format {
-        Format::Obj => read_obj(bytes, path)?,
+    // The binary STL reader welds as it parses (`true`).
+    let (mut mesh, welded) = match format {
+        Format::Obj => (read_obj(bytes, path)?, false),
         Format::Stl => read_stl(bytes, path)?,
-        Format::Ply => read_ply(bytes, path)?,
-        Format::ThreeMf => super::threemf::read_3mf(bytes, path)?,
+        Format::Ply => (read_ply(bytes, path)?, false),
+        Format::ThreeMf => (super::threemf::read_3mf(bytes, path)?, false),
     };
     if mesh.triangles.len() > MAX_TRIANGLES {
         return Err(Error::format(
@@ -77,7 +78,9 @@ pub fn load_bytes(bytes: &[u8], format: Option<Format>, path: &Path) -> Result<M
         ));
     }
     check_loaded(&mesh, path)?;
-    mesh.weld_exact();
+    if !welded {
+        mesh.weld_exact();
+    }
     if mesh.triangles.is_empty() {
         return Err(Error::format(path, "the file holds no triangles"));
     }
@@ -111,12 +114,17 @@ fn sniff(bytes: &[u8]) -> Option<Format> {
     None
 }
 
+/// The error for vertex `i`, which has a NaN or infinite coordinate.
+fn non_finite(path: &Path, i: usize) -> Error {
+    Error::format(
+        path,
+        format!("vertex {i} has a NaN or infinite coordinate; repair the model in its editor"),
+    )
+}
+
 fn check_loaded(mesh: &Mesh, path: &Path) -> Result<()> {
     if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
-        return Err(Error::format(
-            path,
-            format!("vertex {i} has a NaN or infinite coordinate; repair the model in its editor"),
-        ));
+        return Err(non_finite(path, i));
     }
     let n = mesh.positions.len() as u32;
     if let Some((t, tri)) = mesh
@@ -262,7 +270,8 @@ fn starts_with_solid(bytes: &[u8]) -> bool {
         .is_some_and(|w| w.eq_ignore_ascii_case(b"solid"))
 }
 
-fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
+/// An STL file's mesh, and whether it is welded already (a binary one is).
+fn read_stl(bytes: &[u8], path: &Path) -> Result<(Mesh, bool)> {
     let declared = (bytes.len() >= 84)
         .then(|| u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
     let binary_len_ok = declared.is_some_and(|n| 84 + 50 * n == bytes.len() as u64);
@@ -270,13 +279,13 @@ fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let solid = starts_with_solid(bytes);
     let textual = solid && !bytes[..bytes.len().min(4096)].contains(&0);
     if binary_len_ok && !textual {
-        return read_stl_binary(bytes, path);
+        return Ok((read_stl_binary(bytes, path)?, true));
     }
     if solid {
         return match read_stl_ascii(bytes, path) {
             // A binary file whose header says "solid" and whose first records have no NUL.
-            Err(_) if binary_len_ok => read_stl_binary(bytes, path),
-            r => r,
+            Err(_) if binary_len_ok => Ok((read_stl_binary(bytes, path)?, true)),
+            r => r.map(|m| (m, false)),
         };
     }
     let Some(n) = declared else {
@@ -300,6 +309,11 @@ fn read_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
 
 /// Precondition: `bytes.len() == 84 + 50 · count` (checked by the caller), so the count is
 /// backed by the bytes before anything is allocated.
+///
+/// Welds as it parses ([`super::Welder`], the result of [`Mesh::weld_exact`] on the
+/// triangle soup), so the soup of three positions per triangle is never held. A NaN or
+/// infinite coordinate is refused here, named by its corner in the soup (`3·face + k`), as
+/// the check after the other readers names it.
 fn read_stl_binary(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let records = bytes.get(84..).unwrap_or_default().chunks_exact(50);
     let n = records.len();
@@ -309,21 +323,26 @@ fn read_stl_binary(bytes: &[u8], path: &Path) -> Result<Mesh> {
             format!("the file holds {n} triangles; at most {MAX_TRIANGLES} are read (decimate it first)"),
         ));
     }
-    let mut mesh = Mesh {
-        positions: Vec::with_capacity(3 * n),
-        triangles: Vec::with_capacity(n),
-    };
+    // A closed mesh has about half as many vertices as triangles.
+    let mut welder = super::Welder::new(n / 2 + 1024);
+    let mut triangles = Vec::with_capacity(n);
     let f = |b: &[u8], o: usize| f32::from_le_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]) as f64;
-    for rec in records {
-        let base = mesh.positions.len() as u32;
-        for k in 0..3 {
+    for (t, rec) in records.enumerate() {
+        let mut tri = [0u32; 3];
+        for (k, v) in tri.iter_mut().enumerate() {
             let o = 12 + 12 * k;
-            mesh.positions
-                .push(DVec3::new(f(rec, o), f(rec, o + 4), f(rec, o + 8)));
+            let p = DVec3::new(f(rec, o), f(rec, o + 4), f(rec, o + 8));
+            if !p.is_finite() {
+                return Err(non_finite(path, 3 * t + k));
+            }
+            *v = welder.vertex(p);
         }
-        mesh.triangles.push([base, base + 1, base + 2]);
+        triangles.push(tri);
     }
-    Ok(mesh)
+    Ok(Mesh {
+        positions: welder.into_positions(),
+        triangles,
+    })
 }
 
 /// Reads an ASCII STL. The solid's name may hold any bytes (Latin-1 names are common): only

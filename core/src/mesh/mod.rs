@@ -121,39 +121,27 @@ impl Mesh {
     }
     /// Merges vertices at exactly the same position (bit-equal after `+0.0`), rewrites
     /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
-    /// deterministic. Corner indices out of range are left as they are. On every core for
-    /// a big mesh ([`Mesh::weld_exact_sharded`], the same result).
+    /// deterministic. Corner indices out of range are left as they are.
+    ///
+    /// One pass on this thread ([`Welder`]). A corner's position is first looked up in a
+    /// small table of positions seen lately ([`RecentPositions`]), which stays in cache: a mesh's file
+    /// names a vertex again a few triangles on (an STL of a closed mesh names each vertex
+    /// about six times, nine in ten repeats within 100 corners), so most corners never
+    /// reach the big map. The table only remembers what the map says, so the result is the
+    /// same with or without it; it turns itself off where it rarely hits (triangles in a
+    /// random order).
     pub fn weld_exact(&mut self) {
-        if self.triangles.len() < WELD_SHARDED_FROM {
-            self.weld_exact_serial();
-        } else {
-            self.weld_exact_sharded();
-        }
-    }
-
-    /// [`Mesh::weld_exact`] in one pass on this thread.
-    fn weld_exact_serial(&mut self) {
         // A closed mesh has about half as many vertices as triangles; a triangle soup
-        // (STL) has six times that many positions. Sizing the table for the vertices, not
-        // the positions, keeps it in cache (it grows if a mesh shares fewer corners).
-        let expected = self.positions.len().min(self.triangles.len() / 2 + 1024);
-        let mut map: HashMap<[u64; 3], u32> =
-            HashMap::with_capacity_and_hasher(expected, Default::default());
-        let mut new_pos = Vec::with_capacity(self.positions.len());
+        // (STL) has six times that many positions.
+        let mut welder = Welder::new(self.positions.len().min(self.triangles.len() / 2 + 1024));
         let mut remap = vec![u32::MAX; self.positions.len()];
-        let key = position_key;
         for tri in &self.triangles {
             for &i in tri {
                 let i = i as usize;
                 if i >= remap.len() || remap[i] != u32::MAX {
                     continue;
                 }
-                let p = self.positions[i];
-                let id = *map.entry(key(p)).or_insert_with(|| {
-                    new_pos.push(p);
-                    (new_pos.len() - 1) as u32
-                });
-                remap[i] = id;
+                remap[i] = welder.vertex(self.positions[i]);
             }
         }
         for tri in &mut self.triangles {
@@ -163,70 +151,7 @@ impl Mesh {
                 }
             }
         }
-        self.positions = new_pos;
-    }
-    /// [`Mesh::weld_exact`] with the positions split among the cores by a hash of their
-    /// key: each core finds, for the corners whose position falls to it, the first corner
-    /// at that position; the new vertices are then numbered in the order of those first
-    /// corners, which is the order the serial weld numbers them in.
-    fn weld_exact_sharded(&mut self) {
-        use rayon::prelude::*;
-        use std::sync::atomic::{AtomicU32, Ordering::Relaxed};
-        let n = self.positions.len();
-        let corners = self.triangles.len() * 3;
-        if corners >= u32::MAX as usize {
-            return self.weld_exact_serial();
-        }
-        let shards = rayon::current_num_threads().clamp(1, 8);
-        let shard_of = |k: &[u64; 3]| {
-            let h = (k[0] ^ k[1].rotate_left(21) ^ k[2].rotate_left(42))
-                .wrapping_mul(0x9E37_79B9_7F4A_7C15);
-            ((h >> 32) as usize * shards) >> 32
-        };
-        // Per corner, the first corner at its position (`NONE`: its index is out of range).
-        const NONE: u32 = u32::MAX;
-        let first_of: Vec<AtomicU32> = (0..corners).map(|_| AtomicU32::new(NONE)).collect();
-        let (positions, triangles) = (&self.positions, &self.triangles);
-        let expected = n.min(triangles.len() / 2 + 1024) / shards + 1;
-        (0..shards).into_par_iter().for_each(|s| {
-            let mut map: HashMap<[u64; 3], u32> =
-                HashMap::with_capacity_and_hasher(expected, Default::default());
-            for (t, tri) in triangles.iter().enumerate() {
-                for (k, &i) in tri.iter().enumerate() {
-                    let Some(&p) = positions.get(i as usize) else {
-                        continue;
-                    };
-                    let key = position_key(p);
-                    if shard_of(&key) != s {
-                        continue;
-                    }
-                    let c = (3 * t + k) as u32;
-                    first_of[c as usize].store(*map.entry(key).or_insert(c), Relaxed);
-                }
-            }
-        });
-        // The new index of each first corner, in corner order.
-        let mut id_of = vec![NONE; corners];
-        let mut new_pos = Vec::with_capacity(n.min(corners));
-        for (c, f) in first_of.iter().enumerate() {
-            if f.load(Relaxed) == c as u32 {
-                id_of[c] = new_pos.len() as u32;
-                new_pos.push(positions[triangles[c / 3][c % 3] as usize]);
-            }
-        }
-        self.triangles
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(1 << 14)
-            .for_each(|(t, tri)| {
-                for (k, i) in tri.iter_mut().enumerate() {
-                    let f = first_of[3 * t + k].load(Relaxed);
-                    if f != NONE {
-                        *i = id_of[f as usize];
-                    }
-                }
-            });
-        self.positions = new_pos;
+        self.positions = welder.into_positions();
     }
 
     /// Merges vertices closer than `tol_mm` (grid-hashed, deterministic), then drops
@@ -450,36 +375,155 @@ pub fn sort_by_vertex<T: Ord + Copy + Default>(
     *items = out;
 }
 
-/// Triangles from which [`Mesh::weld_exact`] runs on every core (below it the one pass
-/// on this thread is as fast).
-const WELD_SHARDED_FROM: usize = 1 << 15;
+/// Numbers positions in first-seen order, one number per exact position (bit-equal after
+/// `+0.0`): the core of [`Mesh::weld_exact`], also used by readers that weld as they parse
+/// (the binary STL reader, which so never holds the triangle soup).
+pub(crate) struct Welder {
+    map: HashMap<[u64; 3], u32>,
+    recent: RecentPositions,
+    positions: Vec<DVec3>,
+}
+
+impl Welder {
+    /// `expected`: about how many distinct positions will come (the map is sized for
+    /// them, and grows past).
+    pub(crate) fn new(expected: usize) -> Welder {
+        Welder {
+            map: HashMap::with_capacity_and_hasher(expected, Default::default()),
+            recent: RecentPositions::new(),
+            positions: Vec::with_capacity(expected),
+        }
+    }
+
+    /// The vertex at `p`: the one numbered for its position before, else a new one.
+    pub(crate) fn vertex(&mut self, p: DVec3) -> u32 {
+        let key = position_key(p);
+        let (map, positions) = (&mut self.map, &mut self.positions);
+        self.recent.get_or_insert(key, || {
+            *map.entry(key).or_insert_with(|| {
+                positions.push(p);
+                (positions.len() - 1) as u32
+            })
+        })
+    }
+
+    /// The positions numbered, in first-seen order.
+    pub(crate) fn into_positions(self) -> Vec<DVec3> {
+        self.positions
+    }
+}
+
+/// A direct-mapped memo of position keys → vertex ids for [`Mesh::weld_exact`]: 2¹⁰
+/// slots (32 KiB, in the first-level cache), each holding the last key that hashed to it.
+/// It answers only with what `get_or_insert`'s fallback gave for that key, so it never
+/// changes a result. After [`RecentPositions::TRIAL`] lookups it turns itself off when
+/// fewer than one in eight hit (then a lookup costs only the map's).
+struct RecentPositions {
+    slots: Vec<([u64; 3], u32)>,
+    lookups: usize,
+    hits: usize,
+    on: bool,
+}
+
+impl RecentPositions {
+    const BITS: u32 = 10;
+    /// Lookups after which the hit rate is judged.
+    const TRIAL: usize = 1 << 16;
+
+    fn new() -> RecentPositions {
+        RecentPositions {
+            // Empty: the id `u32::MAX` is never handed out (ids index fewer vertices).
+            slots: vec![([u64::MAX; 3], u32::MAX); 1 << Self::BITS],
+            lookups: 0,
+            hits: 0,
+            on: true,
+        }
+    }
+
+    /// The id of `key`: the remembered one, else `fallback()`'s (then remembered).
+    fn get_or_insert(&mut self, key: [u64; 3], fallback: impl FnOnce() -> u32) -> u32 {
+        if !self.on {
+            return fallback();
+        }
+        let h = (key[0].wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ key[1])
+            .wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+            ^ key[2];
+        let slot = (h.wrapping_mul(0x1656_67B1_9E37_79F9) >> (64 - Self::BITS)) as usize;
+        self.lookups += 1;
+        let entry = &mut self.slots[slot];
+        if entry.1 != u32::MAX && entry.0 == key {
+            self.hits += 1;
+            return entry.1;
+        }
+        let id = fallback();
+        *entry = (key, id);
+        if self.lookups == Self::TRIAL && self.hits < Self::TRIAL / 8 {
+            self.on = false;
+        }
+        id
+    }
+}
 
 #[cfg(test)]
 mod sort_tests {
     use proptest::prelude::*;
 
     proptest! {
-        /// The weld on every core gives the serial weld's mesh: the same vertices in the
-        /// same order, the same triangles, out-of-range corners (index ≥ 40) kept.
+        /// The weld (with its memo of recent positions) gives the plain map weld's mesh:
+        /// the same vertices in first-seen order, the same triangles, out-of-range
+        /// corners (index ≥ 40) kept, `-0.0` and `0.0` one vertex. Long inputs also run
+        /// past the memo's trial, where a shuffled order turns it off.
         #[test]
-        fn the_sharded_weld_is_the_serial_weld(
+        fn the_weld_is_the_plain_map_weld(
             tris in proptest::collection::vec([0u32..44, 0u32..44, 0u32..44], 0..300),
             coords in proptest::collection::vec((0u8..4, 0u8..4, prop_oneof![Just(0.0), Just(-0.0), Just(1.0)]), 40),
+            repeat in 1usize..300,
         ) {
-            let positions = coords
+            let positions: Vec<glam::DVec3> = coords
                 .iter()
                 .map(|&(x, y, z)| glam::DVec3::new(x as f64, y as f64, z))
                 .collect();
+            let tris: Vec<[u32; 3]> = tris.iter().cycle().take(tris.len() * repeat).copied().collect();
             let mesh = super::Mesh { positions, triangles: tris };
-            let (mut a, mut b) = (mesh.clone(), mesh);
-            a.weld_exact_serial();
-            b.weld_exact_sharded();
-            prop_assert_eq!(&a.triangles, &b.triangles);
-            let bits = |m: &super::Mesh| {
-                m.positions.iter().map(|p| p.to_array().map(f64::to_bits)).collect::<Vec<_>>()
+            let mut a = mesh.clone();
+            a.weld_exact();
+            // The plain weld: first-seen order, one map.
+            let mut ids: std::collections::HashMap<[u64; 3], u32> = Default::default();
+            let mut want_pos = Vec::new();
+            let want_tris: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|i| {
+                match mesh.positions.get(i as usize) {
+                    Some(&p) => *ids.entry(super::position_key(p)).or_insert_with(|| {
+                        want_pos.push(p);
+                        (want_pos.len() - 1) as u32
+                    }),
+                    None => i,
+                }
+            })).collect();
+            prop_assert_eq!(&a.triangles, &want_tris);
+            let bits = |p: &[glam::DVec3]| {
+                p.iter().map(|p| p.to_array().map(f64::to_bits)).collect::<Vec<_>>()
             };
-            prop_assert_eq!(bits(&a), bits(&b));
+            prop_assert_eq!(bits(&a.positions), bits(&want_pos));
             prop_assert!(a.positions.len() <= 40);
+        }
+
+        /// The memo of recent positions answers what its fallback said for a key, on or
+        /// off: a long run of keys that collide in its slots and keys in random order.
+        #[test]
+        fn the_memo_of_recent_positions_only_remembers(
+            keys in proptest::collection::vec(0u64..5000, 1..2000),
+            rounds in 1usize..40,
+        ) {
+            let mut memo = super::RecentPositions::new();
+            let mut n = 0u32;
+            let mut truth = std::collections::HashMap::new();
+            for r in 0..rounds {
+                for &k in &keys {
+                    let key = [k.wrapping_mul(r as u64 + 1), k, 7];
+                    let id = memo.get_or_insert(key, || *truth.entry(key).or_insert_with(|| { n += 1; n }));
+                    prop_assert_eq!(Some(&id), truth.get(&key));
+                }
+            }
         }
 
         /// Each vertex's row holds exactly the kept faces at it, ascending; a vertex past

@@ -200,14 +200,16 @@ struct Pass {
     counts: Counts,
     /// Another pass over `mesh` would do nothing: this one changed the mesh only by
     /// merging (step a), by dropping and splitting caps until none was left (b, within
-    /// its budget, none left as a sliver) and by dropping duplicates (c); every output
-    /// vertex kept its own position (a vertex merged into another stands in for it where
-    /// all of that one's faces went, and may be near a third); and the diagonal of the used
-    /// vertices' box (so every tolerance) is the same. Then the vertices are more than the
-    /// tolerance apart (a vertex is kept only when no earlier kept one is that near), no
-    /// face is flat or repeated, and steps d–h, which found nothing to do in these faces
-    /// and vertices, would find nothing again: the pass would return `mesh` as it is. A
-    /// property test checks this on spoiled spheres.
+    /// its budget) and by dropping duplicates (c), and the diagonal of the used vertices'
+    /// box (so every tolerance) is the same. Caps b left as slivers (a quad whose other
+    /// diagonal would make a cap again) are allowed only where c then dropped nothing, so
+    /// that their last look saw the faces the output has. Every output vertex stands at
+    /// its kept vertex's position ([`assemble`]), so the vertices are more than the
+    /// tolerance apart (a vertex is kept only when no earlier kept one is that near); no
+    /// face is repeated or flat but those slivers, each of which b would look at, on the
+    /// same faces, and leave again; and steps d–h, which found nothing to do in these
+    /// faces and vertices, would find nothing again: the pass would return `mesh` as it
+    /// is. A property test checks this on spoiled spheres.
     settled: bool,
 }
 
@@ -276,20 +278,6 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
 
     // The output, and the net vertex counts.
     let (out, kept, merged, split_vertices) = assemble(input, &w, &shell_of, &verdict.drop);
-    // Each output vertex sits at the lowest input vertex of its corners left: where every
-    // face of a kept vertex went, that is one merged into it, which may be nearer another.
-    let moved = {
-        let bits = |p: DVec3| p.to_array().map(f64::to_bits);
-        let mut at = vec![NONE; out.positions.len()];
-        for (f, t) in kept.iter().zip(&out.triangles) {
-            for (k, &v) in t.iter().enumerate() {
-                at[v as usize] = w.faces[*f][k];
-            }
-        }
-        at.iter()
-            .zip(&out.positions)
-            .any(|(&o, &p)| o == NONE || bits(w.pos[o as usize]) != bits(p))
-    };
     // Faces past the input's are halves appended by step b.
     let origin = kept
         .iter()
@@ -307,9 +295,10 @@ fn clean_once(mesh: &Mesh, tol: &Tolerances) -> Pass {
         inner: verdict.inner,
         tiny: verdict.tiny,
     };
+    // A cap step b left as it is stays so in another pass unless step c took a face
+    // (maybe its neighbour) from the mesh step b ended with.
     let settled = !caps_left
-        && caps_kept == 0
-        && !moved
+        && (caps_kept == 0 || duplicate == 0)
         && !crowded_edges
         && !fans_split
         && flipped == 0
@@ -1058,14 +1047,15 @@ fn orient(w: &mut Work, partner: &[u32]) -> (Vec<u32>, Vec<Shell>, usize) {
     let mut shell_of = vec![NONE; nf];
     let mut turn = vec![false; nf];
     let mut shells = Vec::new();
-    let mut flipped = 0;
+    // Per shell, its faces and those the search turned.
+    let mut sizes: Vec<(usize, usize)> = Vec::new();
     let mut queue = VecDeque::new();
     for start in 0..nf {
         if !w.alive[start] || shell_of[start] != NONE {
             continue;
         }
         let id = shells.len() as u32;
-        let mut faces = vec![start as u32];
+        let (mut size, mut turned) = (1, 0);
         let (mut closed, mut orientable) = (true, true);
         shell_of[start] = id;
         queue.push_back(start);
@@ -1082,29 +1072,38 @@ fn orient(w: &mut Work, partner: &[u32]) -> (Vec<u32>, Vec<Shell>, usize) {
                 if shell_of[gf] == NONE {
                     shell_of[gf] = id;
                     turn[gf] = want;
-                    faces.push(gf as u32);
+                    size += 1;
+                    turned += usize::from(want);
                     queue.push_back(gf);
                 } else if turn[gf] != want {
                     orientable = false;
                 }
             }
         }
-        faces.sort_unstable();
-        if orientable {
-            let n_turn = faces.iter().filter(|&&f| turn[f as usize]).count();
-            let invert = 2 * n_turn > faces.len();
-            for &f in &faces {
-                if turn[f as usize] != invert {
-                    w.flip(f as usize);
-                    flipped += 1;
-                }
-            }
-        }
+        sizes.push((size, turned));
         shells.push(Shell {
-            faces,
+            faces: Vec::with_capacity(size),
             closed,
             orientable,
         });
+    }
+    // Each shell's faces in index order (one pass, no sort); a shell's faces are
+    // partnered only with each other, so turning one shell leaves the others' search as
+    // it was.
+    let mut flipped = 0;
+    for f in 0..nf {
+        let id = shell_of[f];
+        if id == NONE {
+            continue;
+        }
+        let shell = &mut shells[id as usize];
+        shell.faces.push(f as u32);
+        let (size, turned) = sizes[id as usize];
+        let invert = 2 * turned > size;
+        if shell.orientable && turn[f] != invert {
+            w.flip(f);
+            flipped += 1;
+        }
     }
     (shell_of, shells, flipped)
 }
@@ -1375,8 +1374,10 @@ impl BoxTree {
 /// Builds the output mesh from the surviving faces and counts, net, the vertices merged
 /// and the vertices split: input vertices and output vertices joined by face corners
 /// form groups; a group of m input and k output vertices merged m − 1 and split one
-/// vertex when k > 1. Each output vertex takes the position of the lowest input vertex
-/// at its corners, and output vertices are ordered by that input vertex.
+/// vertex when k > 1. Each output vertex takes its working vertex's position (the kept
+/// vertex of its merge, so output vertices stay more than the merge tolerance apart, even
+/// where all the kept vertex's own faces went), and output vertices are ordered by the
+/// lowest input vertex at their corners.
 fn assemble(
     input: &[DVec3],
     w: &Work,
@@ -1422,7 +1423,7 @@ fn assemble(
     let mut positions = Vec::with_capacity(order.len());
     for (i, &o) in order.iter().enumerate() {
         remap[o as usize] = i as u32;
-        positions.push(input[low[o as usize] as usize]);
+        positions.push(w.pos[o as usize]);
     }
     let triangles = keep
         .iter()
@@ -1955,8 +1956,8 @@ pub(crate) mod tests {
                         insert_cap(&mut m, f, i % 3, (1.0 + at as f64 / 10.0) * merge_mm / len);
                     }
                     // Every face of a vertex moved to its twin 0.8 tolerances off, and one
-                    // of them repeated on the vertex itself: the repeat goes, and the
-                    // vertex stands where its twin was.
+                    // of them repeated on the vertex itself: the repeat goes, the twin
+                    // merges into the vertex, which keeps its own position.
                     7 => {
                         let v = m.triangles[f][i % 3];
                         let twin = m.positions.len() as u32;
@@ -2002,6 +2003,43 @@ pub(crate) mod tests {
         }
     }
 
+    /// A vertex all of whose faces moved to a twin 0.8 merge tolerances off, one of them
+    /// also left on the vertex itself: the repeat goes and the twin merges into the vertex
+    /// (the lower index). The output vertex stands at the kept vertex, not at the twin
+    /// whose faces it took, so it cannot come within the tolerance of a third vertex, and
+    /// the pass is settled.
+    #[test]
+    fn a_merged_vertex_stands_at_the_kept_one() {
+        let mut m = sphere(1);
+        let merge_mm = tol().repair_merge_rel * m.bbox().diagonal();
+        let v = 5u32;
+        let at = m.positions[v as usize];
+        let twin = m.positions.len() as u32;
+        let twin_at = at + DVec3::X * 0.8 * merge_mm;
+        m.positions.push(twin_at);
+        let mut first = None;
+        for t in m.triangles.iter_mut() {
+            if let Some(k) = t.iter().position(|&c| c == v) {
+                first.get_or_insert(*t);
+                t[k] = twin;
+            }
+        }
+        let Some(first) = first else {
+            panic!("vertex {v} is on no face");
+        };
+        m.triangles.push(first);
+        let once = clean_once(&m, &tol());
+        // Net counts: the twin's corners went to the vertex, whose own corners all went.
+        assert_eq!((once.counts.merged, once.counts.duplicate), (0, 1));
+        assert!(once.settled, "{}", once.counts.report());
+        assert!(once.mesh.positions.contains(&at));
+        assert!(!once.mesh.positions.contains(&twin_at));
+        assert!(is_closed(&once.mesh));
+        let again = clean_once(&once.mesh, &tol());
+        assert!(again.counts.is_zero(), "{}", again.counts.report());
+        assert_eq!(again.mesh, once.mesh);
+    }
+
     /// A pyramid on a quad whose short edge v1v2 is half again the merge tolerance: each
     /// diagonal of the quad makes one face a cap (its third corner within the tolerance of
     /// the long edge), and dropping it puts the other diagonal in. Cleaning used to turn
@@ -2038,10 +2076,32 @@ pub(crate) mod tests {
             let want_flat = *t == on_uv2[0] || *t == on_v1x[1];
             assert_eq!(flat(&corners).is_some(), want_flat, "{t:?}");
         }
-        for m in [a, b] {
-            let (c, r) = clean_twice(&m);
+        for m in [&a, &b] {
+            let (c, r) = clean_twice(m);
             assert!(r.is_empty(), "{r}");
-            assert_eq!(c, m);
+            assert_eq!(&c, m);
+        }
+        // With a twin of the apex a nanometre off (inside the box) on one side: the pass
+        // merges it and leaves the sliver, and is settled (another pass would leave it
+        // too). With a side repeated as well, step c drops the repeat after the sliver's
+        // last look: not settled, and the second pass changes nothing.
+        for m in [a, b] {
+            let mut twinned = m.clone();
+            twinned
+                .positions
+                .push(positions[apex as usize] - DVec3::splat(1e-9));
+            twinned.triangles[0][2] = 5;
+            let once = clean_once(&twinned, &tol());
+            assert_eq!(once.counts.merged, 1);
+            assert!(once.settled, "{}", once.counts.report());
+            assert_eq!(once.mesh, m);
+            let again = clean_once(&once.mesh, &tol());
+            assert!(again.counts.is_zero(), "{}", again.counts.report());
+            twinned.triangles.push(twinned.triangles[1]);
+            let once = clean_once(&twinned, &tol());
+            assert_eq!((once.counts.merged, once.counts.duplicate), (1, 1));
+            assert!(!once.settled);
+            assert!(clean_once(&once.mesh, &tol()).counts.is_zero());
         }
     }
 
