@@ -2,7 +2,7 @@
 //! transparent huge pages where the kernel offers them (Linux).
 //!
 //! Checking a million-triangle model fills a few hundred megabytes of fresh memory
-//! (the file, the triangle soup, the weld's tables, the hierarchy). With 4 KiB pages each
+//! (the file, the weld's tables, the clean-up's and the scan's arrays, the hierarchy). With 4 KiB pages each
 //! first touch is a page fault: ~130 000 of them for `info` of a 793k-triangle model,
 //! about an eighth of its run time. Most Linux systems ship transparent huge pages in
 //! `madvise` mode, so a block only gets 2 MiB pages when asked: this allocator asks for

@@ -173,6 +173,20 @@ fn bad_files_get_one_line_errors() {
     let mut buf = Vec::new();
     io::write_stl(&m, &mut buf).unwrap();
     assert!(err_of(&buf, "n.stl").contains("NaN"));
+    // The reader welds as it parses, and names a bad corner as the soup's vertex
+    // 3·face + corner, as the check after the other readers does: face 2, corner 1.
+    for bad in [f64::NAN, f64::INFINITY] {
+        let mut p: Vec<glam::DVec3> = (0..9).map(|i| glam::DVec3::splat(i as f64)).collect();
+        p[7].y = bad;
+        let soup = Mesh::new(p, vec![[0, 1, 2], [3, 4, 5], [6, 7, 8]]);
+        let mut buf = Vec::new();
+        io::write_stl(&soup, &mut buf).unwrap();
+        let e = err_of(&buf, "n.stl");
+        assert!(
+            e.contains("vertex 7 has a NaN or infinite coordinate"),
+            "{e}"
+        );
+    }
 }
 
 /// The binary STL reader welds as it parses: the same mesh as welding its triangle soup

@@ -123,13 +123,13 @@ impl Mesh {
     /// triangles, and drops vertices no triangle uses. Keeps first-seen order, so it is
     /// deterministic. Corner indices out of range are left as they are.
     ///
-    /// One pass on this thread ([`Welder`]). A corner's position is first looked up in a
-    /// small table of positions seen lately ([`RecentPositions`]), which stays in cache: a mesh's file
-    /// names a vertex again a few triangles on (an STL of a closed mesh names each vertex
-    /// about six times, nine in ten repeats within 100 corners), so most corners never
-    /// reach the big map. The table only remembers what the map says, so the result is the
-    /// same with or without it; it turns itself off where it rarely hits (triangles in a
-    /// random order).
+    /// One pass on this thread ([`Welder`]): each vertex a triangle uses is looked up
+    /// once, first in a small table of positions seen lately ([`RecentPositions`]), which
+    /// stays in cache. In a triangle soup (an STL file: three vertices per triangle) a
+    /// position comes again a few triangles on (about six times each for a closed mesh,
+    /// nine in ten repeats within 100 corners), so most lookups never reach the big map.
+    /// The table only remembers what the map says, so the result is the same with or
+    /// without it; it turns itself off where it rarely hits (triangles in a random order).
     pub fn weld_exact(&mut self) {
         // A closed mesh has about half as many vertices as triangles; a triangle soup
         // (STL) has six times that many positions.
@@ -450,6 +450,11 @@ impl RecentPositions {
             ^ key[2];
         let slot = (h.wrapping_mul(0x1656_67B1_9E37_79F9) >> (64 - Self::BITS)) as usize;
         self.lookups += 1;
+        if self.lookups == Self::TRIAL && self.hits < Self::TRIAL / 8 {
+            // This lookup and every later one go to the map alone.
+            self.on = false;
+            return fallback();
+        }
         let entry = &mut self.slots[slot];
         if entry.1 != u32::MAX && entry.0 == key {
             self.hits += 1;
@@ -457,9 +462,6 @@ impl RecentPositions {
         }
         let id = fallback();
         *entry = (key, id);
-        if self.lookups == Self::TRIAL && self.hits < Self::TRIAL / 8 {
-            self.on = false;
-        }
         id
     }
 }
@@ -468,11 +470,67 @@ impl RecentPositions {
 mod sort_tests {
     use proptest::prelude::*;
 
+    /// A triangle soup of more than [`super::RecentPositions::TRIAL`] corners welds as one
+    /// plain map welds it, in the order a file lists a mesh's triangles (the memo stays
+    /// on) and shuffled (it turns itself off).
+    #[test]
+    fn a_soup_welds_with_the_memo_on_or_off() {
+        use glam::DVec3;
+        // A 160 × 160 grid of quads: 51 200 triangles, 153 600 corners.
+        let n = 160u32;
+        let at = |i: u32, j: u32| DVec3::new(i as f64, j as f64, ((i * j) % 7) as f64 * 0.25);
+        let mut tris: Vec<[DVec3; 3]> = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let [a, b, c, d] = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)];
+                tris.push([a, b, c]);
+                tris.push([a, c, d]);
+            }
+        }
+        let mut shuffled = tris.clone();
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for i in (1..shuffled.len()).rev() {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            shuffled.swap(i, (x % (i as u64 + 1)) as usize);
+        }
+        for (soup, memo_stays_on) in [(tris, true), (shuffled, false)] {
+            let positions: Vec<DVec3> = soup.iter().flatten().copied().collect();
+            let mut ids: std::collections::HashMap<[u64; 3], u32> = Default::default();
+            let mut want = super::Mesh::default();
+            for tri in &soup {
+                want.triangles.push(tri.map(|p| {
+                    *ids.entry(super::position_key(p)).or_insert_with(|| {
+                        want.positions.push(p);
+                        want.positions.len() as u32 - 1
+                    })
+                }));
+            }
+            let mut got = super::Mesh {
+                positions: positions.clone(),
+                triangles: (0..soup.len() as u32)
+                    .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+                    .collect(),
+            };
+            got.weld_exact();
+            assert_eq!(got, want);
+            assert_eq!(got.positions.len(), ((n + 1) * (n + 1)) as usize);
+            // The memo on its own, over the same corners.
+            let mut w = super::Welder::new(1024);
+            for &p in &positions {
+                w.vertex(p);
+            }
+            assert_eq!(w.recent.on, memo_stays_on);
+            assert_eq!(w.into_positions(), want.positions);
+        }
+    }
+
     proptest! {
-        /// The weld (with its memo of recent positions) gives the plain map weld's mesh:
-        /// the same vertices in first-seen order, the same triangles, out-of-range
-        /// corners (index ≥ 40) kept, `-0.0` and `0.0` one vertex. Long inputs also run
-        /// past the memo's trial, where a shuffled order turns it off.
+        /// The weld gives the plain map weld's mesh: the same vertices in first-seen
+        /// order, the same triangles, out-of-range corners (index ≥ 40) kept, `-0.0` and
+        /// `0.0` one vertex, unused vertices dropped. (Soups long enough for the memo's
+        /// trial: [`a_soup_welds_with_the_memo_on_or_off`].)
         #[test]
         fn the_weld_is_the_plain_map_weld(
             tris in proptest::collection::vec([0u32..44, 0u32..44, 0u32..44], 0..300),

@@ -43,8 +43,9 @@
 //! triangles in the same order) less the vertices no triangle uses.
 //!
 //! A pass runs again on its own output until that reports nothing, unless the pass was
-//! settled ([`Pass::settled`]: only merges, caps and duplicates, the box kept), which a
-//! property test shows a second pass would leave as it is. So a model with a few zero-area
+//! settled ([`Pass::settled`]: only merges, caps and duplicates, slivers left only where
+//! no duplicate went after, the box kept), which a property test shows a second pass would
+//! leave as it is. So a model with a few zero-area
 //! faces costs one pass, not two.
 
 use std::collections::VecDeque;
@@ -205,7 +206,8 @@ struct Pass {
     /// diagonal would make a cap again) are allowed only where c then dropped nothing, so
     /// that their last look saw the faces the output has. Every output vertex stands at
     /// its kept vertex's position ([`assemble`]), so the vertices are more than the
-    /// tolerance apart (a vertex is kept only when no earlier kept one is that near); no
+    /// tolerance apart (a vertex is kept only when no earlier kept one is that near, and a
+    /// settled pass split no fan); no
     /// face is repeated or flat but those slivers, each of which b would look at, on the
     /// same faces, and leave again; and steps d–h, which found nothing to do in these
     /// faces and vertices, would find nothing again: the pass would return `mesh` as it
@@ -1375,9 +1377,10 @@ impl BoxTree {
 /// and the vertices split: input vertices and output vertices joined by face corners
 /// form groups; a group of m input and k output vertices merged m − 1 and split one
 /// vertex when k > 1. Each output vertex takes its working vertex's position (the kept
-/// vertex of its merge, so output vertices stay more than the merge tolerance apart, even
-/// where all the kept vertex's own faces went), and output vertices are ordered by the
-/// lowest input vertex at their corners.
+/// vertex of its merge, so distinct kept vertices stay more than the merge tolerance apart,
+/// even where all the kept vertex's own faces went; a fan split's copies coincide with
+/// their original), and output vertices are ordered by the lowest input vertex at their
+/// corners.
 fn assemble(
     input: &[DVec3],
     w: &Work,
@@ -2103,6 +2106,21 @@ pub(crate) mod tests {
             assert!(!once.settled);
             assert!(clean_once(&once.mesh, &tol()).counts.is_zero());
         }
+        // The sliver's own neighbour across its long edge uv2 repeated the other way
+        // round: step b leaves the sliver on that neighbour, then step c cancels the
+        // pair, so the sliver has none left and another pass drops it. Not settled.
+        let mut with_reverse = pyramid(on_uv2);
+        let [p, q, r] = on_uv2[1];
+        with_reverse.triangles.push([p, r, q]);
+        let once = clean_once(&with_reverse, &tol());
+        assert!(once.counts.duplicate >= 2, "{}", once.counts.report());
+        assert!(!once.settled);
+        let again = clean_once(&once.mesh, &tol());
+        assert!(again.counts.degenerate > 0, "{}", again.counts.report());
+        let (a, _) = clean(&with_reverse, &tol());
+        let (b, r2) = clean(&a, &tol());
+        assert!(r2.is_empty(), "second clean: {r2}");
+        assert_eq!(a, b);
     }
 
     /// A closed sphere with a zero-area cap in a T-junction and a vertex twinned a
