@@ -1358,6 +1358,12 @@ fn star_contacts(
             continue;
         }
         let vu = v as u32;
+        let frame = star_frame(mesh, vu, s);
+        if frame.is_some_and(|(u1, u2)| wedges.one_ring(mesh, vu, s, u1, u2)) {
+            // One ring: no two of its triangles meet beyond v, nor fold over an edge
+            // (v, b) ([`WedgeSweep::one_ring`]), and none is repeated. Nothing to test.
+            continue;
+        }
         // Edges (v, w), w > v: pairs on a common edge, and duplicated faces once (at the
         // edge of their two smallest corners).
         edges.clear();
@@ -1411,7 +1417,7 @@ fn star_contacts(
             let (c, d) = others(tu, vu);
             tritri::meet_beyond_vertex(p(vu), p(a), p(b), p(c), p(d))
         };
-        wedges.candidates(mesh, vu, s);
+        wedges.sweep(mesh, vu, s, frame);
         for &(x, y) in &wedges.pairs {
             let (t, u) = (s[x as usize], s[y as usize]);
             if test(t, u) {
@@ -1452,27 +1458,17 @@ fn star_frame(mesh: &Mesh, v: u32, star: &[u32]) -> Option<(DVec3, DVec3)> {
 const RING_MAX: usize = 24;
 
 impl WedgeSweep {
-    /// Candidate pairs among the wedges at `v` of the triangles `star`: a superset of the
-    /// pairs whose wedges meet beyond `v`.
+    /// Candidate pairs among the wedges at `v` of the triangles `star` (positions in
+    /// `star`, into `pairs`): a superset of the pairs whose wedges meet beyond `v`, by
+    /// sorting the wedges' angular intervals in `frame`, the plane of [`star_frame`] (all
+    /// wild without one). [`star_contacts`] first asks [`WedgeSweep::one_ring`], which
+    /// skips this where it would propose only pairs sharing an edge.
     ///
     /// A linear map `L` onto the star's plane maps a wedge (the cone at `v` spanned by its
     /// two edges) onto the cone spanned by the images of the edges: an angular interval
     /// narrower than a half turn. A direction in two wedges maps into both intervals, or
     /// to zero, and a wedge holding a direction that maps to zero has an edge mapping to
     /// zero or two opposite edge images: those wedges are "wild".
-    fn candidates(&mut self, mesh: &Mesh, v: u32, star: &[u32]) {
-        self.pairs.clear();
-        let frame = star_frame(mesh, v, star);
-        if let Some((u1, u2)) = frame {
-            if self.one_ring(mesh, v, star, u1, u2) {
-                return;
-            }
-        }
-        self.sweep(mesh, v, star, frame);
-    }
-
-    /// The candidates by sorting the wedges' angular intervals in `frame`, the plane of
-    /// [`star_frame`] (all wild without one).
     fn sweep(&mut self, mesh: &Mesh, v: u32, star: &[u32], frame: Option<(DVec3, DVec3)>) {
         use std::f64::consts::PI;
         self.intervals.clear();
@@ -1552,15 +1548,29 @@ impl WedgeSweep {
         self.pairs.dedup();
     }
 
-    /// True when the sweep below would propose only pairs of wedges that share an edge
-    /// (which the caller's test, of pairs sharing only `v`, turns down), so there is none
-    /// to test: the wedges of `star` form one ring (each edge's far corner ends one wedge
-    /// and starts one other) and wind once around the plane (`u1`, `u2`), every wedge
-    /// turning the same way by more than four paddings and less than a half turn. Their
-    /// padded intervals then tile the circle, and two wedges with another between them
-    /// are more than two paddings apart. The angles are the sweep's own (the same
-    /// function of the same edge), one per edge instead of two. False for stars of more
-    /// than [`RING_MAX`] wedges and wherever the sweep would call a wedge wild.
+    /// True when no two triangles of `star` meet beyond `v` or fold over an edge at `v`,
+    /// so [`star_contacts`] has nothing to test there: the wedges of `star` form one ring
+    /// (each edge's far corner ends one wedge and starts one other) and wind once around
+    /// the plane (`u1`, `u2`), every wedge turning the same way by more than four
+    /// paddings and less than a half turn.
+    ///
+    /// - **Beyond `v`.** The padded intervals tile the circle, and two wedges with another
+    ///   between them are more than two paddings apart, so the sweep below would propose
+    ///   only pairs of wedges that share an edge (which share more than `v`). The angles
+    ///   are the sweep's own (the same function of the same edge), one per edge instead
+    ///   of two.
+    /// - **Folds.** Wedges `(a, b)` and `(b, c)` on the edge `vb` fold when `v, a, b, c`
+    ///   are coplanar with `a` and `c` on one side of `vb`. The true widths of both in the
+    ///   projection are in (0, π) (the computed ones are more than four paddings, each
+    ///   more than an angle's error), so the projection is one-to-one on their plane and
+    ///   keeps sides: `a` and `c` would project on one side of `vb`, but the two wedges
+    ///   turn the same way from `vb`, so they project on opposite sides.
+    /// - **Repeats.** A ring of three or more wedges has no two on the same corners (two
+    ///   wedges `(a, b)`, `(b, a)` would close a ring of two, whose widths cannot add up
+    ///   to a turn), and a ring of two never winds once.
+    ///
+    /// False for stars of more than [`RING_MAX`] wedges and wherever the sweep would call
+    /// a wedge wild.
     fn one_ring(&mut self, mesh: &Mesh, v: u32, star: &[u32], u1: DVec3, u2: DVec3) -> bool {
         use std::f64::consts::{PI, TAU};
         if star.len() > RING_MAX {
@@ -2586,15 +2596,16 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(3000))]
 
         /// Stars of 3 to 14 wedges around vertex 0: a ring of neighbours at increasing
-        /// angles (gaps down to nothing), lifted off the plane (up to steep cones), some
+        /// angles (gaps down to nothing), lifted off the plane (up to steep cones) or
+        /// left on it (so that wedges lie in one plane, where folds are decided), some
         /// neighbours swapped (pleats), the star listed in any order, and sometimes a
         /// stray wedge through vertex 0. Wherever `one_ring` says there is nothing to
-        /// test, the sweep proposes only wedges that share an edge; and a flat, even ring
-        /// is one.
+        /// test, the sweep proposes only wedges that share an edge, and the exact tests
+        /// find no pair that meets beyond vertex 0 and none folded over an edge.
         #[test]
-        fn one_ring_is_right_to_skip_the_sweep(
+        fn one_ring_is_right_to_skip_the_star(
             gaps in prop::collection::vec(0.0f64..1.0, 3..15),
-            lifts in prop::collection::vec(-3.0f64..3.0, 15),
+            lifts in prop::collection::vec(prop_oneof![Just(0.0), -3.0f64..3.0], 15),
             swap in (any::<bool>(), 0usize..15),
             order in any::<prop::sample::Index>(),
             stray in prop::option::of((0usize..15, 0usize..15)),
@@ -2636,6 +2647,24 @@ mod tests {
                         shared_corners(mesh.triangles[t as usize], mesh.triangles[u as usize]) >= 2,
                         "the sweep proposes wedges {} and {} of {:?}", t, u, mesh.triangles
                     );
+                }
+                let p = |v: u32| mesh.positions[v as usize];
+                for (i, &ti) in mesh.triangles.iter().enumerate() {
+                    for &tj in &mesh.triangles[i + 1..] {
+                        let hit = match shared_corners(ti, tj) {
+                            1 => {
+                                let ((a, b), (c, d)) = (others(ti, 0), others(tj, 0));
+                                tritri::meet_beyond_vertex(p(0), p(a), p(b), p(c), p(d))
+                            }
+                            2 => {
+                                let w = ti.into_iter().find(|&x| x != 0 && tj.contains(&x)).unwrap_or(0);
+                                let third = |t: [u32; 3]| t.into_iter().find(|&x| x != 0 && x != w).unwrap_or(0);
+                                tritri::fold_over_edge(p(0), p(w), p(third(ti)), p(third(tj)))
+                            }
+                            _ => true,
+                        };
+                        prop_assert!(!hit, "{:?} and {:?} of a ring meet", ti, tj);
+                    }
                 }
             }
         }
