@@ -1277,8 +1277,10 @@ impl Found {
 const NONE: u32 = u32::MAX;
 
 // The angular filter of large stars only proposes candidates (the exact wedge test
-// decides each), so these are margins for f64 rounding and the fast arctangent's error
-// (`ANGLE_ERR`), not geometric tolerances: an edge
+// decides each); a star that is one tame ring (`WedgeSweep::one_ring`) is decided by its
+// angles alone, folds included, which rests on `ANGLE_ERR` bounding the fast
+// arctangent's error (a unit test in `collision` checks it). So these are margins for f64
+// rounding and that error, not geometric tolerances: an edge
 // whose projection on the star's plane is shorter than `WEDGE_MIN_PROJ` of its length
 // (angle error above ~1e-11 rad), or a wedge within `WEDGE_NEAR_HALF_TURN` of a half
 // turn (which side is ambiguous), is a candidate against the whole star; every angular
@@ -2665,6 +2667,67 @@ mod tests {
                         };
                         prop_assert!(!hit, "{:?} and {:?} of a ring meet", ti, tj);
                     }
+                }
+            }
+        }
+    }
+
+    /// Flat rings (every corner in one plane, so folds are decided exactly) with a wedge at
+    /// either end of what `one_ring` takes: a narrow one 1e-5 rad above and below four
+    /// paddings (the arctangent is near exact there), a wide one 1e-4 rad (more than its
+    /// error) inside and past the half-turn margin. Where it says one ring, no pair of the
+    /// star meets beyond the vertex or folds over an edge.
+    #[test]
+    fn rings_at_the_edges_of_tame() {
+        use std::f64::consts::PI;
+        let pad = WEDGE_PAD + ANGLE_ERR;
+        let wide = PI - WEDGE_NEAR_HALF_TURN - 2.0 * ANGLE_ERR;
+        // (the angles of the ring's corners, accepted?)
+        let cases = [
+            (vec![0.0, 4.0 * pad + 1e-5, 2.0, 4.0], true),
+            (vec![0.0, 4.0 * pad - 1e-5, 2.0, 4.0], false),
+            (vec![0.0, wide - 1e-4, 4.0], true),
+            (vec![0.0, wide + 1e-4, 4.0], false),
+        ];
+        for (angles, want) in cases {
+            let k = angles.len();
+            let mut positions = vec![DVec3::ZERO];
+            positions.extend(
+                angles
+                    .iter()
+                    .map(|a: &f64| DVec3::new(a.cos(), a.sin(), 0.0)),
+            );
+            let triangles: Vec<[u32; 3]> = (0..k as u32)
+                .map(|i| [0, 1 + i, 1 + (i + 1) % k as u32])
+                .collect();
+            let mesh = Mesh::new(positions, triangles);
+            let star: Vec<u32> = (0..k as u32).collect();
+            let Some((u1, u2)) = star_frame(&mesh, 0, &star) else {
+                panic!("a flat ring has a plane");
+            };
+            let ring = WedgeSweep::default().one_ring(&mesh, 0, &star, u1, u2);
+            assert_eq!(ring, want, "{angles:?}");
+            if !ring {
+                continue;
+            }
+            let p = |v: u32| mesh.positions[v as usize];
+            for (i, &ti) in mesh.triangles.iter().enumerate() {
+                for &tj in &mesh.triangles[i + 1..] {
+                    let hit = match shared_corners(ti, tj) {
+                        1 => {
+                            let ((a, b), (c, d)) = (others(ti, 0), others(tj, 0));
+                            tritri::meet_beyond_vertex(p(0), p(a), p(b), p(c), p(d))
+                        }
+                        _ => {
+                            let w = ti.into_iter().find(|&x| x != 0 && tj.contains(&x));
+                            let w = w.unwrap_or(0);
+                            let third = |t: [u32; 3]| {
+                                t.into_iter().find(|&x| x != 0 && x != w).unwrap_or(0)
+                            };
+                            tritri::fold_over_edge(p(0), p(w), p(third(ti)), p(third(tj)))
+                        }
+                    };
+                    assert!(!hit, "{ti:?} and {tj:?} of {angles:?} meet");
                 }
             }
         }
