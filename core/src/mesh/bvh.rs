@@ -2650,26 +2650,39 @@ mod tests {
                         "the sweep proposes wedges {} and {} of {:?}", t, u, mesh.triangles
                     );
                 }
-                let p = |v: u32| mesh.positions[v as usize];
-                for (i, &ti) in mesh.triangles.iter().enumerate() {
-                    for &tj in &mesh.triangles[i + 1..] {
-                        let hit = match shared_corners(ti, tj) {
-                            1 => {
-                                let ((a, b), (c, d)) = (others(ti, 0), others(tj, 0));
-                                tritri::meet_beyond_vertex(p(0), p(a), p(b), p(c), p(d))
-                            }
-                            2 => {
-                                let w = ti.into_iter().find(|&x| x != 0 && tj.contains(&x)).unwrap_or(0);
-                                let third = |t: [u32; 3]| t.into_iter().find(|&x| x != 0 && x != w).unwrap_or(0);
-                                tritri::fold_over_edge(p(0), p(w), p(third(ti)), p(third(tj)))
-                            }
-                            _ => true,
-                        };
-                        prop_assert!(!hit, "{:?} and {:?} of a ring meet", ti, tj);
-                    }
+                if let Some((ti, tj)) = first_meeting_pair_at_0(&mesh) {
+                    prop_assert!(false, "{:?} and {:?} of a ring meet", ti, tj);
                 }
             }
         }
+    }
+
+    /// The first pair of triangles of a star around vertex 0 that meet beyond it or fold
+    /// over an edge at it, by the exact predicates (a repeated face counts as meeting).
+    fn first_meeting_pair_at_0(mesh: &Mesh) -> Option<([u32; 3], [u32; 3])> {
+        let p = |v: u32| mesh.positions[v as usize];
+        for (i, &ti) in mesh.triangles.iter().enumerate() {
+            for &tj in &mesh.triangles[i + 1..] {
+                let hit = match shared_corners(ti, tj) {
+                    1 => {
+                        let ((a, b), (c, d)) = (others(ti, 0), others(tj, 0));
+                        tritri::meet_beyond_vertex(p(0), p(a), p(b), p(c), p(d))
+                    }
+                    2 => {
+                        let w = ti.into_iter().find(|&x| x != 0 && tj.contains(&x));
+                        let w = w.unwrap_or(0);
+                        let third =
+                            |t: [u32; 3]| t.into_iter().find(|&x| x != 0 && x != w).unwrap_or(0);
+                        tritri::fold_over_edge(p(0), p(w), p(third(ti)), p(third(tj)))
+                    }
+                    _ => true,
+                };
+                if hit {
+                    return Some((ti, tj));
+                }
+            }
+        }
+        None
     }
 
     /// Flat rings (every corner in one plane, so folds are decided exactly) with a wedge at
@@ -2710,25 +2723,8 @@ mod tests {
             if !ring {
                 continue;
             }
-            let p = |v: u32| mesh.positions[v as usize];
-            for (i, &ti) in mesh.triangles.iter().enumerate() {
-                for &tj in &mesh.triangles[i + 1..] {
-                    let hit = match shared_corners(ti, tj) {
-                        1 => {
-                            let ((a, b), (c, d)) = (others(ti, 0), others(tj, 0));
-                            tritri::meet_beyond_vertex(p(0), p(a), p(b), p(c), p(d))
-                        }
-                        _ => {
-                            let w = ti.into_iter().find(|&x| x != 0 && tj.contains(&x));
-                            let w = w.unwrap_or(0);
-                            let third = |t: [u32; 3]| {
-                                t.into_iter().find(|&x| x != 0 && x != w).unwrap_or(0)
-                            };
-                            tritri::fold_over_edge(p(0), p(w), p(third(ti)), p(third(tj)))
-                        }
-                    };
-                    assert!(!hit, "{ti:?} and {tj:?} of {angles:?} meet");
-                }
+            if let Some((ti, tj)) = first_meeting_pair_at_0(&mesh) {
+                panic!("{ti:?} and {tj:?} of {angles:?} meet");
             }
         }
     }
